@@ -1,0 +1,1 @@
+"""Bring-up of the ASV-UAV stack: orchestrator, recorder, replay, evaluation and visualization."""

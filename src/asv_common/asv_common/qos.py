@@ -1,0 +1,26 @@
+"""Named QoS profiles, in one place for every node.
+
+- LATCHED: maps, plans and paths. Reliable, transient local, depth 1: a late subscriber still
+  gets the last message.
+- COMMAND: velocity commands and requests. Reliable, volatile, small depth.
+- STATE: odometry, tracks, predictions, status. Reliable, volatile, depth 10.
+- SENSOR: high-rate data where loss is fine (best effort, depth 5). Subscribers that accept
+  either kind of publisher should use SENSOR (best effort matches reliable publishers).
+- CLOCK: /clock as rosgraph expects it (best effort is what rclpy's time source subscribes with).
+"""
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
+                       qos_profile_clock)
+
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
+STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                   reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.VOLATILE)
+SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5,
+                    reliability=ReliabilityPolicy.BEST_EFFORT,
+                    durability=DurabilityPolicy.VOLATILE)
+CLOCK = qos_profile_clock

@@ -1,0 +1,12 @@
+<?xml version="1.0"?>
+<package format="3">
+  <name>asv_common</name>
+  <version>0.1.0</version>
+  <description>Shared ROS helpers: QoS profiles, validation, settings-dataclass parameters, node main().</description>
+  <maintainer email="maintainers@asv-uav-cleanup.org">ASV-UAV cleanup maintainers</maintainer>
+  <license>Apache-2.0</license>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <export><build_type>ament_python</build_type></export>
+</package>

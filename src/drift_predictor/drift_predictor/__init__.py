@@ -1,0 +1,1 @@
+"""Floater tracking (Kalman filter, global assignment), flow-field estimation and drift prediction with a query API for the planner."""
