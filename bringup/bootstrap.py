@@ -224,10 +224,17 @@ def enter_module(module: str) -> None:
     os.execve(argv[0], argv, ros_env())
 
 
-if __name__ == "__main__":  # `python3 bringup/bootstrap.py` just sets up
+if __name__ == "__main__":
+    # `python3 bringup/bootstrap.py` sets up; `python3 bringup/bootstrap.py run CMD ARGS...` runs
+    # CMD inside the project environment (e.g. `... run python -m asv_sim.sim_node --ros-args ...`).
     try:
         ensure()
     except BootstrapError as exc:
         _log(str(exc))
         sys.exit(EXIT_BOOTSTRAP_FAILED)
+    if len(sys.argv) > 2 and sys.argv[1] == "run":
+        cmd = sys.argv[2:]
+        if cmd[0] in ("python", "python3"):
+            cmd[0] = str(_venv_python())
+        os.execvpe(cmd[0], cmd, ros_env())
     _log("environment is up to date")
