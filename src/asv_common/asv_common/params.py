@@ -82,13 +82,14 @@ class SettingsBinding:
             name = prefix + f.name
             desc = descriptor_for(f, ptype)
             if isinstance(default, (tuple, list)):
-                default = list(default)
-                param = node.declare_parameter(name, default if default else ptype, desc)
+                param = node.declare_parameter(name, list(default) if default else ptype, desc)
             else:
+                if ptype == Parameter.Type.DOUBLE:
+                    default = float(default)  # an int literal default must not make it an INTEGER parameter
                 param = node.declare_parameter(name, default, desc)
             self._fields[name] = (f, conv)
             value = param.value
-            values[f.name] = conv(value) if value is not None else default
+            values[f.name] = conv(value) if value is not None else conv(default)
         try:
             self.settings = cls(**values)
         except (ValueError, TypeError) as exc:
