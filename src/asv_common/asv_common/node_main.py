@@ -7,16 +7,28 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 
 
-def run_node(factory: Callable[[], "rclpy.node.Node"], args=None) -> None:
-    """rclpy.init, build the node, spin; Ctrl-C and external shutdown end quietly; always clean up."""
+def run_node(factory: Callable[[], "rclpy.node.Node"], args=None, *,
+             executor_factory: Callable[[], "rclpy.executors.Executor"] | None = None) -> None:
+    """rclpy.init, build the node, spin; Ctrl-C and external shutdown end quietly; always clean up.
+
+    ``executor_factory`` (e.g. ``lambda: MultiThreadedExecutor(num_threads=4)``) spins the node in
+    that executor instead of the default single-threaded one (for service callbacks that wait)."""
     rclpy.init(args=args)
     node = None
+    executor = None
     try:
         node = factory()
-        rclpy.spin(node)
+        if executor_factory is None:
+            rclpy.spin(node)
+        else:
+            executor = executor_factory()
+            executor.add_node(node)
+            executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -23,11 +23,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 from rclpy.parameter import Parameter
 
-
-def spec(description: str, lo: float | None = None, hi: float | None = None, *,
-         read_only: bool = False) -> dict:
-    """Field metadata for a settings dataclass field: description and inclusive range."""
-    return {"description": description, "lo": lo, "hi": hi, "read_only": read_only}
+from .spec import require, spec  # noqa: F401  (re-exported; pure cores import asv_common.spec)
 
 
 _ARRAY_TYPES = {float: Parameter.Type.DOUBLE_ARRAY, int: Parameter.Type.INTEGER_ARRAY,
@@ -116,9 +112,3 @@ class SettingsBinding:
         if self._on_change is not None:
             self._on_change(new)
         return SetParametersResult(successful=True)
-
-
-def require(cond: bool, field_name: str, message: str) -> None:
-    """Raise ValueError naming the field when cond is false (for __post_init__ checks)."""
-    if not cond:
-        raise ValueError(f"{field_name}: {message}")

@@ -8,8 +8,7 @@
   either kind of publisher should use SENSOR (best effort matches reliable publishers).
 - CLOCK: /clock as rosgraph expects it (best effort is what rclpy's time source subscribes with).
 """
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
-                       qos_profile_clock)
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -23,4 +22,7 @@ STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5,
                     reliability=ReliabilityPolicy.BEST_EFFORT,
                     durability=DurabilityPolicy.VOLATILE)
-CLOCK = qos_profile_clock
+# rclpy (Jazzy) has no qos_profile_clock: this is what rclpy's TimeSource subscribes with
+CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                   reliability=ReliabilityPolicy.BEST_EFFORT,
+                   durability=DurabilityPolicy.VOLATILE)

@@ -80,3 +80,31 @@ def rotate_batch(yaw: np.ndarray, vx: np.ndarray, vy: np.ndarray) -> tuple[np.nd
     """Vectorised body_to_world."""
     c, s = np.cos(yaw), np.sin(yaw)
     return c * vx - s * vy, s * vx + c * vy
+
+
+def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """Intrinsic Z-Y-X (yaw, pitch, roll) Euler angles -> quaternion (x, y, z, w)."""
+    cr, sr = math.cos(roll / 2.0), math.sin(roll / 2.0)
+    cp, sp = math.cos(pitch / 2.0), math.sin(pitch / 2.0)
+    cy, sy = math.cos(yaw / 2.0), math.sin(yaw / 2.0)
+    return (sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy)
+
+
+def euler_to_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Rotation matrix Rz(yaw) @ Ry(pitch) @ Rx(roll): body vectors -> world vectors."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def attitude_ned_frd_to_enu_flu(roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
+    """MAVLink ATTITUDE (FRD body in NED, yaw from north clockwise) -> (roll, pitch, yaw) of the
+    FLU body in ENU (yaw from east counter-clockwise): roll' = roll, pitch' = -pitch,
+    yaw' = pi/2 - yaw."""
+    return (roll, -pitch, yaw_ned_to_enu(yaw))

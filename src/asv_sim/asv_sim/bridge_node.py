@@ -1,0 +1,482 @@
+"""ROS 2 <-> MAVLink bridge for an ArduPilot Rover boat (node ``mavlink_bridge``, the MAVROS role).
+
+Subscribes ``/asv/cmd_vel`` (geometry_msgs/TwistStamped, base_link FLU), re-sends the latest fresh
+command as SET_POSITION_TARGET_LOCAL_NED (MAV_FRAME_BODY_NED) at ``cmd_rate_hz``; publishes
+``/asv/odom`` (nav_msgs/Odometry, map ENU / base_link FLU) from LOCAL_POSITION_NED + ATTITUDE and
+``/asv/state`` (asv_uav_msgs/VehicleState, frame base_link) at ``state_rate_hz`` and on change.
+Services ``/asv/arm`` (SetBool), ``/asv/set_guided`` and ``/asv/hold`` (Trigger) send the command
+and wait (in their own executor thread) for its COMMAND_ACK.
+
+Threads: one MAVLink reader thread (owns the connection: opens, reads, closes and reconnects with
+back-off); timers on a steady (wall) clock for sending commands, the GCS heartbeat, the state and
+the supervisor (auto GUIDED+arm, stream re-requests). Stamps use the node clock (sim time with
+use_sim_time); link timeouts use wall time, so the link works with or without /clock.
+"""
+from __future__ import annotations
+
+import os
+import threading
+import time
+
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+from std_srvs.srv import SetBool, Trigger
+
+from asv_common import qos
+from asv_common.node_main import run_node
+from asv_common.params import SettingsBinding
+from asv_common.timeutil import now_sec
+from asv_common.validate import RejectCounter, check_header, finite
+from asv_uav_msgs.msg import VehicleState
+
+from . import bridge_core as bc
+
+NODE_NAME = "mavlink_bridge"
+
+
+def _mavutil():
+    """pymavlink's mavutil speaking MAVLink 2 (ArduPilot answers a MAVLink 2 GCS in MAVLink 2)."""
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+    return mavutil
+
+
+class LinkDown(ConnectionError):
+    """The transport closed or failed."""
+
+
+def open_connection(settings: bc.BridgeSettings):
+    """A pymavlink connection for ``settings.connection`` (one attempt; raises on failure).
+
+    pymavlink's TCP link only prints on EOF/reset unless it reconnects itself; we make those
+    raise instead, so the reader thread owns reconnecting (with back-off and state reporting)."""
+    mavutil = _mavutil()
+    device, baud = bc.parse_connection(settings.connection)
+    kwargs = dict(source_system=settings.source_system, source_component=settings.source_component,
+                  autoreconnect=False)
+    if baud is not None:
+        conn = mavutil.mavlink_connection(device, baud=baud, **kwargs)
+    else:
+        conn = mavutil.mavlink_connection(device, retries=0, **kwargs)
+
+    def _eof():
+        raise LinkDown("EOF: the peer closed the connection")
+
+    def _reset():
+        raise LinkDown("connection reset by the peer")
+
+    conn.handle_eof = _eof
+    conn.handle_disconnect = _reset
+    return conn
+
+
+class MavlinkBridgeNode(Node):
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        self._binding = SettingsBinding(self, bc.BridgeSettings, on_change=self._on_settings)
+        s = self._settings = self._binding.settings
+        self._mono0 = time.monotonic()
+        self._lock = threading.Lock()          # link monitor, caches, latest command, counters
+        self._send_lock = threading.Lock()     # the connection object and every write to it
+        self._stop = threading.Event()
+        self._conn = None
+        self._conn_error: str | None = None    # a write failed: the reader drops the connection
+        self._reconnect_requested = False
+        self._link = bc.LinkMonitor(s.link_timeout_s, s.target_system, s.target_component)
+        self._acks = bc.AckBook()
+        self._auto = bc.AutoArmSequence(s.auto_arm_retry_s)
+        self._auto_tickets: dict[str, bc.AckTicket] = {}
+        self._session = 0                      # link sessions established so far
+        self._auto_session = 0
+        self._attitude = None
+        self._last_local_s = -1e9
+        self._last_stream_request_s = -1e9
+        self._cmd: bc.BodyVelocityTarget | None = None
+        self._cmd_rx_s = -1e9
+        self._commands_sent = 0
+        self._last_state_key = None
+        self._rejects = RejectCounter(self.get_logger(), NODE_NAME)
+
+        self._odom_pub = self.create_publisher(Odometry, "/asv/odom", qos.STATE)
+        self._state_pub = self.create_publisher(VehicleState, "/asv/state", qos.STATE)
+        work = MutuallyExclusiveCallbackGroup()
+        services = ReentrantCallbackGroup()
+        self.create_subscription(TwistStamped, "/asv/cmd_vel", self._on_cmd_vel, qos.COMMAND,
+                                 callback_group=work)
+        self.create_service(SetBool, "/asv/arm", self._on_arm, callback_group=services)
+        self.create_service(Trigger, "/asv/set_guided", self._on_set_guided, callback_group=services)
+        self.create_service(Trigger, "/asv/hold", self._on_hold, callback_group=services)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._rate_timers = {
+            "cmd_rate_hz": self.create_timer(1.0 / s.cmd_rate_hz, self._send_command, work, steady),
+            "gcs_heartbeat_hz": self.create_timer(1.0 / s.gcs_heartbeat_hz, self._send_gcs_heartbeat,
+                                                  work, steady),
+            "state_rate_hz": self.create_timer(1.0 / s.state_rate_hz, lambda: self._publish_state(True),
+                                               work, steady),
+        }
+        self.create_timer(0.2, self._supervise, work, steady)
+        self.context.on_shutdown(self._stop.set)    # Ctrl-C: the reader stops publishing first
+        self._reader = threading.Thread(target=self._reader_loop, name="mavlink_reader", daemon=True)
+        self._reader.start()
+        self.get_logger().info(f"MAVLink bridge on {s.connection} (auto_arm={s.auto_arm}, "
+                               f"type_mask={s.type_mask}, cmd {s.cmd_rate_hz} Hz)")
+
+    # --- helpers ---------------------------------------------------------------------------------
+    def _mono(self) -> float:
+        return time.monotonic()
+
+    def _on_settings(self, new: bc.BridgeSettings) -> None:
+        old, self._settings = self._settings, new
+        with self._lock:
+            self._link.link_timeout_s = new.link_timeout_s
+            self._auto.retry_s = new.auto_arm_retry_s
+        for name, timer in self._rate_timers.items():
+            if getattr(new, name) != getattr(old, name):
+                timer.timer_period_ns = int(1e9 / getattr(new, name))
+        relink = ("connection", "source_system", "source_component", "target_system", "target_component")
+        if any(getattr(new, f) != getattr(old, f) for f in relink):
+            with self._lock:
+                self._link = bc.LinkMonitor(new.link_timeout_s, new.target_system, new.target_component)
+            self._reconnect_requested = True
+        if new.stream_rate_hz != old.stream_rate_hz or new.status_rate_hz != old.status_rate_hz:
+            self._last_stream_request_s = -1e9          # the supervisor re-requests them
+
+    def _write(self, what: str, fn) -> bool:
+        """Run fn(mav) with the connection's MAVLink encoder; False when there is no link."""
+        with self._send_lock:
+            conn = self._conn
+            if conn is None:
+                return False
+            try:
+                fn(conn.mav)
+                return True
+            except Exception as exc:  # noqa: BLE001 - any transport error means the link is gone
+                self._conn_error = f"sending {what}: {exc!r}"
+                return False
+
+    def _publish(self, publisher, msg) -> None:
+        """Publish from any thread; quiet once the context is shutting down."""
+        if self._stop.is_set():
+            return
+        try:
+            publisher.publish(msg)
+        except Exception:  # noqa: BLE001
+            if self.context.ok():
+                raise
+            self._stop.set()
+
+    def _target(self) -> tuple[int, int]:
+        with self._lock:
+            return self._link.target_system, self._link.target_component
+
+    def _command_long(self, command: int, params: list[float], confirmation: int = 0) -> bool:
+        ts, tc = self._target()
+        p = (list(params) + [0.0] * 7)[:7]
+        return self._write(f"COMMAND_LONG {command}",
+                           lambda mav: mav.command_long_send(ts, tc, command, confirmation, *p))
+
+    def _mode_params(self, mode: str) -> list[float]:
+        return [float(bc.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(bc.mode_number(mode))]
+
+    # --- MAVLink reader thread -------------------------------------------------------------------
+    def _reader_loop(self) -> None:
+        backoff = None
+        log = self.get_logger()
+        while not self._stop.is_set():
+            s = self._settings
+            if backoff is None or (backoff.min_s, backoff.max_s) != (s.reconnect_min_s, s.reconnect_max_s):
+                backoff = bc.Backoff(s.reconnect_min_s, s.reconnect_max_s)
+            if self._conn is None:
+                try:
+                    conn = open_connection(s)
+                except Exception as exc:  # noqa: BLE001 - refused, no device, bad address ...
+                    delay = backoff.next_delay()
+                    log.warning(f"cannot open {s.connection}: {exc}; retrying in {delay:.1f} s",
+                                throttle_duration_sec=10.0)
+                    self._stop.wait(delay)
+                    continue
+                with self._send_lock:
+                    self._conn, self._conn_error = conn, None
+                self._reconnect_requested = False
+                opened_s = self._mono()
+                log.info(f"opened {s.connection}")
+                self._write("HEARTBEAT", self._heartbeat)   # udpout/serial peers learn of us
+            reason = self._conn_error or ("parameters changed" if self._reconnect_requested else None)
+            if reason is None:
+                try:
+                    msg = self._conn.recv_match(blocking=True, timeout=0.1)
+                except Exception as exc:  # noqa: BLE001 - EOF, reset, serial unplugged
+                    reason = str(exc) or repr(exc)
+                else:
+                    now = self._mono()
+                    if msg is not None and self._handle_safely(msg, now):
+                        backoff.reset()
+                    with self._lock:
+                        last_rx = self._link.heartbeat_age_s(now)
+                    if min(last_rx, now - opened_s) > s.reconnect_silence_s:
+                        reason = f"no vehicle HEARTBEAT for {s.reconnect_silence_s} s"
+            if reason is not None:
+                self._drop_connection(reason)
+                self._stop.wait(backoff.next_delay())
+        self._drop_connection(None)
+
+    def _drop_connection(self, reason: str | None) -> None:
+        with self._send_lock:
+            conn, self._conn = self._conn, None
+        if conn is not None:
+            try:
+                conn.close()
+            except Exception:  # noqa: BLE001 - closing a broken socket may fail; it is gone anyway
+                pass
+        with self._lock:
+            self._link.on_link_lost()
+            self._attitude = None
+        self._acks.clear()
+        if reason is not None:
+            self.get_logger().warning(f"MAVLink link lost ({reason}); reconnecting")
+            self._publish_state(False)
+
+    def _handle_safely(self, msg, now: float) -> bool:
+        """_handle, but a bug or a shutdown race never kills the reader thread."""
+        try:
+            return self._handle(msg, now)
+        except Exception as exc:  # noqa: BLE001
+            if not self._stop.is_set():
+                self.get_logger().error(f"handling {msg.get_type()}: {exc!r}", throttle_duration_sec=5.0)
+            return False
+
+    def _handle(self, msg, now: float) -> bool:
+        """One received message; True when a vehicle heartbeat (re-)established the link."""
+        mtype = msg.get_type()
+        sysid = msg.get_srcSystem()
+        if mtype == "HEARTBEAT":
+            with self._lock:
+                established = self._link.on_heartbeat(now, sysid, msg.get_srcComponent(), msg.type,
+                                                      msg.autopilot, msg.base_mode, msg.custom_mode,
+                                                      msg.system_status)
+                if established:
+                    self._session += 1
+                    target = (self._link.target_system, self._link.target_component)
+            if established:
+                self.get_logger().info(f"vehicle {target[0]}/{target[1]} connected "
+                                       f"(mode {bc.mode_name(msg.custom_mode)})")
+                self._request_streams(now)
+            self._publish_state(False)
+            return established
+        with self._lock:
+            if not self._link.is_from_vehicle(sysid):
+                return False
+        if mtype == "ATTITUDE":
+            with self._lock:
+                self._attitude = msg
+        elif mtype == "LOCAL_POSITION_NED":
+            with self._lock:
+                self._last_local_s = now
+                att = self._attitude
+            if att is not None:
+                self._publish_odom(msg, att)
+        elif mtype == "COMMAND_ACK":
+            self._acks.on_ack(msg.command, msg.result)
+        elif mtype == "STATUSTEXT":
+            self.get_logger().info(f"vehicle: {msg.text}", throttle_duration_sec=1.0)
+        return False
+
+    def _request_streams(self, now: float) -> None:
+        s = self._settings
+        ts, tc = self._target()
+        self._last_stream_request_s = now
+        for stream_id, rate in bc.data_stream_requests(s):
+            self._write("REQUEST_DATA_STREAM",
+                        lambda mav, i=stream_id, r=rate: mav.request_data_stream_send(ts, tc, i, r, 1))
+        for msg_id, interval_us in bc.message_interval_requests(s):
+            self._command_long(bc.MAV_CMD_SET_MESSAGE_INTERVAL, [float(msg_id), float(interval_us)])
+
+    def _publish_odom(self, local, att) -> None:
+        try:
+            o = bc.odom_from_messages(local, att)
+        except ValueError as exc:
+            self._rejects.reject("LOCAL_POSITION_NED/ATTITUDE", str(exc))
+            return
+        m = Odometry()
+        m.header.stamp = self.get_clock().now().to_msg()
+        m.header.frame_id = "map"
+        m.child_frame_id = "base_link"
+        p = m.pose.pose
+        p.position.x, p.position.y, p.position.z = o.position
+        p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = o.orientation
+        t = m.twist.twist
+        t.linear.x, t.linear.y, t.linear.z = o.linear
+        t.angular.x, t.angular.y, t.angular.z = o.angular
+        self._publish(self._odom_pub, m)
+
+    # --- timers ----------------------------------------------------------------------------------
+    def _heartbeat(self, mav) -> None:
+        mav.heartbeat_send(bc.MAV_TYPE_GCS, bc.MAV_AUTOPILOT_INVALID, 0, 0, bc.MAV_STATE_ACTIVE)
+
+    def _send_gcs_heartbeat(self) -> None:
+        self._write("HEARTBEAT", self._heartbeat)
+
+    def _send_command(self) -> None:
+        now = self._mono()
+        s = self._settings
+        with self._lock:
+            cmd = self._cmd
+            fresh = cmd is not None and now - self._cmd_rx_s <= s.cmd_timeout_s
+            if not (fresh and self._link.connected(now)):
+                return
+            ts, tc = self._link.target_system, self._link.target_component
+        boot_ms = int((now - self._mono0) * 1000.0) & 0xFFFFFFFF
+        sent = self._write("SET_POSITION_TARGET_LOCAL_NED", lambda mav: mav.set_position_target_local_ned_send(
+            boot_ms, ts, tc, cmd.coordinate_frame, cmd.type_mask, 0.0, 0.0, 0.0,
+            cmd.vx, cmd.vy, cmd.vz, 0.0, 0.0, 0.0, 0.0, cmd.yaw_rate))
+        if sent:
+            with self._lock:
+                self._commands_sent += 1
+
+    def _publish_state(self, periodic: bool) -> None:
+        """Publish /asv/state; with periodic=False only when connected/armed/mode changed."""
+        now = self._mono()
+        with self._lock:
+            st = self._link.snapshot(now)
+            changed = st.key() != self._last_state_key
+            if not (periodic or changed):
+                return
+            self._last_state_key = st.key()
+            sent = self._commands_sent
+        m = VehicleState()
+        m.header.stamp = self.get_clock().now().to_msg()
+        m.header.frame_id = "base_link"
+        m.connected = st.connected
+        m.armed = st.armed and st.connected
+        m.mode = st.mode
+        m.custom_mode = st.custom_mode
+        m.system_status = st.system_status
+        m.heartbeat_age_s = st.heartbeat_age_s if st.heartbeat_age_s != float("inf") else -1.0
+        m.reconnects = st.reconnects
+        m.commands_sent = sent
+        self._publish(self._state_pub, m)
+        if changed and not st.connected and self._settings.link_timeout_s < st.heartbeat_age_s < float("inf"):
+            self.get_logger().warning(f"no vehicle HEARTBEAT for {st.heartbeat_age_s:.1f} s: link down")
+
+    def _supervise(self) -> None:
+        now = self._mono()
+        s = self._settings
+        self._publish_state(False)                  # a link timeout is a change too
+        with self._lock:
+            st = self._link.snapshot(now)
+            session = self._session
+            streams_stale = (st.connected and now - self._last_local_s > s.stream_retry_s
+                             and now - self._last_stream_request_s > s.stream_retry_s)
+        if streams_stale:
+            self.get_logger().info("no LOCAL_POSITION_NED: requesting the streams again",
+                                   throttle_duration_sec=10.0)
+            self._request_streams(now)
+        if not s.auto_arm:
+            return
+        if session != self._auto_session:
+            self._auto_session = session
+            self._auto.restart()
+            self._discard_auto_tickets()
+        for step, ticket in list(self._auto_tickets.items()):
+            if ticket.done.is_set() or now - ticket.sent_s > s.ack_timeout_s:
+                del self._auto_tickets[step]
+                self._acks.discard(ticket)
+                self._auto.acknowledged(step, ticket.accepted)
+                if ticket.result is not None and not ticket.accepted:
+                    self.get_logger().warning(f"auto_arm: {step} answered {bc.result_name(ticket.result)}; "
+                                              f"retrying", throttle_duration_sec=5.0)
+        step = self._auto.next_step(st, now)
+        if step is None:
+            return
+        if step == bc.AutoArmSequence.GUIDED:
+            command, params = bc.MAV_CMD_DO_SET_MODE, self._mode_params("GUIDED")
+        else:
+            command, params = bc.MAV_CMD_COMPONENT_ARM_DISARM, [1.0]
+        old = self._auto_tickets.pop(step, None)
+        if old is not None:
+            self._acks.discard(old)
+        ticket = self._acks.expect(command, now)
+        if self._command_long(command, params):
+            self._auto_tickets[step] = ticket
+            self.get_logger().info(f"auto_arm: requesting {step}")
+        else:
+            self._acks.discard(ticket)
+
+    def _discard_auto_tickets(self) -> None:
+        for ticket in self._auto_tickets.values():
+            self._acks.discard(ticket)
+        self._auto_tickets.clear()
+
+    # --- ROS inputs ------------------------------------------------------------------------------
+    def _on_cmd_vel(self, msg: TwistStamped) -> None:
+        s = self._settings
+        reason = check_header(msg.header, now_sec(self), max_age_s=s.cmd_max_age_s, frame_id="base_link")
+        lin, ang = msg.twist.linear, msg.twist.angular
+        if reason is None and not finite(lin.x, lin.y, lin.z, ang.x, ang.y, ang.z):
+            reason = "non-finite velocity"
+        if reason is None:
+            try:
+                target = bc.twist_flu_to_target(lin.x, lin.y, ang.z, s)
+            except ValueError as exc:
+                reason = str(exc)
+        if reason is not None:
+            self._rejects.reject("/asv/cmd_vel", reason)
+            return
+        if target.clamped:
+            self.get_logger().info(f"/asv/cmd_vel clamped to vx={target.vx:.2f} vy={target.vy:.2f} "
+                                   f"yaw_rate(FRD)={target.yaw_rate:.2f}", throttle_duration_sec=5.0)
+        with self._lock:
+            self._cmd, self._cmd_rx_s = target, self._mono()
+
+    def _command_and_wait(self, label: str, command: int, params: list[float]) -> tuple[bool, str]:
+        """Send a COMMAND_LONG and wait for its COMMAND_ACK (one re-send with confirmation 1)."""
+        s = self._settings
+        with self._lock:
+            connected = self._link.connected(self._mono())
+        if not connected:
+            return False, f"{label}: no MAVLink link to the vehicle"
+        for confirmation in (0, 1):
+            ticket = self._acks.expect(command, self._mono())
+            if not self._command_long(command, params, confirmation):
+                self._acks.discard(ticket)
+                return False, f"{label}: sending failed (link down)"
+            if ticket.done.wait(timeout=s.ack_timeout_s / 2.0):
+                if ticket.result is None:
+                    return False, f"{label}: link lost before COMMAND_ACK"
+                return ticket.accepted, f"{label}: {bc.result_name(ticket.result)}"
+            self._acks.discard(ticket)
+        return False, f"{label}: no COMMAND_ACK within {s.ack_timeout_s} s"
+
+    def _on_arm(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        label = "arm" if request.data else "disarm"
+        response.success, response.message = self._command_and_wait(
+            label, bc.MAV_CMD_COMPONENT_ARM_DISARM, [1.0 if request.data else 0.0])
+        return response
+
+    def _on_set_guided(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success, response.message = self._command_and_wait(
+            "set GUIDED", bc.MAV_CMD_DO_SET_MODE, self._mode_params("GUIDED"))
+        return response
+
+    def _on_hold(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success, response.message = self._command_and_wait(
+            "set HOLD", bc.MAV_CMD_DO_SET_MODE, self._mode_params("HOLD"))
+        return response
+
+    def destroy_node(self) -> None:
+        self._stop.set()
+        if self._reader.is_alive():
+            self._reader.join(timeout=3.0)
+        super().destroy_node()
+
+
+def main(args=None) -> None:
+    run_node(MavlinkBridgeNode, args, executor_factory=lambda: MultiThreadedExecutor(num_threads=4))
+
+
+if __name__ == "__main__":
+    main()
