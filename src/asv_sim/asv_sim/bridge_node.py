@@ -15,8 +15,11 @@ use_sim_time); link timeouts use wall time, so the link works with or without /c
 from __future__ import annotations
 
 import os
+import sys
 import threading
 import time
+
+import rclpy
 
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
@@ -36,6 +39,7 @@ from asv_uav_msgs.msg import VehicleState
 from . import bridge_core as bc
 
 NODE_NAME = "mavlink_bridge"
+EXIT_BAD_CONFIG = 2
 
 
 def _mavutil():
@@ -75,8 +79,8 @@ def open_connection(settings: bc.BridgeSettings):
 
 
 class MavlinkBridgeNode(Node):
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
         self._binding = SettingsBinding(self, bc.BridgeSettings, on_change=self._on_settings)
         s = self._settings = self._binding.settings
         self._mono0 = time.monotonic()
@@ -280,9 +284,12 @@ class MavlinkBridgeNode(Node):
             if att is not None:
                 self._publish_odom(msg, att)
         elif mtype == "COMMAND_ACK":
-            self._acks.on_ack(msg.command, msg.result)
-        elif mtype == "STATUSTEXT":
-            self.get_logger().info(f"vehicle: {msg.text}", throttle_duration_sec=1.0)
+            addressee = getattr(msg, "target_system", 0)     # MAVLink 2 extension; 0 = everyone
+            if addressee in (0, self._settings.source_system):
+                self._acks.on_ack(msg.command, msg.result)
+        elif mtype == "STATUSTEXT":                          # MAV_SEVERITY 0..4: emergency .. warning
+            log = self.get_logger().warning if msg.severity <= 4 else self.get_logger().info
+            log(f"vehicle: {msg.text}", throttle_duration_sec=1.0)
         return False
 
     def _request_streams(self, now: float) -> None:
@@ -474,8 +481,23 @@ class MavlinkBridgeNode(Node):
         super().destroy_node()
 
 
+class _StartupError(RuntimeError):
+    pass
+
+
+def _make_node() -> MavlinkBridgeNode:
+    try:
+        return MavlinkBridgeNode()
+    except ValueError as exc:            # invalid parameters (SettingsBinding names the field)
+        raise _StartupError(str(exc)) from exc
+
+
 def main(args=None) -> None:
-    run_node(MavlinkBridgeNode, args, executor_factory=lambda: MultiThreadedExecutor(num_threads=4))
+    try:
+        run_node(_make_node, args, executor_factory=lambda: MultiThreadedExecutor(num_threads=4))
+    except _StartupError as exc:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f"cannot start: {exc}")
+        sys.exit(EXIT_BAD_CONFIG)
 
 
 if __name__ == "__main__":
