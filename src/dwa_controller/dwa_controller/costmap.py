@@ -1,0 +1,183 @@
+"""Grids the DWA critics look up every cycle (pure numpy + shapely).
+
+- :class:`DistanceField`: signed distance [m] to the nearest blocked area (reefs, banks and
+  everything outside the water boundary), sampled exactly (shapely) at the nodes of a regular grid
+  once per water map and interpolated bilinearly at any number of points. Positive in free water,
+  negative inside a reef / outside the boundary. The distance is 1-Lipschitz, so the bilinear
+  error is below half a cell diagonal (0.035 m at the default 0.05 m resolution).
+- :class:`GridCurrent`: bilinear lookup of the predictor's surface-current estimate (the
+  FlowField message layout: cell centres at origin + (i + 0.5) * resolution), clamped at the
+  grid edges.
+
+Frames: map ENU, metres; currents in m/s ENU.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon, box
+from shapely.ops import unary_union
+
+
+def _pad2(grid: np.ndarray) -> np.ndarray:
+    """At least 2 x 2 nodes (edge values repeated), so the bilinear stencil always fits."""
+    if grid.shape[0] < 2:
+        grid = np.concatenate([grid, grid], axis=0)
+    if grid.shape[1] < 2:
+        grid = np.concatenate([grid, grid], axis=1)
+    return np.ascontiguousarray(grid, dtype=float)
+
+
+def _stencil(fx: np.ndarray, fy: np.ndarray, h: int, w: int):
+    """Flat index of the lower-left node and the fractions, for grids of h x w >= 2 x 2 nodes,
+    clamped to the grid."""
+    fx = np.minimum(np.maximum(fx, 0.0), w - 1.0)
+    fy = np.minimum(np.maximum(fy, 0.0), h - 1.0)
+    i0 = np.minimum(fx.astype(np.intp), w - 2)
+    j0 = np.minimum(fy.astype(np.intp), h - 2)
+    return j0 * w + i0, fx - i0, fy - j0
+
+
+def _gather(flat: np.ndarray, idx: np.ndarray, tx: np.ndarray, ty: np.ndarray, w: int) -> np.ndarray:
+    g00 = flat.take(idx)
+    g10 = flat.take(idx + 1)
+    g01 = flat.take(idx + w)
+    g11 = flat.take(idx + (w + 1))
+    a = g00 + tx * (g10 - g00)
+    b = g01 + tx * (g11 - g01)
+    return a + ty * (b - a)
+
+
+@dataclass(frozen=True)
+class DistanceField:
+    """Signed distance to blocked space at grid nodes (origin + (i, j) * resolution_m)."""
+    origin_x: float
+    origin_y: float
+    resolution_m: float
+    values: np.ndarray   # (height, width) [m], node (j, i); at least 2 x 2
+
+    def __post_init__(self) -> None:
+        v = _pad2(np.asarray(self.values, dtype=float))
+        if not np.all(np.isfinite(v)):
+            raise ValueError("values: must be finite")
+        if not (math.isfinite(self.resolution_m) and self.resolution_m > 0.0):
+            raise ValueError(f"resolution_m: must be > 0, got {self.resolution_m}")
+        object.__setattr__(self, "values", v)
+        object.__setattr__(self, "_flat", v.ravel())
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.values.shape
+
+    def lookup(self, xy: np.ndarray) -> np.ndarray:
+        """Signed distance at points xy (..., 2) -> (...). Beyond the grid the edge value minus the
+        distance to the grid (conservative: outside the grid is outside the water map)."""
+        xy = np.asarray(xy, dtype=float)
+        inv = 1.0 / self.resolution_m
+        fx = (xy[..., 0] - self.origin_x) * inv
+        fy = (xy[..., 1] - self.origin_y) * inv
+        h, w = self.values.shape
+        idx, tx, ty = _stencil(fx, fy, h, w)
+        d = _gather(self._flat, idx, tx, ty, w)
+        ox = np.maximum(0.0, np.maximum(-fx, fx - (w - 1)))
+        oy = np.maximum(0.0, np.maximum(-fy, fy - (h - 1)))
+        return d - np.sqrt(ox * ox + oy * oy) * self.resolution_m
+
+
+def build_distance_field(boundary: Sequence[Sequence[float]] | None,
+                         obstacles: Sequence[Sequence[Sequence[float]]],
+                         resolution_m: float = 0.05, margin_m: float = 1.0) -> DistanceField:
+    """Signed distance field of the free water: inside `boundary` (a polygon, or None for
+    unbounded water around the obstacles) and outside every obstacle polygon."""
+    if not (math.isfinite(resolution_m) and resolution_m > 0.0):
+        raise ValueError(f"resolution_m: must be > 0, got {resolution_m}")
+    if not (math.isfinite(margin_m) and margin_m >= 0.0):
+        raise ValueError(f"margin_m: must be >= 0, got {margin_m}")
+    polys = [Polygon(p).buffer(0) for p in obstacles if len(p) >= 3]
+    polys = [p for p in polys if not p.is_empty and p.area > 0.0]
+    blocked = unary_union(polys) if polys else None
+    if boundary is not None and len(boundary) >= 3:
+        water = Polygon(boundary).buffer(0)
+        bounds = water.bounds
+    else:
+        if blocked is None:
+            raise ValueError("build_distance_field needs a boundary or at least one obstacle")
+        bx = blocked.bounds
+        pad = 10.0
+        water = box(bx[0] - pad, bx[1] - pad, bx[2] + pad, bx[3] + pad)
+        bounds = water.bounds
+    free = water.difference(blocked) if blocked is not None else water
+    x0, y0 = bounds[0] - margin_m, bounds[1] - margin_m
+    w = int(math.ceil((bounds[2] + margin_m - x0) / resolution_m)) + 1
+    h = int(math.ceil((bounds[3] + margin_m - y0) / resolution_m)) + 1
+    xs = x0 + resolution_m * np.arange(w)
+    ys = y0 + resolution_m * np.arange(h)
+    gx, gy = np.meshgrid(xs, ys)
+    if free.is_empty:
+        values = -np.ones((h, w))
+    else:
+        inside = shapely.contains_xy(free, gx, gy)
+        dist = shapely.distance(free.boundary, shapely.points(gx, gy))
+        values = np.where(inside, dist, -dist)
+    return DistanceField(float(x0), float(y0), float(resolution_m), values.astype(float))
+
+
+@dataclass(frozen=True)
+class GridCurrent:
+    """Surface-current estimate on a regular grid of cell centres; callable on points (..., 2)."""
+    origin_x: float
+    origin_y: float
+    resolution_m: float
+    u: np.ndarray    # (height, width) east [m/s], cell (j, i); at least 2 x 2 (edges repeated)
+    v: np.ndarray    # (height, width) north [m/s]
+
+    def __post_init__(self) -> None:
+        u = _pad2(np.asarray(self.u, dtype=float))
+        v = _pad2(np.asarray(self.v, dtype=float))
+        if u.shape != v.shape:
+            raise ValueError(f"u/v: shapes differ {u.shape} vs {v.shape}")
+        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(v))):
+            raise ValueError("u/v: must be finite")
+        if not (math.isfinite(self.resolution_m) and self.resolution_m > 0.0):
+            raise ValueError(f"resolution_m: must be > 0, got {self.resolution_m}")
+        object.__setattr__(self, "u", u)
+        object.__setattr__(self, "v", v)
+        object.__setattr__(self, "_fu", u.ravel())
+        object.__setattr__(self, "_fv", v.ravel())
+        object.__setattr__(self, "_uniform", bool(np.ptp(u) == 0.0 and np.ptp(v) == 0.0))
+
+    @classmethod
+    def from_arrays(cls, origin_x: float, origin_y: float, resolution_m: float, width: int,
+                    height: int, u: Sequence[float], v: Sequence[float]) -> "GridCurrent":
+        u = np.asarray(u, dtype=float)
+        v = np.asarray(v, dtype=float)
+        if width < 1 or height < 1 or u.size != width * height or v.size != width * height:
+            raise ValueError(f"flow grid {width}x{height} does not match arrays {u.size}/{v.size}")
+        return cls(float(origin_x), float(origin_y), float(resolution_m), u.reshape(height, width),
+                   v.reshape(height, width))
+
+    @property
+    def uniform(self) -> bool:
+        """The same current everywhere (a lookup at one point is enough)."""
+        return self._uniform
+
+    def __call__(self, xy: np.ndarray) -> np.ndarray:
+        """Current (..., 2) [m/s ENU] at points xy (..., 2)."""
+        xy = np.asarray(xy, dtype=float)
+        out = np.empty(xy.shape[:-1] + (2,))
+        if self._uniform:
+            out[..., 0] = self._fu[0]
+            out[..., 1] = self._fv[0]
+            return out
+        inv = 1.0 / self.resolution_m
+        fx = (xy[..., 0] - self.origin_x) * inv - 0.5
+        fy = (xy[..., 1] - self.origin_y) * inv - 0.5
+        h, w = self.u.shape
+        idx, tx, ty = _stencil(fx, fy, h, w)
+        out[..., 0] = _gather(self._fu, idx, tx, ty, w)
+        out[..., 1] = _gather(self._fv, idx, tx, ty, w)
+        return out

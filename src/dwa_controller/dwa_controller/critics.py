@@ -1,0 +1,511 @@
+"""DWA critics (pure numpy): each scores every sampled rollout, lower is better.
+
+A critic has a ``name``, a ``weight`` and ``evaluate(ctx) -> CriticResult`` with a cost per sample
+(unweighted, on a natural scale: [0, 1] for every critic but the APF barrier) and optionally an
+``invalid`` mask (the rollout collides). The planner (dwa.py) optionally normalises each critic
+across the valid samples and sums ``weight * cost`` (the paper's eq. 7,
+G = sigma [alpha H + beta D + gamma V], extended with Nav2-DWB-like critics). Per-point
+quantities several critics share (clearances, distance to the goal) are computed once per cycle
+by :class:`CriticContext`.
+
+Critics (paper section 3.4 / 3.3):
+- ``heading``        eq. 8: angle between the rollout's end course and the bearing from its end
+                     to the local goal, theta / pi (the paper scores 180 deg - theta); fades out
+                     for rollouts that pass within fade_distance_m of the goal.
+- ``reef``           clearance of every rollout point to the reefs/banks (signed distance field
+                     minus the hull radius); contact => invalid; cost 1 - min(clearance, range)/range.
+- ``obstacles``      moving obstacles predicted forward with their velocity at every rollout step,
+                     disc-disc clearance; contact => invalid; same cost shape.
+- ``path``           eq. 9 in spirit: mean distance of rollout points to the current path segment.
+- ``velocity``       eq. 10 made safe at v = 0: (v_max - v) / v_max.
+- ``apf``            eq. 4 repulsion 1/2 eta (1/rho - 1/rho0)^2 within the safety distance rho0
+                     (gamma = 0.75 m in the paper) of reefs and moving obstacles, averaged over
+                     the rollout steps (the paper's Table 4 sums it per step); unbounded above 1
+                     near contact (a barrier), capped by rho >= min_distance_m.
+- ``progress``       distance from the rollout to the local goal (closest approach or end point)
+                     relative to what the horizon can gain.
+- ``twirling``       |w| / w_max, a small damping of yaw-rate use (Nav2's TwirlingCritic).
+
+Frames: map ENU [m], yaw from east CCW [rad].
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+import numpy as np
+
+from asv_common.spec import require as _require
+from asv_common.spec import spec as _spec
+
+from .costmap import DistanceField
+
+
+def _finite_nonneg(value: float, name: str) -> None:
+    _require(math.isfinite(value) and value >= 0.0, name, f"must be finite and >= 0, got {value}")
+
+
+def _positive(value: float, name: str) -> None:
+    _require(math.isfinite(value) and value > 0.0, name, f"must be finite and > 0, got {value}")
+
+
+# ---------------------------------------------------------------------------------------------
+# Inputs shared by every critic
+
+@dataclass(frozen=True)
+class Rollouts:
+    """Forward-simulated (v, w) samples. S samples, T steps of step_s seconds."""
+    v_cmd: np.ndarray        # (S,) commanded surge through the water [m/s]
+    w_cmd: np.ndarray        # (S,) commanded yaw rate, CCW [rad/s]
+    t_s: np.ndarray          # (T,) time of the end of each step since now [s]
+    xy: np.ndarray           # (S, T, 2) position at the end of each step, map ENU [m]
+    yaw: np.ndarray          # (S, T) heading at the end of each step [rad]
+    surge: np.ndarray        # (S, T) surge speed during each step [m/s]
+    ground_vel: np.ndarray   # (S, T, 2) ground velocity during each step [m/s]
+    start_xy: np.ndarray     # (2,)
+    start_yaw: float
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.v_cmd.shape[0])
+
+    @property
+    def n_steps(self) -> int:
+        return int(self.t_s.shape[0])
+
+
+@dataclass(frozen=True)
+class ObstacleSet:
+    """Moving obstacles at observation time; positions extrapolated with constant velocity."""
+    xy: np.ndarray           # (M, 2) [m]
+    vel: np.ndarray          # (M, 2) [m/s]
+    radius_m: np.ndarray     # (M,)
+    age_s: float = 0.0       # time from the observation to now [s]
+
+    @classmethod
+    def empty(cls) -> "ObstacleSet":
+        return cls(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0))
+
+    def __len__(self) -> int:
+        return int(self.xy.shape[0])
+
+    def at(self, dt_s: np.ndarray) -> np.ndarray:
+        """Positions (T, M, 2) at times dt_s (T,) after now."""
+        t = np.asarray(dt_s, dtype=float)[:, None, None] + self.age_s
+        return self.xy[None, :, :] + t * self.vel[None, :, :]
+
+
+class CriticContext:
+    """Everything critics read, with shared per-point quantities computed once per cycle."""
+
+    def __init__(self, rollouts: Rollouts, *, goal_xy, hull_radius_m: float, max_speed_mps: float,
+                 max_yaw_rate_radps: float, path_xy: np.ndarray | None = None,
+                 distance_field: DistanceField | None = None,
+                 obstacles: ObstacleSet | None = None) -> None:
+        self.rollouts = rollouts
+        self.goal_xy = np.asarray(goal_xy, dtype=float).reshape(2)
+        self.hull_radius_m = float(hull_radius_m)
+        self.max_speed_mps = float(max_speed_mps)
+        self.max_yaw_rate_radps = float(max_yaw_rate_radps)
+        self.path_xy = None if path_xy is None or len(path_xy) == 0 else np.asarray(path_xy, dtype=float)
+        self.distance_field = distance_field
+        self.obstacles = obstacles if obstacles is not None else ObstacleSet.empty()
+        self._reef: tuple[np.ndarray, float] | None = None
+        self._obst: tuple[np.ndarray, float] | None = None
+        self._goal_d: np.ndarray | None = None
+
+    def goal_distance(self) -> np.ndarray:
+        """(S, T) distance of every rollout point to the local goal [m]."""
+        if self._goal_d is None:
+            xy = self.rollouts.xy
+            dx = xy[..., 0] - self.goal_xy[0]
+            dy = xy[..., 1] - self.goal_xy[1]
+            self._goal_d = np.sqrt(dx * dx + dy * dy)
+        return self._goal_d
+
+    def reef_clearance(self) -> tuple[np.ndarray | None, float]:
+        """(S, T) hull-to-reef clearance of every rollout point and the current one [m]; (None, inf)
+        without a map."""
+        if self.distance_field is None:
+            return None, math.inf
+        if self._reef is None:
+            r = self.rollouts
+            c = self.distance_field.lookup(r.xy) - self.hull_radius_m
+            c0 = float(self.distance_field.lookup(r.start_xy)) - self.hull_radius_m
+            self._reef = (c, c0)
+        return self._reef
+
+    def obstacle_clearance(self) -> tuple[np.ndarray | None, float]:
+        """(S, T) hull-to-obstacle clearance (min over obstacles, each at the step's time) and the
+        current one [m]; (None, inf) without obstacles."""
+        if len(self.obstacles) == 0:
+            return None, math.inf
+        if self._obst is None:
+            r = self.rollouts
+            ob = self.obstacles
+            pos = ob.at(r.t_s)                                    # (T, M, 2)
+            reach = ob.radius_m + self.hull_radius_m
+            c = None
+            for m in range(len(ob)):                              # M is small: loop, (S, T) each
+                dx = r.xy[..., 0] - pos[None, :, m, 0]
+                dy = r.xy[..., 1] - pos[None, :, m, 1]
+                gap = np.sqrt(dx * dx + dy * dy) - reach[m]
+                c = gap if c is None else np.minimum(c, gap)
+            p0 = ob.at(np.zeros(1))[0]
+            c0 = float(np.min(np.hypot(*(r.start_xy - p0).T) - reach))
+            self._obst = (c, c0)
+        return self._obst
+
+
+@dataclass(frozen=True)
+class CriticResult:
+    cost: np.ndarray                  # (S,) unweighted, lower is better
+    invalid: np.ndarray | None = None  # (S,) True where the rollout must not be used
+
+
+class Critic(Protocol):
+    name: str
+
+    @property
+    def weight(self) -> float: ...
+
+    def evaluate(self, ctx: CriticContext) -> CriticResult: ...
+
+
+def _contact_mask(clear: np.ndarray, clear_now: float, margin_m: float) -> np.ndarray:
+    """Rollouts that come closer than margin_m. When the boat already is inside the margin, only
+    rollouts that get closer than it is now count (so it can always back out, never creep in)."""
+    threshold = min(margin_m, clear_now - 1e-3)
+    return np.any(clear < threshold, axis=1)
+
+
+def _clearance_cost(min_clear: np.ndarray, range_m: float) -> np.ndarray:
+    return 1.0 - np.clip(min_clear, 0.0, range_m) / range_m
+
+
+# ---------------------------------------------------------------------------------------------
+# Critics
+
+@dataclass(frozen=True)
+class HeadingSettings:
+    weight: float = field(default=0.3, metadata=_spec("heading critic weight (paper alpha)", 0.0, 100.0))
+    fade_distance_m: float = field(default=0.5, metadata=_spec(
+        "heading cost fades to 0 when the rollout passes this close to the goal [m]", 0.0, 10.0))
+    use_course: bool = field(default=True, metadata=_spec(
+        "score the course over ground (heading + current) instead of the bow heading"))
+
+    def __post_init__(self) -> None:
+        _finite_nonneg(self.weight, "weight")
+        _finite_nonneg(self.fade_distance_m, "fade_distance_m")
+
+
+class HeadingCritic:
+    """Paper eq. 8: angle between the end course and the bearing to the goal, divided by pi."""
+    name = "heading"
+
+    def __init__(self, settings: HeadingSettings = HeadingSettings()) -> None:
+        self.settings = settings
+
+    @property
+    def weight(self) -> float:
+        return self.settings.weight
+
+    def evaluate(self, ctx: CriticContext) -> CriticResult:
+        r = ctx.rollouts
+        end = r.xy[:, -1, :]
+        to_goal = ctx.goal_xy[None, :] - end
+        bearing = np.arctan2(to_goal[:, 1], to_goal[:, 0])
+        heading = r.yaw[:, -1]
+        if self.settings.use_course:
+            g = r.ground_vel[:, -1, :]
+            gs = np.hypot(g[:, 0], g[:, 1])
+            course = np.arctan2(g[:, 1], g[:, 0])
+            # course is meaningless when hardly moving: fall back to the bow heading
+            heading = np.where(gs > 0.05, course, heading)
+        diff = np.abs((bearing - heading + np.pi) % (2.0 * np.pi) - np.pi)
+        cost = diff / np.pi
+        fade = self.settings.fade_distance_m
+        if fade > 0.0:
+            # a rollout that passes the goal has done its job: its end heading does not matter
+            closest = ctx.goal_distance().min(axis=1)
+            cost = cost * np.minimum(closest / fade, 1.0)
+        return CriticResult(cost)
+
+
+@dataclass(frozen=True)
+class ClearanceSettings:
+    weight: float = field(default=0.3, metadata=_spec("clearance critic weight (paper beta)", 0.0, 100.0))
+    range_m: float = field(default=1.0, metadata=_spec(
+        "clearance beyond which the cost is 0 [m]", 0.01, 100.0))
+    contact_margin_m: float = field(default=0.05, metadata=_spec(
+        "a rollout closer than this (hull to obstacle) is a collision [m]", 0.0, 10.0))
+
+    def __post_init__(self) -> None:
+        _finite_nonneg(self.weight, "weight")
+        _positive(self.range_m, "range_m")
+        _finite_nonneg(self.contact_margin_m, "contact_margin_m")
+
+
+class _ClearanceCritic:
+    name = "clearance"
+    _source: Callable[[CriticContext], tuple[np.ndarray | None, float]]
+
+    def __init__(self, settings: ClearanceSettings = ClearanceSettings()) -> None:
+        self.settings = settings
+
+    @property
+    def weight(self) -> float:
+        return self.settings.weight
+
+    def evaluate(self, ctx: CriticContext) -> CriticResult:
+        clear, now = type(self)._source(ctx)
+        n = ctx.rollouts.n_samples
+        if clear is None:
+            return CriticResult(np.zeros(n), np.zeros(n, dtype=bool))
+        invalid = _contact_mask(clear, now, self.settings.contact_margin_m)
+        return CriticResult(_clearance_cost(clear.min(axis=1), self.settings.range_m), invalid)
+
+
+class ReefClearanceCritic(_ClearanceCritic):
+    """Static reefs and banks through the signed distance field, hull radius subtracted."""
+    name = "reef"
+    _source = CriticContext.reef_clearance
+
+
+class ObstacleClearanceCritic(_ClearanceCritic):
+    """Moving obstacles, each predicted at every rollout step (disc-disc)."""
+    name = "obstacles"
+    _source = CriticContext.obstacle_clearance
+
+
+@dataclass(frozen=True)
+class PathSettings:
+    weight: float = field(default=0.4, metadata=_spec("path distance critic weight", 0.0, 100.0))
+    scale_m: float = field(default=1.0, metadata=_spec(
+        "mean distance to the path that costs 1 [m]", 0.01, 100.0))
+    points: int = field(default=6, metadata=_spec(
+        "rollout points (evenly spaced, end included) measured against the path", 1, 100))
+
+    def __post_init__(self) -> None:
+        _finite_nonneg(self.weight, "weight")
+        _positive(self.scale_m, "scale_m")
+        _require(self.points >= 1, "points", f"must be >= 1, got {self.points}")
+
+
+def point_polyline_distance(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Distance of points (..., 2) to the polyline poly (P, 2) (P >= 1) -> (...)."""
+    pts = np.asarray(pts, dtype=float)
+    poly = np.asarray(poly, dtype=float)
+    px, py = pts[..., 0], pts[..., 1]
+    if len(poly) == 1:
+        return np.sqrt((px - poly[0, 0]) ** 2 + (py - poly[0, 1]) ** 2)
+    best = None
+    for (ax, ay), (bx, by) in zip(poly[:-1], poly[1:]):   # few segments: loop, vectorise the points
+        ex, ey = bx - ax, by - ay
+        L2 = ex * ex + ey * ey
+        dx, dy = px - ax, py - ay
+        if L2 > 1e-12:
+            t = np.minimum(np.maximum((dx * ex + dy * ey) * (1.0 / L2), 0.0), 1.0)
+            dx = dx - t * ex
+            dy = dy - t * ey
+        d2 = dx * dx + dy * dy
+        best = d2 if best is None else np.minimum(best, d2)
+    return np.sqrt(best)
+
+
+def crop_polyline(poly: np.ndarray, center, radius_m: float) -> np.ndarray:
+    """The stretch of poly whose vertices lie within radius_m of center, with one more vertex on
+    each side (so segments crossing the circle stay); the nearest vertex's neighbourhood when no
+    vertex is that close."""
+    poly = np.asarray(poly, dtype=float)
+    if len(poly) <= 2:
+        return poly
+    d = np.hypot(poly[:, 0] - center[0], poly[:, 1] - center[1])
+    near = np.flatnonzero(d <= radius_m)
+    if near.size == 0:
+        k = int(np.argmin(d))
+        lo, hi = k, k
+    else:
+        lo, hi = int(near[0]), int(near[-1])
+    return poly[max(lo - 1, 0):min(hi + 2, len(poly))]
+
+
+class PathDistanceCritic:
+    """Paper eq. 9 in spirit: keeps the rollout near the global path (current segment)."""
+    name = "path"
+
+    def __init__(self, settings: PathSettings = PathSettings()) -> None:
+        self.settings = settings
+
+    @property
+    def weight(self) -> float:
+        return self.settings.weight
+
+    def evaluate(self, ctx: CriticContext) -> CriticResult:
+        r = ctx.rollouts
+        if ctx.path_xy is None:
+            return CriticResult(np.zeros(r.n_samples))
+        k = min(self.settings.points, r.n_steps)
+        idx = np.unique(np.linspace(r.n_steps - 1, 0, k).round().astype(int))
+        reach = ctx.max_speed_mps * float(r.t_s[-1]) + self.settings.scale_m
+        path = crop_polyline(ctx.path_xy, r.start_xy, reach)
+        d = point_polyline_distance(r.xy[:, idx, :], path)   # (S, k)
+        return CriticResult(np.minimum(d.mean(axis=1) / self.settings.scale_m, 1.0))
+
+
+@dataclass(frozen=True)
+class VelocitySettings:
+    weight: float = field(default=0.4, metadata=_spec("velocity critic weight (paper gamma)", 0.0, 100.0))
+
+    def __post_init__(self) -> None:
+        _finite_nonneg(self.weight, "weight")
+
+
+class VelocityCritic:
+    """Paper eq. 10, (v_max - v) / v, made finite at v = 0 by dividing by v_max instead."""
+    name = "velocity"
+
+    def __init__(self, settings: VelocitySettings = VelocitySettings()) -> None:
+        self.settings = settings
+
+    @property
+    def weight(self) -> float:
+        return self.settings.weight
+
+    def evaluate(self, ctx: CriticContext) -> CriticResult:
+        vmax = max(ctx.max_speed_mps, 1e-6)
+        v = ctx.rollouts.v_cmd
+        return CriticResult(np.clip((vmax - v) / vmax, 0.0, 1.0))
+
+
+@dataclass(frozen=True)
+class ApfSettings:
+    weight: float = field(default=1.0, metadata=_spec("APF repulsion critic weight", 0.0, 100.0))
+    safety_distance_m: float = field(default=0.75, metadata=_spec(
+        "repulsion range rho0 (paper gamma = 0.75), hull-to-obstacle clearance [m]", 0.01, 10.0))
+    eta: float = field(default=0.5, metadata=_spec(
+        "repulsion coefficient eta of eq. 4 (paper Table 3: k_rep = 1/2) [m^2]", 0.0, 100.0))
+    min_distance_m: float = field(default=0.05, metadata=_spec(
+        "clearances below this count as this (bounds the repulsion) [m]", 0.001, 10.0))
+    include_obstacles: bool = field(default=True, metadata=_spec(
+        "repel from moving obstacles too, not only reefs"))
+
+    def __post_init__(self) -> None:
+        _finite_nonneg(self.weight, "weight")
+        _positive(self.safety_distance_m, "safety_distance_m")
+        _finite_nonneg(self.eta, "eta")
+        _positive(self.min_distance_m, "min_distance_m")
+        _require(self.min_distance_m < self.safety_distance_m, "min_distance_m",
+                 f"must be < safety_distance_m ({self.safety_distance_m}), got {self.min_distance_m}")
+
+
+def apf_repulsion(rho: np.ndarray, rho0: float, eta: float, rho_min: float) -> np.ndarray:
+    """Paper eq. 4: 1/2 eta (1/rho - 1/rho0)^2 for rho < rho0, else 0; rho clamped to >= rho_min."""
+    r = np.maximum(np.asarray(rho, dtype=float), rho_min)
+    u = 1.0 / r - 1.0 / rho0
+    return np.where(r < rho0, 0.5 * eta * u * u, 0.0)
+
+
+class ApfCritic:
+    """Paper eq. 4 (section 3.3) with the safety distance gamma: repulsion from reefs and
+    obstacles, summed over the rollout steps as in the paper's Table 4 (fit = fit + Frep), i.e.
+    the mean over the steps, each step taking its nearest source."""
+    name = "apf"
+
+    def __init__(self, settings: ApfSettings = ApfSettings()) -> None:
+        self.settings = settings
+
+    @property
+    def weight(self) -> float:
+        return self.settings.weight
+
+    def evaluate(self, ctx: CriticContext) -> CriticResult:
+        s = self.settings
+        clear = ctx.reef_clearance()[0]
+        if s.include_obstacles:
+            oc = ctx.obstacle_clearance()[0]
+            if oc is not None:
+                clear = oc if clear is None else np.minimum(clear, oc)
+        if clear is None:
+            return CriticResult(np.zeros(ctx.rollouts.n_samples))
+        u = apf_repulsion(clear, s.safety_distance_m, s.eta, s.min_distance_m)
+        return CriticResult(u.mean(axis=1))
+
+
+@dataclass(frozen=True)
+class GoalProgressSettings:
+    weight: float = field(default=1.0, metadata=_spec("goal progress critic weight", 0.0, 100.0))
+    use_closest_approach: bool = field(default=True, metadata=_spec(
+        "score the closest approach to the goal over the rollout (true) or its end point (false)"))
+
+    def __post_init__(self) -> None:
+        _finite_nonneg(self.weight, "weight")
+
+
+class GoalProgressCritic:
+    """Distance to the local goal after the rollout, relative to the reach of the horizon:
+    0 = gained the full max_speed * horizon, 1 = lost it."""
+    name = "progress"
+
+    def __init__(self, settings: GoalProgressSettings = GoalProgressSettings()) -> None:
+        self.settings = settings
+
+    @property
+    def weight(self) -> float:
+        return self.settings.weight
+
+    def evaluate(self, ctx: CriticContext) -> CriticResult:
+        r = ctx.rollouts
+        g = ctx.goal_xy
+        gd = ctx.goal_distance()
+        d = gd.min(axis=1) if self.settings.use_closest_approach else gd[:, -1]
+        d0 = float(np.hypot(*(r.start_xy - g)))
+        reach = max(ctx.max_speed_mps * float(r.t_s[-1]), 1e-6)
+        return CriticResult(np.clip((d - (d0 - reach)) / (2.0 * reach), 0.0, 1.0))
+
+
+@dataclass(frozen=True)
+class TwirlingSettings:
+    weight: float = field(default=0.05, metadata=_spec("yaw-rate damping critic weight", 0.0, 100.0))
+
+    def __post_init__(self) -> None:
+        _finite_nonneg(self.weight, "weight")
+
+
+class TwirlingCritic:
+    """|w| / w_max: prefers straight motion among otherwise equal samples (Nav2 Twirling)."""
+    name = "twirling"
+
+    def __init__(self, settings: TwirlingSettings = TwirlingSettings()) -> None:
+        self.settings = settings
+
+    @property
+    def weight(self) -> float:
+        return self.settings.weight
+
+    def evaluate(self, ctx: CriticContext) -> CriticResult:
+        wmax = max(ctx.max_yaw_rate_radps, 1e-6)
+        return CriticResult(np.clip(np.abs(ctx.rollouts.w_cmd) / wmax, 0.0, 1.0))
+
+
+# name -> (critic class, settings class): the node binds each settings class to "critics.<name>."
+CRITIC_TYPES: dict[str, tuple[type, type]] = {
+    HeadingCritic.name: (HeadingCritic, HeadingSettings),
+    ReefClearanceCritic.name: (ReefClearanceCritic, ClearanceSettings),
+    ObstacleClearanceCritic.name: (ObstacleClearanceCritic, ClearanceSettings),
+    PathDistanceCritic.name: (PathDistanceCritic, PathSettings),
+    VelocityCritic.name: (VelocityCritic, VelocitySettings),
+    ApfCritic.name: (ApfCritic, ApfSettings),
+    GoalProgressCritic.name: (GoalProgressCritic, GoalProgressSettings),
+    TwirlingCritic.name: (TwirlingCritic, TwirlingSettings),
+}
+
+
+def default_critics(overrides: dict[str, object] | None = None) -> list:
+    """One critic of every type, with settings from `overrides` (name -> settings instance)."""
+    overrides = overrides or {}
+    out = []
+    for name, (cls, scls) in CRITIC_TYPES.items():
+        out.append(cls(overrides.get(name, scls())))
+    return out

@@ -1,0 +1,362 @@
+"""Dynamic-window local planner core (pure numpy), paper section 3.4.
+
+One control cycle (:meth:`DwaPlanner.plan`):
+
+1. dynamic window around the boat's current (v, w): what the accelerations reach within
+   ``window_time_s``, intersected with the limits (no reversing by default) and the speed cap
+   (homing / final approach from the segment manager; a lower top speed while the goal is far off
+   the bow, so the boat turns tightly before it speeds up);
+2. ``v_samples x w_samples`` commands sampled in it;
+3. every command rolled forward over ``horizon_s`` in ``step_s`` steps, all samples and steps at
+   once: surge and yaw rate approach the command limited by the accelerations ("ramp"), or jump to
+   it ("instant"); with "ramp" the yaw rate is held for ``yaw_rate_hold_s`` and then straightens out (the
+   controller re-plans every cycle, so a sharp turn is followed by a straight run, not a full
+   circle: this lets the critics prefer turning hard first over sweeping wide arcs); with
+   ``constant_arcs_too`` every (v, w) is also rolled out as the classic constant arc, so long
+   evasive turns stay available to the collision check; the ground velocity is R(yaw) [v, 0] + current, the current being the
+   estimated surface flow at the boat (``at_boat``) or at every rollout point (``along_rollout``,
+   two passes); this is the paper's eq. 6 with the water's drift added;
+4. every critic (critics.py) scores every rollout; colliding rollouts are invalid; the total is
+   sum(weight * normalised cost) (eq. 7, with the normalisation across samples chosen by
+   ``normalization``); the valid sample with the lowest total wins. When every sample is invalid
+   the result is ``blocked`` and the command is zero (stop and hold, never creep).
+
+Frames: map ENU [m], yaw from east CCW [rad]; commands are base_link FLU (v forward through the
+water, w CCW).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .costmap import DistanceField
+from asv_common.spec import require as _require
+from asv_common.spec import spec as _spec
+
+from .critics import CriticContext, ObstacleSet, Rollouts
+
+Current = Callable[[np.ndarray], np.ndarray] | np.ndarray | Sequence[float] | None
+
+VELOCITY_RESPONSES = ("ramp", "instant")
+CURRENT_MODES = ("at_boat", "along_rollout")
+NORMALIZATIONS = ("none", "max", "minmax")
+
+
+@dataclass(frozen=True)
+class DwaSettings:
+    """Dynamic window, sampling and rollout settings (node parameters without prefix)."""
+    max_speed_mps: float = field(default=0.8, metadata=_spec("max surge speed through the water [m/s] (paper 0.8)", 0.0, 10.0))
+    min_speed_mps: float = field(default=0.0, metadata=_spec("min surge speed [m/s]; < 0 allows reversing", -10.0, 10.0))
+    max_accel_mps2: float = field(default=0.8, metadata=_spec("max surge acceleration [m/s^2] (paper 0.8)", 0.0, 20.0))
+    max_yaw_rate_radps: float = field(default=1.0, metadata=_spec("max yaw rate [rad/s]", 0.0, 10.0))
+    max_yaw_accel_radps2: float = field(default=2.0, metadata=_spec("max yaw acceleration [rad/s^2]", 0.0, 50.0))
+    window_time_s: float = field(default=0.25, metadata=_spec(
+        "the dynamic window spans what the accelerations reach within this time [s]", 0.01, 10.0))
+    v_samples: int = field(default=11, metadata=_spec("surge samples in the window", 1, 1000))
+    w_samples: int = field(default=21, metadata=_spec("yaw-rate samples in the window", 1, 1000))
+    horizon_s: float = field(default=3.0, metadata=_spec("rollout horizon [s]", 0.05, 60.0))
+    yaw_rate_hold_s: float = field(default=1.0, metadata=_spec(
+        "ramp rollouts hold the commanded yaw rate this long, then straighten (yaw accel limited); "
+        "0 = hold it over the whole horizon (classic DWA) [s]", 0.0, 60.0))
+    constant_arcs_too: bool = field(default=True, metadata=_spec(
+        "with yaw_rate_hold_s > 0, also score every (v, w) as a classic constant arc (twice the "
+        "rollouts; the evasive long turns stay available)"))
+    step_s: float = field(default=0.1, metadata=_spec("rollout step [s]", 0.005, 5.0))
+    hull_radius_m: float = field(default=0.25, metadata=_spec("hull radius (disc) [m]", 0.0, 10.0))
+    turn_slowdown_start_rad: float = field(default=0.6, metadata=_spec(
+        "bow-to-goal angle above which the top speed is lowered (turn before going fast) [rad]", 0.0, 3.2))
+    turn_slowdown_full_rad: float = field(default=1.4, metadata=_spec(
+        "bow-to-goal angle at which the top speed is down to turn_speed_mps [rad]", 0.0, 3.2))
+    turn_speed_mps: float = field(default=0.2, metadata=_spec(
+        "top speed while the goal is far off the bow [m/s]", 0.0, 10.0))
+    velocity_response: str = field(default="ramp", metadata=_spec(
+        "rollout velocity model: ramp (acceleration-limited approach to the command) or instant"))
+    current_mode: str = field(default="along_rollout", metadata=_spec(
+        "where the current is looked up: at_boat (once) or along_rollout (every point)"))
+    normalization: str = field(default="none", metadata=_spec(
+        "per-critic normalisation across the valid samples before weighting (the paper's "
+        "smoothing sigma): none, max (divide by the max) or minmax"))
+
+    def __post_init__(self) -> None:
+        for name in ("max_speed_mps", "max_accel_mps2", "max_yaw_rate_radps", "max_yaw_accel_radps2",
+                     "window_time_s", "horizon_s", "step_s"):
+            v = getattr(self, name)
+            _require(math.isfinite(v) and v > 0.0, name, f"must be finite and > 0, got {v}")
+        _require(math.isfinite(self.min_speed_mps) and self.min_speed_mps < self.max_speed_mps,
+                 "min_speed_mps", f"must be finite and < max_speed_mps ({self.max_speed_mps}), "
+                 f"got {self.min_speed_mps}")
+        _require(math.isfinite(self.hull_radius_m) and self.hull_radius_m >= 0.0, "hull_radius_m",
+                 f"must be finite and >= 0, got {self.hull_radius_m}")
+        _require(math.isfinite(self.turn_slowdown_start_rad) and
+                 0.0 <= self.turn_slowdown_start_rad < self.turn_slowdown_full_rad,
+                 "turn_slowdown_start_rad", f"must be in [0, turn_slowdown_full_rad "
+                 f"({self.turn_slowdown_full_rad})), got {self.turn_slowdown_start_rad}")
+        _require(math.isfinite(self.turn_slowdown_full_rad), "turn_slowdown_full_rad",
+                 f"must be finite, got {self.turn_slowdown_full_rad}")
+        _require(math.isfinite(self.turn_speed_mps) and self.turn_speed_mps >= 0.0, "turn_speed_mps",
+                 f"must be finite and >= 0, got {self.turn_speed_mps}")
+        _require(self.v_samples >= 1, "v_samples", f"must be >= 1, got {self.v_samples}")
+        _require(self.w_samples >= 1, "w_samples", f"must be >= 1, got {self.w_samples}")
+        _require(self.step_s <= self.horizon_s, "step_s",
+                 f"must be <= horizon_s ({self.horizon_s}), got {self.step_s}")
+        _require(self.velocity_response in VELOCITY_RESPONSES, "velocity_response",
+                 f"must be one of {VELOCITY_RESPONSES}, got {self.velocity_response!r}")
+        _require(self.current_mode in CURRENT_MODES, "current_mode",
+                 f"must be one of {CURRENT_MODES}, got {self.current_mode!r}")
+        _require(self.normalization in NORMALIZATIONS, "normalization",
+                 f"must be one of {NORMALIZATIONS}, got {self.normalization!r}")
+
+    @property
+    def n_steps(self) -> int:
+        return max(1, int(round(self.horizon_s / self.step_s)))
+
+    @property
+    def n_samples(self) -> int:
+        """Rollouts per cycle: every window sample, twice when constant arcs are scored too."""
+        n = self.v_samples * self.w_samples
+        dual = self.velocity_response == "ramp" and 0.0 < self.yaw_rate_hold_s < self.horizon_s \
+            and self.constant_arcs_too
+        return 2 * n if dual else n
+
+
+@dataclass(frozen=True)
+class BoatState:
+    """Pose (map ENU) and velocity through the water (base_link FLU)."""
+    x: float
+    y: float
+    yaw: float        # [rad] from east, CCW
+    v: float = 0.0    # surge through the water [m/s]
+    w: float = 0.0    # yaw rate, CCW [rad/s]
+
+    def finite(self) -> bool:
+        return all(math.isfinite(q) for q in (self.x, self.y, self.yaw, self.v, self.w))
+
+
+@dataclass(frozen=True)
+class Window:
+    v_min: float
+    v_max: float
+    w_min: float
+    w_max: float
+
+
+def dynamic_window(s: DwaSettings, v0: float, w0: float, speed_cap_mps: float | None = None) -> Window:
+    """Velocities reachable from (v0, w0) within window_time_s, inside the limits. The measured
+    velocity is clamped into the limits first. speed_cap_mps lowers the top speed (homing,
+    final approach); a boat faster than the cap gets the slowest speed it can reach."""
+    v0 = float(np.clip(v0, s.min_speed_mps, s.max_speed_mps))
+    w0 = float(np.clip(w0, -s.max_yaw_rate_radps, s.max_yaw_rate_radps))
+    dv = s.max_accel_mps2 * s.window_time_s
+    dw = s.max_yaw_accel_radps2 * s.window_time_s
+    v_lo = max(s.min_speed_mps, v0 - dv)
+    v_hi = min(s.max_speed_mps, v0 + dv)
+    if speed_cap_mps is not None and math.isfinite(speed_cap_mps):
+        v_hi = max(v_lo, min(v_hi, max(speed_cap_mps, s.min_speed_mps)))
+    w_lo = max(-s.max_yaw_rate_radps, w0 - dw)
+    w_hi = min(s.max_yaw_rate_radps, w0 + dw)
+    return Window(v_lo, v_hi, w_lo, w_hi)
+
+
+def turn_speed_cap(s: DwaSettings, state: BoatState, goal_xy) -> float | None:
+    """Top speed while the local goal is far off the bow: full speed below
+    turn_slowdown_start_rad, turn_speed_mps beyond turn_slowdown_full_rad, linear between (so the
+    boat turns on a tight circle first instead of sweeping wide at speed). None when the goal is
+    within half a metre (its bearing is meaningless there)."""
+    dx, dy = float(goal_xy[0]) - state.x, float(goal_xy[1]) - state.y
+    if math.hypot(dx, dy) < 0.5:
+        return None
+    err = abs((math.atan2(dy, dx) - state.yaw + math.pi) % (2.0 * math.pi) - math.pi)
+    f = (err - s.turn_slowdown_start_rad) / (s.turn_slowdown_full_rad - s.turn_slowdown_start_rad)
+    f = min(max(f, 0.0), 1.0)
+    if f <= 0.0:
+        return None
+    top = max(s.turn_speed_mps, s.min_speed_mps)
+    return s.max_speed_mps + f * (top - s.max_speed_mps)
+
+
+def sample_window(s: DwaSettings, win: Window) -> tuple[np.ndarray, np.ndarray]:
+    """v_samples x w_samples commands spanning the window (edges included) -> v (S,), w (S,)."""
+    vs = np.linspace(win.v_min, win.v_max, s.v_samples) if s.v_samples > 1 else np.array([win.v_max])
+    ws = np.linspace(win.w_min, win.w_max, s.w_samples) if s.w_samples > 1 else \
+        np.array([float(np.clip(0.0, win.w_min, win.w_max))])
+    vv, ww = np.meshgrid(vs, ws, indexing="ij")
+    return vv.ravel(), ww.ravel()
+
+
+def _current_fn(current: Current) -> Callable[[np.ndarray], np.ndarray] | None:
+    if current is None:
+        return None
+    if callable(current):
+        return current
+    c = np.asarray(current, dtype=float).reshape(2)
+    if not np.all(np.isfinite(c)):
+        raise ValueError(f"current must be finite, got {c}")
+    return lambda xy: np.broadcast_to(c, np.shape(xy)).copy()
+
+
+def rollout(s: DwaSettings, state: BoatState, v_cmd: np.ndarray, w_cmd: np.ndarray,
+            current: Current = None, hold_s: np.ndarray | None = None) -> Rollouts:
+    """Forward-simulate every (v, w) command over the horizon, vectorised over samples x steps.
+    hold_s (S,) (ramp response only): how long each rollout holds its yaw rate before it
+    straightens out (inf = a constant arc); None = every rollout a constant arc."""
+    v_cmd = np.asarray(v_cmd, dtype=float)
+    w_cmd = np.asarray(w_cmd, dtype=float)
+    T = s.n_steps
+    dt = s.step_s
+    t_end = dt * np.arange(1, T + 1)
+    t_mid = t_end - 0.5 * dt
+    v0 = float(np.clip(state.v, min(s.min_speed_mps, 0.0), s.max_speed_mps))
+    w0 = float(np.clip(state.w, -s.max_yaw_rate_radps, s.max_yaw_rate_radps))
+    if s.velocity_response == "ramp":
+        a = s.max_accel_mps2 * t_mid
+        aw = s.max_yaw_accel_radps2 * t_mid
+        surge = v0 + np.minimum(np.maximum(v_cmd[:, None] - v0, -a), a)   # (S, T) during each step
+        yaw_rate = w0 + np.minimum(np.maximum(w_cmd[:, None] - w0, -aw), aw)
+        if hold_s is not None:
+            # after its hold the yaw rate returns to 0 at the yaw acceleration limit
+            hold = np.asarray(hold_s, dtype=float).reshape(-1, 1)                # (S, 1)
+            aw_h = s.max_yaw_accel_radps2 * np.minimum(hold, s.horizon_s)
+            w_h = w0 + np.minimum(np.maximum(w_cmd[:, None] - w0, -aw_h), aw_h)  # at the end of the hold
+            late = np.maximum(t_mid[None, :] - hold, 0.0) * s.max_yaw_accel_radps2
+            after = w_h - np.minimum(np.maximum(w_h, -late), late)
+            yaw_rate = np.where(t_mid[None, :] > hold, after, yaw_rate)
+    else:
+        surge = np.repeat(v_cmd[:, None], T, axis=1)
+        yaw_rate = np.repeat(w_cmd[:, None], T, axis=1)
+    yaw_end = np.cumsum(yaw_rate * dt, axis=1)
+    yaw_end += state.yaw
+    yaw_mid = yaw_end - (0.5 * dt) * yaw_rate
+    ground = np.empty(surge.shape + (2,))
+    ground[..., 0] = surge * np.cos(yaw_mid)
+    ground[..., 1] = surge * np.sin(yaw_mid)
+    start = np.array([state.x, state.y], dtype=float)
+    fn = _current_fn(current)
+    if fn is not None:
+        c0 = np.asarray(fn(start), dtype=float).reshape(2)
+        if s.current_mode == "along_rollout" and not getattr(current, "uniform", False):
+            # second pass: the current at the first pass's step midpoints
+            first = ground + c0
+            xy_mid = np.cumsum(first * dt, axis=1)
+            xy_mid -= (0.5 * dt) * first
+            xy_mid += start
+            ground += np.asarray(fn(xy_mid), dtype=float)
+        else:
+            ground += c0
+    xy = np.cumsum(ground * dt, axis=1)
+    xy += start
+    return Rollouts(v_cmd=v_cmd, w_cmd=w_cmd, t_s=t_end, xy=xy, yaw=yaw_end, surge=np.asarray(surge),
+                    ground_vel=ground, start_xy=start, start_yaw=float(state.yaw))
+
+
+def hold_threatened(s: DwaSettings, xy, obstacles: ObstacleSet | None, margin_m: float) -> bool:
+    """True when a moving obstacle, predicted over the horizon, would come within margin_m of a
+    boat holding still at xy (hull to obstacle disc): holding is then not safe."""
+    if obstacles is None or len(obstacles) == 0:
+        return False
+    t = s.step_s * np.arange(0, s.n_steps + 1)
+    pos = obstacles.at(t)                                              # (T+1, M, 2)
+    d = np.hypot(pos[..., 0] - float(xy[0]), pos[..., 1] - float(xy[1]))
+    return bool(np.any(d - (obstacles.radius_m + s.hull_radius_m) < margin_m))
+
+
+@dataclass(frozen=True)
+class LocalProblem:
+    """What one cycle plans against (all map ENU)."""
+    goal_xy: tuple[float, float]                 # local goal the heading/progress critics aim at
+    path_xy: np.ndarray | None = None            # (P, 2) current path segment
+    distance_field: DistanceField | None = None  # reefs, banks, water boundary
+    obstacles: ObstacleSet | None = None         # moving obstacles
+    current: Current = None                      # estimated surface current: (2,) or f(xy (...,2))
+    speed_cap_mps: float | None = None           # lower top speed (homing, final approach)
+
+
+@dataclass(frozen=True)
+class DwaResult:
+    v_mps: float                 # command (0 when blocked)
+    w_radps: float
+    blocked: bool                # every sample invalid
+    best_index: int              # -1 when blocked
+    window: Window
+    critic_names: tuple[str, ...]
+    critic_weights: tuple[float, ...]
+    costs: np.ndarray            # (S, C) unweighted critic costs
+    valid: np.ndarray            # (S,) bool
+    total: np.ndarray            # (S,) weighted total, +inf when invalid
+    rollouts: Rollouts
+    compute_time_s: float
+
+    @property
+    def best_xy(self) -> np.ndarray | None:
+        return None if self.best_index < 0 else self.rollouts.xy[self.best_index]
+
+
+def _normalise(costs: np.ndarray, valid: np.ndarray, mode: str) -> np.ndarray:
+    if mode == "none" or not np.any(valid):
+        return costs
+    c = costs[valid]
+    if mode == "max":
+        top = c.max(axis=0)
+        scale = np.where(top > 1e-9, top, 1.0)
+        return costs / scale
+    lo = c.min(axis=0)
+    span = c.max(axis=0) - lo
+    return np.where(span > 1e-9, (costs - lo) / np.where(span > 1e-9, span, 1.0), 0.0)
+
+
+class DwaPlanner:
+    """Samples the dynamic window, rolls out, scores with the critics, picks the best command."""
+
+    def __init__(self, settings: DwaSettings, critics: Sequence) -> None:
+        names = [c.name for c in critics]
+        if len(set(names)) != len(names):
+            raise ValueError(f"critics: duplicate names in {names}")
+        self.settings = settings
+        self.critics = list(critics)
+
+    def plan(self, state: BoatState, problem: LocalProblem) -> DwaResult:
+        t0 = time.perf_counter()
+        s = self.settings
+        if not state.finite():
+            raise ValueError(f"state must be finite, got {state}")
+        cap = problem.speed_cap_mps
+        turn_cap = turn_speed_cap(s, state, problem.goal_xy)
+        if turn_cap is not None:
+            cap = turn_cap if cap is None else min(cap, turn_cap)
+        win = dynamic_window(s, state.v, state.w, cap)
+        v, w = sample_window(s, win)
+        hold = None
+        if s.velocity_response == "ramp" and 0.0 < s.yaw_rate_hold_s < s.horizon_s:
+            hold = np.full(v.size, s.yaw_rate_hold_s)
+            if s.constant_arcs_too:
+                v, w = np.concatenate([v, v]), np.concatenate([w, w])
+                hold = np.concatenate([hold, np.full(hold.size, np.inf)])
+        ro = rollout(s, state, v, w, problem.current, hold)
+        ctx = CriticContext(ro, goal_xy=problem.goal_xy, hull_radius_m=s.hull_radius_m,
+                            max_speed_mps=s.max_speed_mps, max_yaw_rate_radps=s.max_yaw_rate_radps,
+                            path_xy=problem.path_xy, distance_field=problem.distance_field,
+                            obstacles=problem.obstacles)
+        n = v.size
+        costs = np.zeros((n, len(self.critics)))
+        valid = np.ones(n, dtype=bool)
+        for k, critic in enumerate(self.critics):
+            res = critic.evaluate(ctx)
+            costs[:, k] = res.cost
+            if res.invalid is not None:
+                valid &= ~res.invalid
+        weights = np.array([c.weight for c in self.critics], dtype=float)
+        norm = _normalise(costs, valid, s.normalization)
+        total = np.where(valid, norm @ weights if len(weights) else np.zeros(n), np.inf)
+        blocked = not bool(np.any(valid))
+        if blocked:
+            best, vc, wc = -1, 0.0, 0.0
+        else:
+            best = int(np.argmin(total))
+            vc, wc = float(v[best]), float(w[best])
+        return DwaResult(v_mps=vc, w_radps=wc, blocked=blocked, best_index=best, window=win,
+                         critic_names=tuple(c.name for c in self.critics),
+                         critic_weights=tuple(float(x) for x in weights), costs=costs, valid=valid,
+                         total=total, rollouts=ro, compute_time_s=time.perf_counter() - t0)

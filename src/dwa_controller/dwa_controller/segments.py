@@ -1,0 +1,328 @@
+"""Segment manager (pure numpy): which key node of the cleaning plan the controller tracks.
+
+The plan's path (start -> intercept of every planned target -> final target) is cut at its key
+nodes (``CleaningPlan.key_node_indices``: each planned target's intercept, then the final target).
+Segment k runs from key node k-1 (the path start for k = 0) to key node k.
+
+- the segment target is key node k; the local goal (what the heading / progress critics aim at) is
+  the point ``lookahead_m`` further along the segment than the boat's projection on it, so the
+  boat follows the planned way around reefs instead of heading straight for the key node;
+- within ``homing_radius_m`` of a cleaning target the boat homes on the tracked floater's current
+  estimate (paper: approach at reduced speed, corrected by the camera) at ``homing_speed_mps``;
+- a cleaning segment is done when its floater is collected: a bin-sensor event (/asv/collected)
+  during the segment within ``collect_match_radius_m`` of the target, or the track's status
+  COLLECTED; it is also done (skipped) when its track is LOST / gone, when the intercept is reached
+  with no track to home on, or after ``homing_timeout_s`` of homing without a catch;
+- the final segment is done within ``arrive_radius_m`` of the final target; then the plan is
+  finished and the controller holds (zero command). Should the current push the holding boat
+  further than ``station_keep_radius_m`` away, the final segment re-opens (straight back to the
+  target) until it arrives again. On the final segment the top speed falls with the distance
+  (sqrt(2 a d)) so the boat stops near the target instead of overshooting.
+- a new plan (plan_id changes) restarts at segment 0.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from asv_common.spec import require as _require
+from asv_common.spec import spec as _spec
+
+TRACK_TENTATIVE, TRACK_CONFIRMED, TRACK_LOST, TRACK_COLLECTED = 0, 1, 2, 3
+
+
+@dataclass(frozen=True)
+class SegmentSettings:
+    arrive_radius_m: float = field(default=0.4, metadata=_spec("final target reached within this distance [m]", 0.01, 100.0))
+    homing_radius_m: float = field(default=2.0, metadata=_spec("home on the tracked floater within this distance [m]", 0.0, 100.0))
+    homing_speed_mps: float = field(default=0.5, metadata=_spec("top speed while homing on a floater [m/s]", 0.01, 10.0))
+    lookahead_m: float = field(default=3.0, metadata=_spec("local goal distance ahead along the segment [m]", 0.0, 100.0))
+    collect_match_radius_m: float = field(default=1.5, metadata=_spec(
+        "a collection event this close to the target completes the segment [m]", 0.01, 100.0))
+    intercept_reached_radius_m: float = field(default=0.4, metadata=_spec(
+        "with no track to home on, the intercept counts as reached within this distance [m]", 0.01, 100.0))
+    homing_timeout_s: float = field(default=30.0, metadata=_spec(
+        "give a floater up after homing on it this long without a catch [s]", 1.0, 1e5))
+    final_decel_mps2: float = field(default=0.4, metadata=_spec(
+        "deceleration the final approach is planned with, sqrt(2 a d) top speed; 0 = off [m/s^2]", 0.0, 20.0))
+    min_approach_speed_mps: float = field(default=0.15, metadata=_spec(
+        "the final-approach speed cap never goes below this [m/s]", 0.0, 10.0))
+    station_keep_radius_m: float = field(default=1.0, metadata=_spec(
+        "after arriving, a boat the current pushes further than this from the final target "
+        "approaches it again (0 = never: hold wherever it drifts) [m]", 0.0, 100.0))
+
+    def __post_init__(self) -> None:
+        for name in ("arrive_radius_m", "homing_speed_mps", "collect_match_radius_m",
+                     "intercept_reached_radius_m", "homing_timeout_s"):
+            v = getattr(self, name)
+            _require(math.isfinite(v) and v > 0.0, name, f"must be finite and > 0, got {v}")
+        for name in ("homing_radius_m", "lookahead_m", "final_decel_mps2", "min_approach_speed_mps",
+                     "station_keep_radius_m"):
+            v = getattr(self, name)
+            _require(math.isfinite(v) and v >= 0.0, name, f"must be finite and >= 0, got {v}")
+
+
+@dataclass(frozen=True)
+class PlanInput:
+    """A cleaning plan in core types."""
+    plan_id: int
+    path_xy: np.ndarray                  # (N, 2) map ENU [m]
+    key_node_indices: tuple[int, ...]    # into path_xy: planned intercepts, then the final target
+    target_track_ids: tuple[int, ...]    # track of each planned intercept (len = len(keys) - 1)
+
+    def __post_init__(self) -> None:
+        p = np.asarray(self.path_xy, dtype=float)
+        _require(p.ndim == 2 and p.shape[1] == 2 and len(p) >= 1, "path_xy",
+                 f"must be (N >= 1, 2), got shape {p.shape}")
+        _require(bool(np.all(np.isfinite(p))), "path_xy", "must be finite")
+        object.__setattr__(self, "path_xy", p)
+        keys = tuple(int(k) for k in self.key_node_indices)
+        _require(len(keys) >= 1, "key_node_indices", "needs at least the final target")
+        _require(all(0 <= k < len(p) for k in keys), "key_node_indices",
+                 f"must index into the {len(p)} path poses, got {keys}")
+        _require(all(b >= a for a, b in zip(keys, keys[1:])), "key_node_indices",
+                 f"must not decrease, got {keys}")
+        object.__setattr__(self, "key_node_indices", keys)
+        ids = tuple(int(i) for i in self.target_track_ids)
+        _require(len(ids) == len(keys) - 1, "target_track_ids",
+                 f"needs one track per planned intercept ({len(keys) - 1}), got {len(ids)}")
+        object.__setattr__(self, "target_track_ids", ids)
+
+    @classmethod
+    def from_path(cls, plan_id: int, path_xy) -> "PlanInput":
+        """A bare path: one segment to its last pose."""
+        p = np.asarray(path_xy, dtype=float)
+        return cls(plan_id, p, (len(p) - 1,), ())
+
+
+@dataclass(frozen=True)
+class TrackInfo:
+    id: int
+    xy: tuple[float, float]
+    status: int
+
+
+@dataclass(frozen=True)
+class CollectedEvent:
+    t_s: float
+    xy: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class SegmentDone:
+    index: int
+    track_id: int | None     # None for the final segment
+    reason: str              # collected / track_collected / track_lost / intercept_reached / homing_timeout / arrived
+
+
+@dataclass(frozen=True)
+class SegmentStatus:
+    active: bool                       # a plan is being followed
+    finished: bool                     # final target reached: hold
+    index: int                         # current segment (== number of segments when finished)
+    is_final: bool
+    track_id: int | None
+    key_xy: np.ndarray | None          # (2,) the segment target (key node)
+    goal_xy: np.ndarray | None         # (2,) local goal for the critics
+    homing: bool
+    speed_cap_mps: float | None
+    path_xy: np.ndarray | None         # (P, 2) the remaining segment polyline (None when homing)
+    done: tuple[SegmentDone, ...] = ()  # segments completed in this update
+
+
+def _polyline_arclength(p: np.ndarray) -> np.ndarray:
+    if len(p) < 2:
+        return np.zeros(len(p))
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+
+
+def project_on_polyline(p: np.ndarray, s_cum: np.ndarray, xy: np.ndarray, s_min: float = 0.0,
+                        s_max: float = math.inf) -> float:
+    """Arc length of the point of polyline p nearest to xy among the parts with s in [s_min, s_max]."""
+    if len(p) < 2:
+        return 0.0
+    a = p[:-1]
+    ab = p[1:] - a
+    L = np.hypot(ab[:, 0], ab[:, 1])
+    L2 = np.maximum(L * L, 1e-12)
+    t = np.clip(((xy - a) * ab).sum(axis=1) / L2, 0.0, 1.0)
+    s = s_cum[:-1] + t * L
+    lo = np.clip(s_min, s_cum[:-1], s_cum[1:])
+    hi = np.clip(s_max, s_cum[:-1], s_cum[1:])
+    s = np.clip(s, lo, hi)
+    q = a + ((s - s_cum[:-1]) / np.maximum(L, 1e-12))[:, None] * ab
+    ok = (s_cum[1:] >= s_min) & (s_cum[:-1] <= s_max)
+    d = np.where(ok, np.hypot(*(q - xy).T), np.inf)
+    k = int(np.argmin(d))
+    return float(s[k]) if math.isfinite(d[k]) else float(np.clip(s_min, 0.0, s_cum[-1]))
+
+
+def point_at(p: np.ndarray, s_cum: np.ndarray, s: float) -> np.ndarray:
+    s = float(np.clip(s, 0.0, s_cum[-1]))
+    if len(p) < 2:
+        return p[0].copy()
+    k = int(np.clip(np.searchsorted(s_cum, s, side="right") - 1, 0, len(p) - 2))
+    L = s_cum[k + 1] - s_cum[k]
+    f = 0.0 if L <= 1e-12 else (s - s_cum[k]) / L
+    return p[k] + f * (p[k + 1] - p[k])
+
+
+class SegmentManager:
+    """Follows a plan's key nodes one segment at a time."""
+
+    def __init__(self, settings: SegmentSettings = SegmentSettings()) -> None:
+        self.settings = settings
+        self.plan: PlanInput | None = None
+        self.index = 0
+        self.finished = False
+        self._reopened = False
+        self._seg_start_t: float | None = None
+        self._homing_since: float | None = None
+        self._s_progress = 0.0
+        self._seg_path: np.ndarray | None = None
+        self._seg_s: np.ndarray | None = None
+
+    @property
+    def n_segments(self) -> int:
+        return 0 if self.plan is None else len(self.plan.key_node_indices)
+
+    def set_plan(self, plan: PlanInput | None) -> bool:
+        """Take a plan; a different plan_id (or the first plan) restarts the segments. -> reset?"""
+        if plan is None:
+            self.plan = None
+            self.finished = False
+            return True
+        if self.plan is not None and plan.plan_id == self.plan.plan_id:
+            return False
+        self.plan = plan
+        self.index = 0
+        self.finished = False
+        self._reopened = False
+        self._enter_segment(None)
+        return True
+
+    def _enter_segment(self, t_s: float | None) -> None:
+        self._seg_start_t = t_s
+        self._homing_since = None
+        self._s_progress = 0.0
+        self._seg_path = None
+        self._seg_s = None
+        if self.plan is None or self.index >= self.n_segments:
+            return
+        keys = self.plan.key_node_indices
+        a = 0 if self.index == 0 else keys[self.index - 1]
+        b = keys[self.index]
+        seg = self.plan.path_xy[a:b + 1]
+        self._seg_path = seg
+        self._seg_s = _polyline_arclength(seg)
+
+    def _advance(self, t_s: float, done: list, reason: str) -> None:
+        idx = self.index
+        is_final = idx == self.n_segments - 1
+        tid = None if is_final else self.plan.target_track_ids[idx]
+        if not (is_final and self._reopened):      # re-arrivals while station keeping are not news
+            done.append(SegmentDone(idx, tid, reason))
+        self.index += 1
+        if self.index >= self.n_segments:
+            self.finished = True
+        self._enter_segment(t_s)
+
+    def update(self, boat_xy, t_s: float, tracks: Mapping[int, TrackInfo] | None = None,
+               collected: Sequence[CollectedEvent] = ()) -> SegmentStatus:
+        """Advance past completed segments and return what to track now. `tracks` is None when no
+        track list has been received; `collected` are the bin events since the last update."""
+        st = self.settings
+        xy = np.asarray(boat_xy, dtype=float).reshape(2)
+        done: list[SegmentDone] = []
+        if self.plan is None:
+            return SegmentStatus(False, False, 0, False, None, None, None, False, None, None)
+        if self._seg_start_t is None:
+            self._seg_start_t = t_s
+        events = [e for e in collected if e.t_s >= self._seg_start_t - 1e-9]
+        while not self.finished:
+            idx = self.index
+            keys = self.plan.key_node_indices
+            key_xy = self.plan.path_xy[keys[idx]]
+            is_final = idx == self.n_segments - 1
+            if is_final:
+                if np.hypot(*(xy - key_xy)) <= st.arrive_radius_m:
+                    self._advance(t_s, done, "arrived")
+                    continue
+                break
+            tid = self.plan.target_track_ids[idx]
+            track = None if tracks is None else tracks.get(tid)
+            aim = np.asarray(track.xy, dtype=float) if track is not None and \
+                track.status in (TRACK_TENTATIVE, TRACK_CONFIRMED) else key_xy
+            hit = next((e for e in events
+                        if min(np.hypot(*(np.asarray(e.xy) - aim)), np.hypot(*(np.asarray(e.xy) - key_xy)))
+                        <= st.collect_match_radius_m), None)
+            if hit is not None:
+                events = [e for e in events if e is not hit and e.t_s > hit.t_s]
+                self._advance(hit.t_s, done, "collected")
+                continue
+            if track is not None and track.status == TRACK_COLLECTED:
+                self._advance(t_s, done, "track_collected")
+                continue
+            if tracks is not None and (track is None or track.status == TRACK_LOST):
+                self._advance(t_s, done, "track_lost")
+                continue
+            if track is None and np.hypot(*(xy - key_xy)) <= st.intercept_reached_radius_m:
+                self._advance(t_s, done, "intercept_reached")
+                continue
+            if self._homing_since is not None and t_s - self._homing_since > st.homing_timeout_s:
+                self._advance(t_s, done, "homing_timeout")
+                continue
+            break
+        if self.finished:
+            last = self.plan.path_xy[self.plan.key_node_indices[-1]]
+            keep = st.station_keep_radius_m
+            if not done and keep > 0.0 and np.hypot(*(xy - last)) > max(keep, st.arrive_radius_m):
+                # drifted off the final target while holding: approach it again, straight
+                self.finished = False
+                self._reopened = True
+                self.index = self.n_segments - 1
+                self._enter_segment(t_s)
+                self._seg_path = np.vstack([xy[None, :], last[None, :]])
+                self._seg_s = _polyline_arclength(self._seg_path)
+                return self._status(xy, t_s, tracks, ())
+            return SegmentStatus(True, True, self.index, True, None, last.copy(), last.copy(), False,
+                                 0.0, None, tuple(done))
+        return self._status(xy, t_s, tracks, tuple(done))
+
+    def _status(self, xy: np.ndarray, t_s: float, tracks, done) -> SegmentStatus:
+        st = self.settings
+        idx = self.index
+        keys = self.plan.key_node_indices
+        key_xy = self.plan.path_xy[keys[idx]].copy()
+        is_final = idx == self.n_segments - 1
+        tid = None if is_final else self.plan.target_track_ids[idx]
+        track = None if (tracks is None or tid is None) else tracks.get(tid)
+        seg, s_cum = self._seg_path, self._seg_s
+        # progress along the segment, never backwards, searched a bounded way ahead
+        s_new = project_on_polyline(seg, s_cum, xy, self._s_progress,
+                                    self._s_progress + 2.0 * st.lookahead_m + 1.0)
+        self._s_progress = max(self._s_progress, s_new)
+        goal = point_at(seg, s_cum, self._s_progress + st.lookahead_m)
+        rest = seg[np.searchsorted(s_cum, self._s_progress, side="right"):]
+        path = np.vstack([point_at(seg, s_cum, self._s_progress)[None, :], rest]) if len(rest) else seg[-1:]
+        homing = False
+        cap = None
+        if not is_final:
+            aim = key_xy
+            if track is not None and track.status in (TRACK_TENTATIVE, TRACK_CONFIRMED):
+                aim = np.asarray(track.xy, dtype=float)
+            if min(np.hypot(*(xy - aim)), np.hypot(*(xy - key_xy))) <= st.homing_radius_m:
+                homing = True
+                goal = aim.copy()
+                path = None
+                cap = st.homing_speed_mps
+                if self._homing_since is None:
+                    self._homing_since = t_s
+        elif st.final_decel_mps2 > 0.0:
+            d = float(np.hypot(*(xy - key_xy)))
+            cap = max(st.min_approach_speed_mps, math.sqrt(2.0 * st.final_decel_mps2 * d))
+        return SegmentStatus(True, False, idx, is_final, tid, key_xy, np.asarray(goal, dtype=float),
+                             homing, cap, path, done)

@@ -1,0 +1,105 @@
+"""Closed loop: the DWA core (default settings and critics) drives the simulator's vessel model
+(asv_sim.vessel: 3-DOF dynamics + the autopilot's speed / yaw-rate loops). Ground truth is the
+simulated vessel's track."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from asv_sim.scenario import load_scenario, resolve_scenario
+from dwa_closed_loop import MovingDisc, run_closed_loop
+from dwa_controller.costmap import build_distance_field
+from dwa_controller.critics import ApfSettings, default_critics
+from dwa_controller.dwa import DwaSettings
+
+S = DwaSettings()
+STRAIGHT = [[1.0, 1.0], [9.0, 1.0]]
+
+
+def cross_track(r, y0=1.0, after_s=0.0):
+    k = (r.t_s >= after_s) & (r.t_s <= r.t_reached_s)
+    return float(np.abs(r.xy[k, 1] - y0).max())
+
+
+@pytest.mark.parametrize("yaw", [0.0, math.pi])
+def test_reaches_the_goal_within_the_limits(yaw):
+    r = run_closed_loop(STRAIGHT, start_yaw=yaw, duration_s=30.0)
+    assert r.reached, f"ended at {r.xy[-1]}"
+    assert np.hypot(*(r.xy[r.t_s == r.t_reached_s][0] - [9.0, 1.0])) <= 0.4 + 1e-9
+    # 8 m at 0.8 m/s is 10 s; turning round costs a few more
+    assert r.t_reached_s < (14.0 if yaw == 0.0 else 20.0)
+    assert r.cmd[:, 0].min() >= 0.0 and r.cmd[:, 0].max() <= S.max_speed_mps + 1e-9
+    assert np.abs(r.cmd[:, 1]).max() <= S.max_yaw_rate_radps + 1e-9
+    # after arrival the boat holds (zero command) and stops near the target
+    assert np.all(r.cmd[r.t_s > r.t_reached_s] == 0.0)
+    assert np.hypot(*(r.xy[-1] - [9.0, 1.0])) < 0.6
+
+
+def test_keeps_the_safety_distance_from_a_reef():
+    # the path runs 0.5 m from the reef (hull clearance 0.25 m, inside the paper's gamma = 0.75 m)
+    water = [(-5.0, -6.0), (12.0, -6.0), (12.0, 6.0), (-5.0, 6.0)]
+    field = build_distance_field(water, [[(3.0, 1.5), (4.0, 1.5), (4.0, 3.0), (3.0, 3.0)]])
+    path = [[1.0, 1.0], [6.0, 1.0]]
+    with_apf = run_closed_loop(path, distance_field=field)
+    without = run_closed_loop(path, distance_field=field,
+                              critics=default_critics({"apf": ApfSettings(weight=0.0)}))
+    assert with_apf.reached and without.reached
+    clear_apf = (field.lookup(with_apf.xy) - S.hull_radius_m).min()
+    clear_off = (field.lookup(without.xy) - S.hull_radius_m).min()
+    assert clear_apf >= 0.33, clear_apf
+    assert clear_apf > clear_off + 0.07, (clear_apf, clear_off)
+    assert clear_off > 0.0   # the reef clearance critic alone still never touches
+
+
+def test_avoids_a_moving_obstacle_crossing_its_path():
+    # crosses x = 5 northwards at 0.4 m/s: a boat holding its line at full speed would hit it
+    obstacle = MovingDisc(xy=(5.0, -1.5), vel=(0.0, 0.4), radius_m=0.3)
+    blind = run_closed_loop(STRAIGHT, obstacles=[], duration_s=12.0)
+    t_cross = blind.t_s[np.argmin(np.abs(blind.xy[:, 0] - 5.0))]
+    assert np.hypot(5.0 - 5.0, 1.0 - obstacle.at(t_cross)[1]) < obstacle.radius_m + S.hull_radius_m
+    r = run_closed_loop(STRAIGHT, obstacles=[obstacle], duration_s=30.0)
+    assert r.reached
+    assert r.min_obstacle_gap_m > 0.0, r.min_obstacle_gap_m      # never closer than hull + radius
+    assert r.blocked_cycles == 0
+
+
+def test_compensates_a_cross_current():
+    current = np.array([0.0, 0.3])        # north, across the eastbound path, 37 % of top speed
+    aware = run_closed_loop(STRAIGHT, current=current, duration_s=30.0)
+    blind = run_closed_loop(STRAIGHT, current=None, true_current=current, duration_s=30.0)
+    assert aware.reached
+    assert cross_track(aware) < 0.45
+    assert cross_track(aware, after_s=5.0) < 0.3
+    worst_blind = float(np.abs(blind.xy[blind.t_s <= (blind.t_reached_s if blind.reached else 1e9), 1] - 1.0).max())
+    assert worst_blind > 2.0 * cross_track(aware)
+    # it crabs: the bow points up-current (south of east) while the track stays east
+    mid = (aware.t_s > 5.0) & (aware.t_s < aware.t_reached_s - 2.0)
+    assert np.all(aware.heading[mid] < -0.15)
+
+
+def test_stops_when_odometry_goes_stale():
+    r = run_closed_loop(STRAIGHT, duration_s=10.0, odom_cutoff_s=3.0, odom_timeout_s=0.5)
+    moving = r.cmd[r.t_s < 3.0, 0]
+    assert moving.max() > 0.5
+    assert np.all(r.cmd[r.t_s > 3.5 + 1e-9] == 0.0)
+    # and the boat really stops (no creeping): the last 2 s move it less than 5 cm
+    late = r.t_s > 8.0
+    assert np.hypot(*(r.xy[late][-1] - r.xy[late][0])) < 0.05
+
+
+def test_default_scenario_route_around_the_reefs():
+    """The paper's world (reefs, 0.1 m/s northward flow): a hand-made route around reef_a and
+    under reef_b to the final target, with the scenario's water map as the distance field."""
+    sc = load_scenario(resolve_scenario("uniform_0p10"))
+    x0, y0, x1, y1 = sc.area
+    field = build_distance_field([(x0, y0), (x1, y0), (x1, y1), (x0, y1)], [rf.polygon for rf in sc.reefs])
+    flow = lambda xy: sc.flow.velocity(xy, 0.0)   # noqa: E731  (uniform: time does not matter)
+    path = [[1.0, 1.0], [2.5, 2.6], [4.5, 2.6], [5.2, 0.7], [7.6, 0.7], [9.0, 2.0]]
+    assert sc.final_target == (9.0, 2.0)
+    r = run_closed_loop(path, current=flow, distance_field=field, duration_s=60.0)
+    assert r.reached, f"ended at {r.xy[-1]}"
+    clearance = field.lookup(r.xy[r.t_s <= r.t_reached_s]) - sc.hull_radius_m
+    assert clearance.min() > 0.1, clearance.min()
+    assert r.blocked_cycles == 0
