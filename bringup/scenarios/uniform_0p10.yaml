@@ -1,5 +1,6 @@
 # The paper's 10 m x 10 m world (section 4.1, Figures 9-14): start (1, 1), final target (9, 2),
-# reefs (black), moving obstacles at 0.2 m/s (yellow), floaters (blue); uniform flow from south
+# reefs (black), moving obstacles at 0.2 m/s (yellow), floaters (blue) placed so that none strands
+# on a reef before ~50 s of drift; uniform flow from south
 # to north at 0.10 m/s (Figure 12). This is the default scenario of bringup/run_all.py.
 description: "Paper 4.1/4.2: 10 m x 10 m, uniform flow south->north 0.10 m/s, 5 floaters, 2 moving obstacles (default)"
 area: {x_min: 0.0, y_min: 0.0, x_max: 10.0, y_max: 10.0}
@@ -21,7 +22,7 @@ mission:
   arrive_radius_m: 0.4
   timeout_s: 300.0
 floaters:
-  positions: [[2.2, 2.8], [3.5, 3.4], [6.8, 3.4], [8.3, 4.2], [1.8, 4.5]]
+  positions: [[2.8, 2.6], [4.0, 3.2], [3.2, 5.0], [6.7, 3.4], [8.9, 4.0]]
   random_walk_std: 0.003
 obstacles:
   - {radius_m: 0.3, waypoints: [[1.0, 4.2], [9.0, 4.2]], speed_mps: 0.2}
