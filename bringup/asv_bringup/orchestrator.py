@@ -1,0 +1,844 @@
+"""The orchestrator behind ``python3 bringup/run_all.py``: starts the stack, supervises it, ends
+the run and writes OUT/summary.json (plain Python and rclpy, no launch).
+
+One run:
+
+1. parse flags; load the scenario (a bad one is refused before any process starts: exit 2);
+2. start the recorder (unless --no-record), then sim_node, mavlink_bridge, uav_flow_sensor,
+   floater_tracker, drift_predictor, global_planner, dwa_controller, each as
+   ``python -m <module> --ros-args -r __node:=<name> [--params-file bringup/config/<name>.yaml]
+   [-p use_sim_time:=true] -p k:=v ...`` in its own process group, output in OUT/logs/<name>.log,
+   waiting until each node shows up in the ROS graph before starting the next;
+3. supervise: a child that exits is restarted (same command) up to --max-restarts times;
+4. end on /sim/mission_status COMPLETED or TIMEOUT, on sim time past --timeout, or on
+   Ctrl-C / SIGTERM; stop the children with SIGINT in reverse start order (recorder last),
+   escalating to SIGTERM and SIGKILL, and check with psutil that no process is left;
+5. write OUT/summary.json (plus asv_bringup.evaluation.mission_metrics when that module exists)
+   and print the summary table.
+
+Exit codes: 0 mission success, 1 otherwise (failed, timed out, not successful), 2 bad input,
+130 on Ctrl-C (SIGINT), 143 on SIGTERM.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+from typing import Any, Callable, Iterable, TextIO
+
+import psutil
+
+from . import summary as summary_mod
+from .domain import acquire_domain
+
+REPO = Path(__file__).resolve().parents[2]
+CONFIG_DIR = REPO / "bringup" / "config"
+RUNS_DIR = REPO / "runs"
+
+EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+DEFAULT_RTF = 4.0
+DEFAULT_MAVLINK_PORT = 5760
+PROGRESS_PERIOD_S = 2.0
+TIMEOUT_GRACE_WALL_S = 1.5     # after sim time passes --timeout, wait this long for the final status
+# While the stack starts (about 3 s wall per node on 2 cores), sim_node runs at this real-time factor
+# (its smallest) and gets the requested --rtf once every node is up: otherwise the mission clock
+# would run (and the uncontrolled boat drift with the current) for --rtf x the start-up time.
+HOLD_RTF = 0.01
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    name: str              # ROS node name (also the config file stem and the log file stem)
+    module: str            # python -m <module>
+    use_sim_time: bool = True
+
+
+RECORDER = NodeSpec("recorder", "asv_bringup.recorder")
+VIEWER = NodeSpec("rerun_viewer", "asv_bringup.rerun_node")       # --viewer: live rerun web viewer
+STACK = (
+    NodeSpec("sim_node", "asv_sim.sim_node", use_sim_time=False),
+    NodeSpec("mavlink_bridge", "asv_sim.bridge_node"),
+    NodeSpec("uav_flow_sensor", "uav_flow_sensor.node"),
+    NodeSpec("floater_tracker", "drift_predictor.tracker_node"),
+    NodeSpec("drift_predictor", "drift_predictor.predictor_node"),
+    NodeSpec("global_planner", "global_planner.node"),
+    NodeSpec("dwa_controller", "dwa_controller.node"),
+)
+NODE_ALIASES = {"asv_sim": "sim_node"}
+
+
+class UsageError(Exception):
+    """Bad input (flags, scenario, --out): the run is refused before any process starts."""
+
+
+class StartError(Exception):
+    """A node could not be started (module missing, did not come up, died while starting)."""
+
+
+# --------------------------------------------------------------------------------------------
+# command line
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="run_all.py",
+        description="Run the UAV-ASV cleaning stack on a scenario: start every node, supervise "
+                    "them, stop on mission end / timeout / Ctrl-C, write OUT/summary.json.",
+        epilog="Exit codes: 0 successful mission, 1 otherwise, 2 bad input, 130 Ctrl-C, 143 SIGTERM.")
+    p.add_argument("--scenario", default="uniform_0p10",
+                   help="scenario name (file stem under bringup/scenarios/) or path to a YAML file "
+                        "(default: %(default)s)")
+    p.add_argument("--list-scenarios", action="store_true", help="list the scenarios and exit")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output directory (default: runs/<YYYYmmdd-HHMMSS>-<scenario>)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of every node (default: %(default)s)")
+    p.add_argument("--rtf", type=float, default=DEFAULT_RTF,
+                   help="real-time factor of the simulator (default: %(default)s, i.e. sim time runs "
+                        "four times faster than wall time; use 1 to watch or fly a GCS in real time)")
+    p.add_argument("--timeout", type=float, default=None,
+                   help="mission timeout in sim seconds (default: the scenario's mission.timeout_s)")
+    p.add_argument("--nodes", default=None,
+                   help="comma-separated node names to start (default: all): "
+                        + ", ".join(n.name for n in STACK)
+                        + "; 'asv_sim' = sim_node alone, the MAVLink boat for a ground station")
+    p.add_argument("--no-record", action="store_true", help="do not start the recorder (no OUT/bag)")
+    p.add_argument("--domain-id", type=int, default=None,
+                   help="ROS_DOMAIN_ID (default: a free one, see asv_bringup.domain)")
+    p.add_argument("--mavlink-port", type=int, default=DEFAULT_MAVLINK_PORT,
+                   help="TCP port of the simulated autopilot on 127.0.0.1 (default: %(default)s)")
+    p.add_argument("--predict", choices=("none", "uniform", "field"), default="field",
+                   help="drift prediction mode (default: %(default)s)")
+    p.add_argument("--planner", choices=("rrt_star", "improved"), default="improved",
+                   help="global planner variant (default: %(default)s)")
+    p.add_argument("--viewer", action="store_true",
+                   help="live rerun web viewer (asv_bringup.rerun_node, served on 127.0.0.1; the URL is printed)")
+    p.add_argument("--start-timeout", type=float, default=30.0,
+                   help="wall seconds a node may take to appear in the ROS graph (default: %(default)s)")
+    p.add_argument("--max-restarts", type=int, default=3,
+                   help="restarts per node after an unexpected exit (default: %(default)s)")
+    return p
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    scenario_name: str
+    scenario_path: Path
+    seed: int
+    rtf: float
+    timeout_s: float
+    nodes: tuple[NodeSpec, ...]          # in start order, recorder included when recording
+    record: bool
+    domain_id: int | None
+    mavlink_port: int
+    predict: str
+    planner: str
+    viewer: bool
+    out_dir: Path
+    start_timeout_s: float
+    max_restarts: int
+    flags: dict                          # the parsed flags, for the recording's metadata
+
+
+def select_nodes(nodes_arg: str | None) -> list[NodeSpec]:
+    """The stack nodes named in --nodes (aliases resolved), in start order. UsageError if unknown."""
+    if nodes_arg is None:
+        return list(STACK)
+    by_name = {n.name: n for n in STACK}
+    wanted = []
+    for raw in nodes_arg.split(","):
+        name = raw.strip()
+        if not name:
+            continue
+        name = NODE_ALIASES.get(name, name)
+        if name not in by_name:
+            raise UsageError(f"--nodes: unknown node '{raw.strip()}' (known: "
+                             f"{', '.join(list(by_name) + list(NODE_ALIASES))})")
+        wanted.append(name)
+    if not wanted:
+        raise UsageError("--nodes: no node names given")
+    return [n for n in STACK if n.name in wanted]
+
+
+def _port_free(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def resolve_options(ns: argparse.Namespace, now: datetime | None = None):
+    """Validate the flags and load the scenario. Returns (RunOptions, Scenario); UsageError."""
+    from asv_sim.scenario import ScenarioError, load_scenario, resolve_scenario
+
+    path = resolve_scenario(ns.scenario).resolve()
+    try:
+        scenario = load_scenario(path)
+    except ScenarioError as exc:
+        raise UsageError(f"bad scenario: {exc}") from exc
+    if not (math.isfinite(ns.rtf) and ns.rtf > 0.0):
+        raise UsageError(f"--rtf must be > 0, got {ns.rtf}")
+    timeout_s = scenario.timeout_s if ns.timeout is None else ns.timeout
+    if not (math.isfinite(timeout_s) and timeout_s > 0.0):
+        raise UsageError(f"--timeout must be > 0 sim seconds, got {timeout_s}")
+    if ns.domain_id is not None and not 0 <= ns.domain_id <= 232:
+        raise UsageError(f"--domain-id must be in 0..232, got {ns.domain_id}")
+    if not 1 <= ns.mavlink_port <= 65535:
+        raise UsageError(f"--mavlink-port must be in 1..65535, got {ns.mavlink_port}")
+    if ns.start_timeout <= 0 or ns.max_restarts < 0:
+        raise UsageError("--start-timeout must be > 0 and --max-restarts >= 0")
+    nodes = select_nodes(ns.nodes)
+    if any(n.name == "sim_node" for n in nodes) and not _port_free(ns.mavlink_port):
+        raise UsageError(f"--mavlink-port {ns.mavlink_port}: 127.0.0.1:{ns.mavlink_port} is already in use")
+    record = not ns.no_record
+    stamp = (now or datetime.now()).strftime("%Y%m%d-%H%M%S")
+    out_dir = (ns.out if ns.out is not None else RUNS_DIR / f"{stamp}-{scenario.name}").resolve()
+    bag = out_dir / "bag"
+    if record and bag.exists() and any(bag.iterdir()):
+        raise UsageError(f"--out {out_dir}: {bag} already holds a recording (choose another --out)")
+    flags = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(ns).items()}
+    opts = RunOptions(scenario_name=scenario.name, scenario_path=path, seed=ns.seed, rtf=ns.rtf,
+                      timeout_s=float(timeout_s), nodes=tuple(([RECORDER] if record else []) + ([VIEWER] if ns.viewer else []) + nodes),
+                      record=record, domain_id=ns.domain_id, mavlink_port=ns.mavlink_port,
+                      predict=ns.predict, planner=ns.planner, viewer=ns.viewer, out_dir=out_dir,
+                      start_timeout_s=ns.start_timeout, max_restarts=ns.max_restarts, flags=flags)
+    return opts, scenario
+
+
+# --------------------------------------------------------------------------------------------
+# node commands
+
+
+def node_overrides(scenario, opts: RunOptions, metadata_json: str) -> dict[str, dict[str, Any]]:
+    """Every parameter the orchestrator passes, per node, from the Scenario and the flags.
+
+    The single table of the contract in docs/ARCHITECTURE.md ("Parameters the orchestrator passes").
+    """
+    targets = [float(c) for seg in scenario.segments for c in seg.final_target]
+    return {
+        "sim_node": {"scenario_path": str(opts.scenario_path), "seed": opts.seed, "rtf": float(opts.rtf),
+                     "mavlink_port": opts.mavlink_port, "timeout_s": float(opts.timeout_s)},
+        "mavlink_bridge": {"connection": f"tcp:127.0.0.1:{opts.mavlink_port}", "auto_arm": True},
+        "uav_flow_sensor": {"scenario_path": str(opts.scenario_path), "seed": opts.seed},
+        "floater_tracker": {},
+        "drift_predictor": {"mode": opts.predict},
+        "global_planner": {"variant": opts.planner, "seed": opts.seed, "final_targets_xy": targets,
+                           "arrive_radius_m": float(scenario.arrive_radius_m),
+                           "hull_radius_m": float(scenario.hull_radius_m),
+                           "boat_speed_mps": float(scenario.max_speed_mps)},
+        "dwa_controller": {"max_speed_mps": float(scenario.max_speed_mps),
+                           "max_accel_mps2": float(scenario.max_accel_mps2),
+                           "hull_radius_m": float(scenario.hull_radius_m),
+                           "arrive_radius_m": float(scenario.arrive_radius_m)},
+        "recorder": {"output_dir": str(opts.out_dir / "bag"), "metadata_json": metadata_json},
+        **({"rerun_viewer": _viewer_parameters(opts)} if opts.viewer else {}),
+    }
+
+
+def _viewer_parameters(opts: RunOptions) -> dict:
+    from .rerun_node import viewer_parameters
+    return viewer_parameters(str(opts.scenario_path), f"{opts.scenario_name} seed {opts.seed} (live)")
+
+
+def param_literal(v: Any) -> str:
+    """A value for ``-p name:=<value>``: ROS parses it as YAML, so strings are single-quoted
+    (stays a string even when it looks like a number, bool or mapping, e.g. JSON)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            raise ValueError(f"parameter value must be finite, got {v}")
+        text = repr(v)
+        mantissa, e, exp = text.partition("e")
+        if "." not in mantissa:
+            mantissa += ".0"        # '1e-07' -> '1.0e-07': a double for YAML 1.1 readers too
+        return mantissa + e + exp
+    if isinstance(v, str):
+        return "'" + v.replace("'", "''") + "'"
+    if isinstance(v, (list, tuple)):
+        if not v:
+            raise ValueError("empty arrays have no type on the command line")
+        return "[" + ",".join(param_literal(x) for x in v) + "]"
+    raise TypeError(f"unsupported parameter type {type(v).__name__}")
+
+
+def node_command(spec: NodeSpec, overrides: dict[str, Any], *, python: str = sys.executable,
+                 config_dir: Path = CONFIG_DIR) -> list[str]:
+    cmd = [python, "-m", spec.module, "--ros-args", "-r", f"__node:={spec.name}"]
+    params_file = config_dir / f"{spec.name}.yaml"
+    if params_file.is_file():
+        cmd += ["--params-file", str(params_file)]
+    if spec.use_sim_time:
+        cmd += ["-p", "use_sim_time:=true"]
+    for k, v in overrides.items():
+        cmd += ["-p", f"{k}:={param_literal(v)}"]
+    return cmd
+
+
+def missing_modules(specs: Iterable[NodeSpec]) -> list[str]:
+    """'name (module)' for every node whose module cannot be found."""
+    out = []
+    for s in specs:
+        try:
+            found = importlib.util.find_spec(s.module) is not None
+        except (ImportError, ValueError):
+            found = False
+        if not found:
+            out.append(f"{s.name} ({s.module})")
+    return out
+
+
+def git_describe(repo: Path = REPO) -> dict:
+    """{'git_commit': sha or None, 'git_dirty': bool or None}."""
+    try:
+        sha = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True,
+                             text=True, timeout=5).stdout.strip() or None
+        dirty = None
+        if sha:
+            dirty = bool(subprocess.run(["git", "-C", str(repo), "status", "--porcelain", "-uno"],
+                                        capture_output=True, text=True, timeout=5).stdout.strip())
+        return {"git_commit": sha, "git_dirty": dirty}
+    except (OSError, subprocess.SubprocessError):
+        return {"git_commit": None, "git_dirty": None}
+
+
+def child_env(domain_id: int, base: dict | None = None) -> dict:
+    env = dict(os.environ if base is None else base)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return env
+
+
+# --------------------------------------------------------------------------------------------
+# processes
+
+
+class Child:
+    """One node process: its own process group, output appended to its log file."""
+
+    def __init__(self, spec: NodeSpec, cmd: list[str], env: dict, log_path: Path) -> None:
+        self.spec, self.cmd, self.env, self.log_path = spec, cmd, env, log_path
+        self.proc: subprocess.Popen | None = None
+        self.restarts = 0
+        self.pids: list[int] = []          # every pid this child has had (one per start)
+        self._ps: list[psutil.Process] = []
+        self.stopping = False
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    def start(self) -> None:
+        with open(self.log_path, "a") as log:
+            log.write(f"=== {datetime.now().isoformat(timespec='seconds')} start #{len(self.pids) + 1}: "
+                      f"{' '.join(self.cmd)}\n")
+            log.flush()
+            self.proc = subprocess.Popen(self.cmd, env=self.env, cwd=REPO, stdout=log,
+                                         stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                         start_new_session=True)
+        self.pids.append(self.proc.pid)
+        try:
+            self._ps.append(psutil.Process(self.proc.pid))
+        except psutil.NoSuchProcess:
+            pass
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    @property
+    def returncode(self) -> int | None:
+        return None if self.proc is None else self.proc.poll()
+
+    def signal(self, sig: int) -> None:
+        """Signal the whole process group (the node and anything it started)."""
+        if self.proc is None:
+            return
+        try:
+            os.killpg(self.proc.pid, sig)
+        except (ProcessLookupError, PermissionError):
+            pass
+
+    def remember_descendants(self) -> None:
+        """Note the current descendants so the orphan check can find them after the stop."""
+        for p in list(self._ps):
+            try:
+                for c in p.children(recursive=True):
+                    if all(c.pid != q.pid for q in self._ps):
+                        self._ps.append(c)
+            except psutil.NoSuchProcess:
+                pass
+
+    def leftovers(self) -> list[psutil.Process]:
+        """Processes of this child (any start, any descendant, its process groups) still alive."""
+        left = [p for p in self._ps if _running(p)]
+        groups = set(self.pids)
+        for p in psutil.process_iter():
+            try:
+                if p.pid != os.getpid() and os.getpgid(p.pid) in groups and all(p.pid != q.pid for q in left):
+                    if _running(p):
+                        left.append(p)
+            except (ProcessLookupError, psutil.Error):
+                pass
+        return left
+
+    def log_tail(self, n: int = 15) -> str:
+        try:
+            lines = self.log_path.read_text(errors="replace").splitlines()
+        except OSError:
+            return ""
+        return "\n".join("    " + ln for ln in lines[-n:])
+
+
+def _running(p: psutil.Process) -> bool:
+    try:
+        return p.is_running() and p.status() != psutil.STATUS_ZOMBIE
+    except psutil.Error:
+        return False
+
+
+def stop_children(children: list[Child], say: Callable[[str], None], *, sigint_timeout_s: float = 10.0,
+                  recorder_timeout_s: float = 20.0, sigterm_timeout_s: float = 4.0,
+                  hurry: Callable[[], bool] = lambda: False,
+                  idle: Callable[[], None] = lambda: time.sleep(0.05)) -> list[int]:
+    """SIGINT in reverse start order (the recorder last, on its own), then SIGTERM, then SIGKILL.
+
+    ``idle()`` runs while waiting (the orchestrator spins its ROS node there, so the last mission
+    status before sim_node stops still arrives). Returns the pids that had to be killed by the
+    final orphan sweep (normally empty)."""
+    for c in children:
+        c.stopping = True
+        c.remember_descendants()
+    others = [c for c in reversed(children) if c.name != RECORDER.name]
+    groups = [others] + [[c for c in children if c.name == RECORDER.name]]
+    for group in groups:
+        live = [c for c in group if c.alive()]
+        if not live:
+            continue
+        is_rec = group[0].name == RECORDER.name
+        for sig, timeout in ((signal.SIGINT, recorder_timeout_s if is_rec else sigint_timeout_s),
+                             (signal.SIGTERM, sigterm_timeout_s), (signal.SIGKILL, 5.0)):
+            for c in live:
+                if sig != signal.SIGINT:
+                    say(f"{c.name} still running: sending {signal.Signals(sig).name}")
+                c.signal(sig)
+            deadline = time.monotonic() + timeout
+            while live and time.monotonic() < deadline and not (hurry() and sig != signal.SIGKILL):
+                live = [c for c in live if c.alive()]
+                idle()
+            live = [c for c in live if c.alive()]
+            if not live:
+                break
+    killed = []
+    for c in children:
+        for p in c.leftovers():
+            say(f"orphan of {c.name}: pid {p.pid} ({' '.join(_cmdline(p))[:80]}): SIGKILL")
+            try:
+                p.kill()
+                p.wait(timeout=3)
+            except psutil.Error:
+                pass
+            killed.append(p.pid)
+        if c.proc is not None:
+            try:
+                c.proc.wait(timeout=1)
+            except subprocess.TimeoutExpired:
+                pass
+    return killed
+
+
+def _cmdline(p: psutil.Process) -> list[str]:
+    try:
+        return p.cmdline()
+    except psutil.Error:
+        return []
+
+
+# --------------------------------------------------------------------------------------------
+# the orchestrator's own ROS node (graph checks, clock and mission status)
+
+
+def status_to_dict(msg) -> dict:
+    return {f: getattr(msg, f) for f in ("state", "total", "collected", "lost", "remaining", "elapsed_s",
+                                         "distance_travelled_m", "collisions", "reef_collisions",
+                                         "obstacle_collisions", "min_clearance_reef_m",
+                                         "min_clearance_obstacle_m", "final_target_reached")}
+
+
+class Monitor:
+    """An rclpy node in a private context on the run's domain (no rclpy signal handlers)."""
+
+    def __init__(self, domain_id: int) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+        from rosgraph_msgs.msg import Clock
+        from asv_uav_msgs.msg import MissionStatus
+        from asv_common import qos
+
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("run_all", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.status: dict | None = None
+        self.clock_s: float | None = None
+        self.clock_first: tuple[float, float] | None = None    # (sim s, wall monotonic s)
+        self.clock_last: tuple[float, float] | None = None
+        self.clock_resets = 0
+        self.node.create_subscription(Clock, "/clock", self._on_clock, qos.CLOCK)
+        self.node.create_subscription(MissionStatus, "/sim/mission_status", self._on_status, qos.STATE)
+
+    def _on_clock(self, msg) -> None:
+        t = msg.clock.sec + msg.clock.nanosec * 1e-9
+        now = time.monotonic()
+        if not math.isfinite(t):
+            return
+        if self.clock_last is not None and t < self.clock_last[0] - 1e-6:
+            self.clock_resets += 1              # the simulator restarted
+            self.clock_first = None
+        if self.clock_first is None:
+            self.clock_first = (t, now)
+        self.clock_last = (t, now)
+        self.clock_s = t
+
+    def _on_status(self, msg) -> None:
+        self.status = status_to_dict(msg)
+
+    def realtime_factor(self) -> float | None:
+        if self.clock_first is None or self.clock_last is None:
+            return None
+        dw = self.clock_last[1] - self.clock_first[1]
+        return (self.clock_last[0] - self.clock_first[0]) / dw if dw > 0.5 else None
+
+    def set_parameters(self, node_name: str, values: dict[str, Any], timeout_s: float,
+                       abort: Callable[[], bool] = lambda: False) -> str | None:
+        """Set parameters of another node through its set_parameters service. None or a reason."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        client = self.node.create_client(SetParameters, f"/{node_name}/set_parameters")
+        try:
+            deadline = time.monotonic() + timeout_s
+            while not client.service_is_ready():
+                if time.monotonic() > deadline or abort():
+                    return f"/{node_name}/set_parameters is not available"
+                self.spin_once(0.05)
+            req = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
+                                                    for k, v in values.items()])
+            future = client.call_async(req)
+            while not future.done():
+                if time.monotonic() > deadline or abort():
+                    return f"/{node_name}/set_parameters did not answer within {timeout_s:.0f} s"
+                self.spin_once(0.05)
+            bad = [r.reason for r in future.result().results if not r.successful]
+            return "; ".join(bad) if bad else None
+        finally:
+            self.node.destroy_client(client)
+
+    def node_up(self, name: str) -> bool:
+        return any(n == name for n, _ns in self.node.get_node_names_and_namespaces())
+
+    def spin_once(self, timeout_s: float) -> None:
+        self.executor.spin_once(timeout_sec=timeout_s)
+
+    def close(self) -> None:
+        try:
+            self.executor.shutdown()
+            self.node.destroy_node()
+        finally:
+            self._rclpy.try_shutdown(context=self.context)
+
+
+# --------------------------------------------------------------------------------------------
+# the run
+
+
+class Run:
+    def __init__(self, opts: RunOptions, scenario, domain_id: int, out: TextIO = sys.stdout,
+                 err: TextIO = sys.stderr) -> None:
+        self.opts, self.scenario, self.domain_id = opts, scenario, domain_id
+        self.out, self.err = out, err
+        self.logs_dir = opts.out_dir / "logs"
+        self.logs_dir.mkdir(parents=True, exist_ok=True)
+        self._log = open(self.logs_dir / "orchestrator.log", "a")
+        self.children: list[Child] = []
+        self.signals: list[int] = []
+        self.monitor: Monitor | None = None
+        self.wall_start = time.monotonic()
+        self._last_progress = 0.0
+        self._sim_run_cmd: list[str] | None = None
+        self.startup_wall_s: float | None = None
+
+    # messages -------------------------------------------------------------------------------
+    def say(self, msg: str) -> None:
+        line = f"[run_all] {msg}"
+        print(line, file=self.err, flush=True)
+        self._log.write(f"{datetime.now().isoformat(timespec='seconds')} {msg}\n")
+        self._log.flush()
+
+    def _on_signal(self, signum, _frame) -> None:
+        self.signals.append(signum)
+        if len(self.signals) == 2:
+            self.say("stopping, please wait (a third Ctrl-C kills the nodes at once)")
+
+    def _hurry(self) -> bool:
+        return len(self.signals) >= 3
+
+    @property
+    def interrupted(self) -> bool:
+        return bool(self.signals)
+
+    # phases ---------------------------------------------------------------------------------
+    def metadata_json(self) -> str:
+        meta = {"scenario": self.opts.scenario_name, "scenario_path": str(self.opts.scenario_path),
+                "seed": self.opts.seed, "domain_id": self.domain_id, "flags": self.opts.flags,
+                "started": datetime.now().isoformat(timespec="seconds"), **git_describe()}
+        return json.dumps(summary_mod.jsonable(meta), sort_keys=True)
+
+    def _supervise(self, starting: Child | None = None) -> str | None:
+        """Restart children that exited (not the one being started). Returns a failure or None."""
+        for c in self.children:
+            if c is starting or c.alive() or c.stopping:
+                continue
+            rc = c.returncode
+            if c.restarts >= self.opts.max_restarts:
+                return (f"{c.name} exited (code {rc}) and was restarted {c.restarts} times already: giving up; "
+                        f"last lines of {c.log_path}:\n{c.log_tail()}")
+            c.restarts += 1
+            self.say(f"{c.name} exited unexpectedly (code {rc}): restart {c.restarts}/{self.opts.max_restarts}")
+            c.start()
+        return None
+
+    def _start_all(self, overrides: dict) -> None:
+        env = child_env(self.domain_id)
+        for spec in self.opts.nodes:
+            cmd = node_command(spec, overrides.get(spec.name, {}))
+            if spec.name == "sim_node" and self.opts.rtf > HOLD_RTF:
+                self._sim_run_cmd = cmd                       # what a restart after the release uses
+                cmd = node_command(spec, {**overrides[spec.name], "rtf": HOLD_RTF})
+            child = Child(spec, cmd, env, self.logs_dir / f"{spec.name}.log")
+            self.children.append(child)
+            t0 = time.monotonic()
+            child.start()
+            self.say(f"started {spec.name} (pid {child.proc.pid}), waiting for it in the ROS graph")
+            while not self.monitor.node_up(spec.name):
+                if self.interrupted:
+                    return
+                if not child.alive():
+                    raise StartError(f"{spec.name} exited with code {child.returncode} before it came up; "
+                                     f"last lines of {child.log_path}:\n{child.log_tail()}")
+                if time.monotonic() - t0 > self.opts.start_timeout_s:
+                    raise StartError(f"{spec.name} did not appear in the ROS graph within "
+                                     f"{self.opts.start_timeout_s:.0f} s; last lines of {child.log_path}:\n"
+                                     f"{child.log_tail()}")
+                failure = self._supervise(starting=child)
+                if failure:
+                    raise StartError(failure)
+                self.monitor.spin_once(0.1)
+            self.say(f"{spec.name} is up ({time.monotonic() - t0:.1f} s)")
+        if self._sim_run_cmd is not None and not self.interrupted:
+            self._release_sim()
+
+    def _release_sim(self) -> None:
+        """Give sim_node the requested real-time factor (it was held at HOLD_RTF during the start)."""
+        sim = next(c for c in self.children if c.name == "sim_node")
+        reason = self.monitor.set_parameters("sim_node", {"rtf": float(self.opts.rtf)}, self.opts.start_timeout_s,
+                                             abort=lambda: self.interrupted)
+        if reason is not None and not self.interrupted:
+            raise StartError(f"could not set sim_node's rtf to {self.opts.rtf}: {reason}")
+        sim.cmd = self._sim_run_cmd
+        self.monitor.clock_first = None          # the achieved rtf is measured from here
+        t = self.monitor.clock_s
+        self.say(f"simulator released: rtf {HOLD_RTF} -> {self.opts.rtf} at sim t = "
+                 + (f"{t:.2f} s" if t is not None else "?"))
+
+    def _progress(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if not force and now - self._last_progress < PROGRESS_PERIOD_S:
+            return
+        self._last_progress = now
+        m, st = self.monitor, self.monitor.status
+        rtf = m.realtime_factor()
+        restarts = sum(c.restarts for c in self.children)
+        sim = f"{m.clock_s:7.1f}" if m.clock_s is not None else "      -"
+        if st:
+            mission = (f"collected {st['collected']}/{st['total']}  lost {st['lost']}  "
+                       f"collisions {st['collisions']}  state {summary_mod.STATE_NAMES.get(st['state'], st['state'])}")
+        else:
+            mission = "no mission status yet"
+        rtf_txt = f"{rtf:4.1f}x" if rtf is not None else "    -"
+        print(f"[run_all] sim {sim} s / {self.opts.timeout_s:.0f}  rtf {rtf_txt}  {mission}  restarts {restarts}",
+              file=self.out, flush=True)
+
+    def _watch(self) -> tuple[str, str | None]:
+        """Supervise until the run ends. Returns (outcome, failure message)."""
+        timeout_seen_at = None
+        while True:
+            self.monitor.spin_once(0.1)
+            if self.interrupted:
+                return "interrupted", None
+            failure = self._supervise()
+            if failure:
+                return "failed", failure
+            st = self.monitor.status
+            if st and st["state"] == summary_mod.STATE_COMPLETED:
+                return "completed", None
+            if st and st["state"] == summary_mod.STATE_TIMEOUT:
+                return "timeout", None
+            clock = self.monitor.clock_s
+            if clock is not None and clock > self.opts.timeout_s:
+                if timeout_seen_at is None:
+                    timeout_seen_at = time.monotonic()
+                elif time.monotonic() - timeout_seen_at > TIMEOUT_GRACE_WALL_S:
+                    return "timeout", None
+            self._progress()
+
+    def execute(self) -> int:
+        """The whole run; always stops every child and writes the summary."""
+        old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+        try:
+            outcome, failure, nodes_started = self._run()
+            idle = (lambda: self.monitor.spin_once(0.05)) if self.monitor is not None else (lambda: time.sleep(0.05))
+            killed = stop_children(self.children, self.say, hurry=self._hurry, idle=idle)
+            if self.monitor is not None:
+                self.monitor.close()
+            return self._finish(outcome, failure, nodes_started, killed)
+        finally:
+            stop_children(self.children, self.say, hurry=lambda: True)   # no-op unless something raised
+            for s, h in old.items():
+                signal.signal(s, h)
+
+    def _run(self) -> tuple[str, str | None, list[str]]:
+        outcome, failure = "failed", None
+        try:
+            self.say(f"scenario {self.opts.scenario_name} ({self.opts.scenario_path}), seed {self.opts.seed}, "
+                     f"rtf {self.opts.rtf}, timeout {self.opts.timeout_s:.0f} sim s, domain {self.domain_id}, "
+                     f"out {self.opts.out_dir}")
+            self.monitor = Monitor(self.domain_id)
+            overrides = node_overrides(self.scenario, self.opts, self.metadata_json())
+            if self.opts.viewer:
+                from .rerun_node import viewer_url
+                v = overrides[VIEWER.name]
+                self.say(f"--viewer: open {viewer_url(v['web_port'], v['grpc_port'])} in a browser (served on "
+                         f"127.0.0.1 only; from another machine: ssh -L {v['web_port']}:127.0.0.1:{v['web_port']} "
+                         f"-L {v['grpc_port']}:127.0.0.1:{v['grpc_port']} <this host>); after the run: "
+                         f"rerun {self.opts.out_dir / 'recording.rrd'}")
+            try:
+                self._start_all(overrides)
+                if self.interrupted:
+                    outcome = "interrupted"
+                else:
+                    self.startup_wall_s = time.monotonic() - self.wall_start
+                    self.say(f"all {len(self.children)} nodes up after {self.startup_wall_s:.1f} s: "
+                             + ", ".join(c.name for c in self.children))
+                    outcome, failure = self._watch()
+            except StartError as exc:
+                outcome, failure = ("interrupted", None) if self.interrupted else ("failed", str(exc))
+            if failure:
+                self.say(f"FAILED: {failure}")
+            self.say(f"run ended: {outcome}; stopping {len(self.children)} node(s)")
+            if self.monitor.clock_s is not None:
+                self._progress(force=True)
+        except Exception as exc:  # noqa: BLE001 - any crash still stops the children and writes a summary
+            outcome, failure = "failed", f"orchestrator error: {type(exc).__name__}: {exc}"
+            self.say(failure)
+        return outcome, failure, [c.name for c in self.children]
+
+    def _finish(self, outcome: str, failure: str | None, nodes_started: list[str], killed: list[int]) -> int:
+        m = self.monitor
+        run_info = {
+            "scenario": self.opts.scenario_name, "scenario_path": str(self.opts.scenario_path),
+            "seed": self.opts.seed, "predict": self.opts.predict, "planner": self.opts.planner,
+            "rtf_requested": self.opts.rtf, "timeout_s": self.opts.timeout_s, "domain_id": self.domain_id,
+            "mavlink_port": self.opts.mavlink_port, "out_dir": str(self.opts.out_dir),
+            "logs_dir": str(self.logs_dir), "bag": str(self.opts.out_dir / "bag") if self.opts.record else None,
+            "node_pids": {c.name: c.pids for c in self.children}, "orphans_killed": killed,
+            "sim_clock_resets": m.clock_resets if m else 0, "startup_wall_s": self.startup_wall_s,
+        }
+        s = summary_mod.build_summary(
+            run=run_info, outcome=outcome, status=m.status if m else None,
+            sim_duration_s=m.clock_s if m else None, wall_duration_s=time.monotonic() - self.wall_start,
+            realtime_factor_achieved=m.realtime_factor() if m else None,
+            node_restarts={c.name: c.restarts for c in self.children}, nodes_started=nodes_started,
+            failure=failure)
+        self._merge_evaluation(s)
+        path = summary_mod.write_summary(self.opts.out_dir / "summary.json", s)
+        print(summary_mod.format_table(s), file=self.out, flush=True)
+        self.say(f"summary: {path}")
+        self._log.close()
+        if outcome == "interrupted":
+            return 128 + (self.signals[0] if self.signals else signal.SIGINT)
+        return EXIT_OK if s["success"] else EXIT_FAIL
+
+    def _merge_evaluation(self, s: dict) -> None:
+        """asv_bringup.evaluation.mission_metrics(OUT) (it reads OUT/bag), when both exist."""
+        if importlib.util.find_spec("asv_bringup.evaluation") is None or not self.opts.record:
+            return
+        try:
+            evaluation = importlib.import_module("asv_bringup.evaluation")
+            metrics = evaluation.mission_metrics(self.opts.out_dir)
+            conflicts = summary_mod.merge_metrics(s, summary_mod.jsonable(dict(metrics)))
+            if conflicts:
+                self.say(f"evaluation metrics {conflicts} disagree with the last /sim/mission_status: "
+                         "kept the mission status values")
+        except Exception as exc:  # noqa: BLE001 - evaluation must not lose the summary
+            s["evaluation_error"] = f"{type(exc).__name__}: {exc}"
+            self.say(f"evaluation.mission_metrics failed: {s['evaluation_error']}")
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    ns = parser.parse_args(argv)
+    if ns.list_scenarios:
+        from asv_sim.scenario import list_scenarios
+        rows = list_scenarios()
+        width = max((len(n) for n, _ in rows), default=0)
+        for name, desc in rows:
+            print(f"{name.ljust(width)}  {desc}")
+        return EXIT_OK
+    try:
+        opts, scenario = resolve_options(ns)
+    except UsageError as exc:
+        print(f"run_all.py: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    missing = missing_modules(opts.nodes)
+    if missing:
+        print(f"run_all.py: error: node module(s) not found: {', '.join(missing)} "
+              f"(start a subset with --nodes)", file=sys.stderr)
+        return EXIT_FAIL
+    lease = None
+    try:
+        if opts.domain_id is None:
+            lease = acquire_domain()
+            domain_id = lease.domain_id
+        else:
+            domain_id = opts.domain_id          # the caller's choice, used as given
+        os.environ["ROS_DOMAIN_ID"] = str(domain_id)
+        return Run(opts, scenario, domain_id).execute()
+    finally:
+        if lease is not None:
+            lease.release()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
