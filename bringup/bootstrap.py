@@ -145,6 +145,8 @@ def ros_env(base: dict | None = None) -> dict:
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     env.setdefault("PYTHONUNBUFFERED", "1")
+    # one BLAS thread per process: on 2 shared cores a thread pool per node only thrashes
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
     env[ENV_MARK] = "1"
     return env
 

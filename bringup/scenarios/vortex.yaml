@@ -24,7 +24,7 @@ mission:
   arrive_radius_m: 0.4
   timeout_s: 300.0
 floaters:
-  positions: [[2.2, 2.8], [3.5, 3.4], [6.8, 3.4], [8.3, 4.2], [1.8, 4.5]]
+  positions: [[2.8, 2.6], [4.0, 3.2], [3.2, 5.0], [5.2, 3.0], [9.4, 3.5]]
   random_walk_std: 0.003
 obstacles:
   - {radius_m: 0.3, waypoints: [[1.0, 4.2], [9.0, 4.2]], speed_mps: 0.2}
