@@ -2,6 +2,7 @@
 
     python3 bringup/replay.py BAG [--rate X] [--topics T ...] [--loop] [--start-offset S]
                               [--domain-id N] [--no-clock] [--delay S] [--clock-rate HZ]
+    python3 bringup/replay.py BAG --to-rerun OUT.rrd [--topics T ...]
 
 BAG is a bag directory (metadata.yaml + .mcap, as the recorder writes it) or one .mcap file; a
 bag whose recorder was killed (no MCAP summary) replays what its finished chunks hold.
@@ -39,7 +40,21 @@ def build_parser() -> argparse.ArgumentParser:
                    help="wall seconds between creating the publishers and the first message (default 1)")
     p.add_argument("--clock-rate", type=float, default=40.0, metavar="HZ",
                    help="/clock publishing rate in wall Hz (default 40)")
+    p.add_argument("--to-rerun", type=Path, default=None, metavar="OUT.rrd",
+                   help="do not replay: convert the bag into a rerun recording (asv_bringup.viz) and exit")
     return p
+
+
+def run_to_rerun(args) -> int:
+    from asv_bringup import bag, viz
+    try:
+        counts = viz.bag_to_rerun(args.bag, args.to_rerun, topics=args.topics or None)
+    except bag.BagError as exc:
+        print(f"replay: {exc}", file=sys.stderr)
+        return 1
+    print(f"[replay] {args.to_rerun}: {sum(counts.values())} messages from {len(counts)} topics "
+          f"(open it with: rerun {args.to_rerun})", flush=True)
+    return 0
 
 
 def settings_from_args(args):
@@ -88,6 +103,8 @@ def run_replay(args) -> int:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if args.to_rerun is not None:
+        return run_to_rerun(args)
     return run_replay(args)
 
 

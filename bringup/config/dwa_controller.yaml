@@ -7,7 +7,7 @@
 dwa_controller:
   ros__parameters:
     rate_hz: 10.0                 # control timer [1/sim s]
-    odom_timeout_s: 0.5           # older odometry -> zero command [sim s]
+    odom_timeout_s: 1.0           # older odometry -> zero command [sim s] (10+ missed 20 Hz updates)
     plan_timeout_s: 0.0           # 0: a plan never goes stale
     obstacles_timeout_s: 1.0
     flow_timeout_s: 120.0
