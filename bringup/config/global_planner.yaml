@@ -1,0 +1,42 @@
+# ROS parameters of the global_planner node (python -m global_planner.node).
+# The orchestrator adds use_sim_time, variant, seed, final_targets_xy, arrive_radius_m,
+# hull_radius_m and boat_speed_mps. Every other parameter defaults to its settings dataclass
+# (global_planner.rrt.RrtSettings, global_planner.ordering.OrderSettings,
+# global_planner.node.PlannerNodeSettings); the values below are those defaults, listed to be tuned.
+# Floats must be written with a decimal point (ROS parameter types).
+global_planner:
+  ros__parameters:
+    # node (PlannerNodeSettings)
+    safety_margin_m: 0.5            # hull 0.25 + 0.5 = the paper's safety distance 0.75 m
+    capture_radius_m: 0.35          # an intercept inside the clearance is reached from a free point this close
+    cruise_speed_fraction: 0.75     # intercepts are timed at this fraction of boat_speed_mps
+    rate_hz: 4.0
+    replan_intercept_shift_m: 0.5
+    replan_path_deviation_m: 1.0
+    replan_min_interval_s: 2.0
+    odom_max_age_s: 2.0
+    predictions_max_age_s: 10.0
+    allow_start_escape: true
+    request_resurvey: true
+    # RRT* (RrtSettings); variant rrt_star|improved sets the four use_* switches
+    step_size_m: 0.5
+    max_iterations: 50000           # paper, Table 5
+    goal_bias: 0.05
+    goal_tolerance_m: 0.5
+    rewire_gamma_m: 0.0             # 0: from the free area
+    rewire_radius_max_m: 1.5
+    refine_iterations: 500
+    time_budget_s: 0.0              # 0: no wall-time budget per leg
+    delta_s_m: 0.5                  # band offset step (eq. 2)
+    band_extra_steps: 3
+    band_sample_fraction: 1.0
+    band_patience_iterations: 1500
+    band_growth: 1.5
+    zeta: 1.0                       # eq. 3
+    eta: 1.0                        # eq. 4
+    rho0_m: 1.5                     # eq. 4, from the raw reef
+    apf_weight: 1.0
+    key_node_radius_m: 0.8
+    # cleaning order (OrderSettings)
+    exact_max_targets: 8
+    improve_passes: 4

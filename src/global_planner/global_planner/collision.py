@@ -1,0 +1,244 @@
+"""Collision model of the global planner (pure numpy + shapely, no rclpy).
+
+The boat is a disc of ``hull_radius_m``; it keeps ``safety_margin_m`` more from every reef, so
+the configuration space is the area boundary inset by ``clearance_m = hull_radius_m +
+safety_margin_m`` (the paper's safety distance gamma = 0.75 m) minus every reef buffered by the
+same clearance. Frame: map ENU [m].
+
+The round buffer is a polygon; to make sure a segment that misses the polygon also keeps the full
+clearance from the true reef, the buffer distance is enlarged so the polygon circumscribes the
+exact offset curve (chords of the arcs stay outside the clearance circle). The area inset uses
+mitre joins for the same reason (it is never smaller than the exact inset).
+
+Point and segment checks are vectorised against one prepared shapely geometry (``blocked``:
+the buffered reefs plus everything outside the inset area). ``path_is_free`` is the final check of
+every returned path with freshly built exact geometry and true distances to the raw reefs.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Iterable, Sequence
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, MultiPolygon, Point, Polygon, box
+from shapely.geometry.base import BaseGeometry
+
+
+def check(cond: bool, field_name: str, message: str) -> None:
+    """Raise ValueError naming the field (used by the settings dataclasses of this package)."""
+    if not cond:
+        raise ValueError(f"{field_name}: {message}")
+
+
+@dataclass(frozen=True)
+class CollisionSettings:
+    hull_radius_m: float = field(default=0.25, metadata={"description": "boat hull radius [m]", "lo": 0.0, "hi": 10.0})
+    safety_margin_m: float = field(default=0.5, metadata={"description": "extra clearance kept from reefs and the area boundary [m]", "lo": 0.0, "hi": 50.0})
+    buffer_quad_segs: int = field(default=4, metadata={"description": "segments per quarter circle of the buffered reefs", "lo": 1, "hi": 32})
+
+    def __post_init__(self) -> None:
+        check(math.isfinite(self.hull_radius_m) and self.hull_radius_m > 0.0, "hull_radius_m", "must be > 0")
+        check(math.isfinite(self.safety_margin_m) and self.safety_margin_m >= 0.0, "safety_margin_m", "must be >= 0")
+        check(1 <= self.buffer_quad_segs <= 32, "buffer_quad_segs", "must be in [1, 32]")
+
+    @property
+    def clearance_m(self) -> float:
+        return self.hull_radius_m + self.safety_margin_m
+
+
+def _as_polygon(p) -> Polygon:
+    if isinstance(p, Polygon):
+        return p
+    return Polygon([(float(x), float(y)) for x, y in p])
+
+
+def _rings(geom: BaseGeometry) -> list[np.ndarray]:
+    """Every ring (exterior and interiors) of a (multi)polygon as closed (K, 2) arrays."""
+    polys = list(geom.geoms) if isinstance(geom, MultiPolygon) else ([geom] if not geom.is_empty else [])
+    out = []
+    for p in polys:
+        out.append(np.asarray(p.exterior.coords, dtype=float))
+        out.extend(np.asarray(r.coords, dtype=float) for r in p.interiors)
+    return out
+
+
+class CollisionWorld:
+    """Static obstacles (reefs) and the navigable area, buffered for the boat."""
+
+    def __init__(self, boundary, obstacles: Iterable = (), settings: CollisionSettings = CollisionSettings(),
+                 names: Sequence[str] | None = None) -> None:
+        self.settings = settings
+        self.clearance_m = settings.clearance_m
+        self.boundary = _as_polygon(boundary)
+        if not self.boundary.is_valid or self.boundary.area <= 0.0:
+            raise ValueError("boundary: not a valid polygon with positive area")
+        self.reefs: tuple[Polygon, ...] = tuple(_as_polygon(o) for o in obstacles)
+        for i, r in enumerate(self.reefs):
+            if not r.is_valid or r.area <= 0.0:
+                raise ValueError(f"obstacles[{i}]: not a valid polygon with positive area")
+        self.names = tuple(names) if names is not None else tuple(f"reef_{i}" for i in range(len(self.reefs)))
+        q = settings.buffer_quad_segs
+        # circumscribe the exact offset curve: chord midpoints at radius d' cos(pi / 4q) = d
+        self.buffer_distance_m = self.clearance_m / math.cos(math.pi / (4.0 * q))
+        self.buffered: tuple[Polygon, ...] = tuple(r.buffer(self.buffer_distance_m, quad_segs=q) for r in self.reefs)
+        self.inset = self.boundary.buffer(-self.clearance_m, join_style="mitre", mitre_limit=10.0)
+        obstacles_union = shapely.union_all(self.buffered) if self.buffered else Polygon()
+        self.free = self.inset.difference(obstacles_union) if not self.inset.is_empty else Polygon()
+        x0, y0, x1, y1 = self.boundary.bounds
+        pad = max(x1 - x0, y1 - y0) + 10.0 * self.clearance_m
+        self.frame = box(x0 - pad, y0 - pad, x1 + pad, y1 + pad)
+        outside = self.frame.difference(self.inset)
+        self.blocked = shapely.union_all([outside, *self.buffered])
+        shapely.prepare(self.blocked)
+        self.bounds = tuple(float(v) for v in self.boundary.bounds)       # x_min, y_min, x_max, y_max
+        self._box_lo = np.array(self.bounds[:2])
+        self._box_hi = np.array(self.bounds[2:])
+        self.free_area_m2 = float(self.free.area)
+        # raw obstacle edges (reefs, then the boundary ring) for vectorised nearest points (APF)
+        edge_a, edge_b, owner = [], [], []
+        for k, ring_geom in enumerate([*self.reefs, self.boundary]):
+            for ring in _rings(ring_geom):
+                edge_a.append(ring[:-1])
+                edge_b.append(ring[1:])
+                owner.append(np.full(len(ring) - 1, k))
+        self._edge_a = np.vstack(edge_a)
+        self._edge_d = np.vstack(edge_b) - self._edge_a
+        self._edge_len2 = np.maximum((self._edge_d ** 2).sum(axis=1), 1e-18)
+        self._edge_owner = np.concatenate(owner)
+        self._group_start = np.flatnonzero(np.r_[True, np.diff(self._edge_owner) != 0])
+        self._group_end = np.r_[self._group_start[1:], len(self._edge_owner)]
+        self._owner_box = np.array([g.bounds for g in [*self.reefs, self.boundary]], dtype=float)
+        self.obstacle_count = len(self.reefs) + 1          # reefs + the boundary
+
+    @classmethod
+    def from_scenario(cls, scenario, settings: CollisionSettings | None = None) -> "CollisionWorld":
+        """From an asv_sim Scenario (duck-typed: area_shape, reefs[].polygon/.name, hull_radius_m)."""
+        if settings is None:
+            settings = CollisionSettings(hull_radius_m=scenario.hull_radius_m)
+        return cls(scenario.area_shape, [r.polygon for r in scenario.reefs], settings,
+                   names=[r.name for r in scenario.reefs])
+
+    # ---------------------------------------------------------------- point and segment checks
+    def points_free(self, xy) -> np.ndarray:
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        return self._in_box(xy) & ~shapely.intersects_xy(self.blocked, xy[:, 0], xy[:, 1])
+
+    def _in_box(self, xy: np.ndarray) -> np.ndarray:
+        """Inside the area's bounding box (``blocked`` only reaches a finite frame around it; a
+        segment with both ends in the box stays inside the frame)."""
+        x0, y0, x1, y1 = self.bounds
+        return (xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)
+
+    def point_free(self, xy) -> bool:
+        return bool(self.points_free(xy)[0])
+
+    def segments_free(self, a, b) -> np.ndarray:
+        """(N,) bool: the straight segment a[i] -> b[i] keeps the clearance (endpoints included)."""
+        a = np.asarray(a, dtype=float).reshape(-1, 2)
+        b = np.asarray(b, dtype=float).reshape(-1, 2)
+        n = max(len(a), len(b))
+        if len(a) == 0 or len(b) == 0:
+            return np.zeros(0, dtype=bool)
+        coords = np.empty((n, 2, 2))
+        coords[:, 0] = a
+        coords[:, 1] = b
+        inside = ((coords >= self._box_lo) & (coords <= self._box_hi)).all(axis=(1, 2))
+        return inside & ~shapely.intersects(self.blocked, shapely.linestrings(coords))
+
+    def segment_free(self, a, b) -> bool:
+        return bool(self.segments_free(a, b)[0])
+
+    def where_blocked(self, xy) -> str:
+        """Human-readable reason why a point is not free ('' when it is)."""
+        p = Point(float(xy[0]), float(xy[1]))
+        if not self.boundary.contains(p):
+            return f"({p.x:.2f}, {p.y:.2f}) is outside the area"
+        for name, r in zip(self.names, self.reefs):
+            d = r.distance(p)
+            if d == 0.0:
+                return f"({p.x:.2f}, {p.y:.2f}) is inside obstacle '{name}'"
+            if d < self.buffer_distance_m and self.blocked.intersects(p):
+                return (f"({p.x:.2f}, {p.y:.2f}) is {d:.2f} m from obstacle '{name}' "
+                        f"(clearance {self.clearance_m:.2f} m)")
+        if self.blocked.intersects(p):
+            return (f"({p.x:.2f}, {p.y:.2f}) is closer than the clearance {self.clearance_m:.2f} m "
+                    "to the area boundary")
+        return ""
+
+    def snap_to_free(self, xy, max_distance_m: float) -> np.ndarray | None:
+        """xy itself when free, else the nearest free point found within max_distance_m (rings of
+        candidates, 1/8 of the distance apart), else None."""
+        xy = np.asarray(xy, dtype=float).reshape(2)
+        if self.point_free(xy):
+            return xy
+        if max_distance_m <= 0.0:
+            return None
+        ang = np.linspace(0.0, 2.0 * math.pi, 64, endpoint=False)
+        ring = np.column_stack([np.cos(ang), np.sin(ang)])
+        for r in np.linspace(max_distance_m / 8.0, max_distance_m, 8):
+            cand = xy + r * ring
+            ok = self.points_free(cand)
+            if ok.any():
+                return cand[int(np.flatnonzero(ok)[0])]
+        return None
+
+    # ---------------------------------------------------------------- exact final check
+    def path_is_free(self, path) -> tuple[bool, str]:
+        """Exact check of a whole polyline with fresh shapely geometry; (ok, reason)."""
+        path = np.asarray(path, dtype=float)
+        if path.ndim != 2 or path.shape[1] != 2 or len(path) < 1:
+            return False, "path is not an (N, 2) array with N >= 1"
+        if not np.all(np.isfinite(path)):
+            return False, "path has non-finite coordinates"
+        geom = LineString(path) if len(path) >= 2 and np.any(path[1:] != path[:-1]) else Point(path[0])
+        if not self.inset.covers(geom):
+            return False, "path leaves the area (inset by the clearance)"
+        for name, r, buf in zip(self.names, self.reefs, self.buffered):
+            if buf.intersects(geom):
+                return False, f"path enters the buffered obstacle '{name}'"
+            d = r.distance(geom)
+            if d < self.clearance_m * (1.0 - 1e-9):
+                return False, f"path passes {d:.3f} m from obstacle '{name}' (< {self.clearance_m:.3f} m)"
+        return True, ""
+
+    # ---------------------------------------------------------------- nearest obstacle points (APF)
+    def nearest_obstacle_points(self, q, within_m: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
+        """For one point q: the nearest point of each raw obstacle (reefs, then the area boundary)
+        closer than within_m, as ((K, 2) points, (K,) distances [m])."""
+        q = np.asarray(q, dtype=float)
+        if math.isfinite(within_m):
+            # broad phase: obstacles whose bounding box is within reach (the boundary ring always is
+            # a candidate: q is inside it)
+            lo, hi = self._owner_box[:, :2], self._owner_box[:, 2:]
+            gap = np.maximum(np.maximum(lo - q, q - hi), 0.0)
+            cand = (gap ** 2).sum(axis=1) < within_m * within_m
+            cand[-1] = True
+            if not cand.any():
+                return np.zeros((0, 2)), np.zeros(0)
+        else:
+            cand = np.ones(self.obstacle_count, dtype=bool)
+        pts, dists = [], []
+        for g in np.flatnonzero(cand):
+            a, b = self._group_start[g], self._group_end[g]
+            ea, ed = self._edge_a[a:b], self._edge_d[a:b]
+            t = np.clip(((q - ea) * ed).sum(axis=1) / self._edge_len2[a:b], 0.0, 1.0)
+            p = ea + t[:, None] * ed
+            d2 = ((p - q) ** 2).sum(axis=1)
+            k = int(np.argmin(d2))
+            if d2[k] < within_m * within_m:
+                pts.append(p[k])
+                dists.append(math.sqrt(float(d2[k])))
+        return np.asarray(pts, dtype=float).reshape(-1, 2), np.asarray(dists, dtype=float)
+
+    def describe(self) -> str:
+        return (f"{len(self.reefs)} obstacles, clearance {self.clearance_m:.2f} m, "
+                f"free area {self.free_area_m2:.1f} m^2")
+
+
+def polyline_length(path) -> float:
+    path = np.asarray(path, dtype=float)
+    if len(path) < 2:
+        return 0.0
+    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())

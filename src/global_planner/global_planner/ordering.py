@@ -1,0 +1,388 @@
+"""Cleaning order for moving targets (pure numpy; the query is drift_predictor.query.PredictionQuery).
+
+The boat leaves ``boat_xy`` at ``t0_s`` at ``speed_mps``, collects targets one after the other at
+their earliest intercepts, then goes to the final target. The order minimises the arrival time at
+the final target among the orders that collect the most targets.
+
+Leg times account for obstacles: the straight-line intercept is solved with the boat speed divided
+by the visibility-graph detour ratio (shortest free distance / straight distance) between the
+legs' sites (start, each target's nominal intercept from the start, final target). The chosen
+order is then re-timed with ratios measured between the actual intercept points
+(``RouteTimer.retime``).
+
+- <= ``exact_max_targets`` targets: exact dynamic programming over subsets on earliest arrival
+  (Held-Karp with times; exact because arriving earlier never makes a later intercept later when
+  the targets are slower than the boat).
+- more: greedy earliest intercept and cheapest insertion of what it left out, then 2-opt, or-opt
+  and swap-in moves with re-timing until no move helps (at most ``improve_passes`` passes).
+
+A target is skipped, with a reason, when it has no intercept before its prediction limit, when its
+intercept lies inside an obstacle or outside the area, or when no order reaches it.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from itertools import permutations
+from typing import Sequence
+
+import numpy as np
+
+from .collision import CollisionWorld, check
+
+
+@dataclass(frozen=True)
+class OrderSettings:
+    exact_max_targets: int = field(default=8, metadata={"description": "largest target count ordered exactly (DP over subsets)", "lo": 0, "hi": 12})
+    improve_passes: int = field(default=4, metadata={"description": "2-opt / or-opt passes of the heuristic", "lo": 0, "hi": 100})
+
+    def __post_init__(self) -> None:
+        check(0 <= self.exact_max_targets <= 12, "exact_max_targets", "must be in [0, 12] (2^n states)")
+        check(self.improve_passes >= 0, "improve_passes", "must be >= 0")
+
+
+@dataclass(frozen=True)
+class Visit:
+    track_id: int
+    t_s: float                 # intercept time [s]
+    xy: np.ndarray             # (2,) intercept point, map ENU [m]
+    cov: np.ndarray            # (2, 2) [m^2]
+
+    @property
+    def std_m(self) -> float:
+        return float(math.sqrt(max(np.linalg.eigvalsh(0.5 * (self.cov + self.cov.T)).max(), 0.0)))
+
+
+@dataclass(frozen=True)
+class Skipped:
+    track_id: int
+    reason: str
+
+
+@dataclass(frozen=True)
+class OrderResult:
+    visits: tuple[Visit, ...]          # in visiting order
+    skipped: tuple[Skipped, ...]
+    final_time_s: float                # arrival at the final target [s]
+    method: str                        # "exact", "heuristic" or "none"
+
+
+class RouteTimer:
+    """Times routes through moving targets with obstacle-aware leg speeds."""
+
+    def __init__(self, query, boat_xy, t0_s: float, speed_mps: float, final_xy, *,
+                 world: CollisionWorld | None = None, vis=None, track_ids: Sequence[int] | None = None,
+                 reach_tolerance_m: float = 0.0, wait_step_s: float = 0.5, max_wait_s: float = 120.0) -> None:
+        if not (math.isfinite(speed_mps) and speed_mps > 0.0):
+            raise ValueError(f"speed_mps: must be > 0, got {speed_mps}")
+        self.query = query
+        self.boat_xy = np.asarray(boat_xy, dtype=float).reshape(2)
+        self.t0_s = float(t0_s)
+        self.speed = float(speed_mps)
+        self.final_xy = np.asarray(final_xy, dtype=float).reshape(2)
+        self.world = world
+        self.vis = vis
+        self.reach_tolerance_m = float(reach_tolerance_m)
+        self.wait_step_s = float(wait_step_s)
+        self.max_wait_s = float(max_wait_s)
+        ids = list(query.track_ids()) if track_ids is None else [int(i) for i in track_ids]
+        self.skipped: list[Skipped] = []
+        self.ids: list[int] = []
+        nominal = []
+        for tid in ids:
+            ic = query.earliest_intercept(tid, self.boat_xy, self.speed, self.t0_s)
+            if ic is None:
+                self.skipped.append(Skipped(tid, "no intercept before the end of its prediction "
+                                                 "(it drifts away faster than the boat or the horizon is too short)"))
+                continue
+            nominal.append(np.asarray(ic.xy, dtype=float))
+            self.ids.append(tid)
+        # sites: 0 = start, 1..n = targets (nominal intercept from the start), n+1 = final target
+        sites = np.vstack([self.boat_xy[None], *(p[None] for p in nominal), self.final_xy[None]])
+        self.sites = sites
+        self.ratio = self._ratios(sites)
+        self.last_reason: dict[int, str] = {}
+
+    # ------------------------------------------------------------------ detour ratios
+    def _ratios(self, pts: np.ndarray) -> np.ndarray:
+        k = len(pts)
+        eu = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
+        if self.vis is None:
+            return np.ones((k, k))
+        d = self.vis.distances(pts)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = np.where(eu > 1e-9, d / eu, 1.0)
+        r[~np.isfinite(d)] = np.inf
+        # a site that is not free itself (an intercept in a reef): judge the leg by the straight line
+        ok = self.world.points_free(pts) if self.world is not None else np.ones(k, dtype=bool)
+        r[~ok, :] = np.where(np.isfinite(r[~ok, :]), r[~ok, :], 1.0)
+        r[:, ~ok] = np.where(np.isfinite(r[:, ~ok]), r[:, ~ok], 1.0)
+        return np.maximum(r, 1.0)
+
+    def detour_ratio(self, a, b) -> float:
+        a = np.asarray(a, dtype=float)
+        b = np.asarray(b, dtype=float)
+        eu = float(np.hypot(*(b - a)))
+        if self.vis is None or eu < 1e-9:
+            return 1.0
+        if self.world is not None:
+            # a point inside the clearance is reached from its nearest free point (capture radius);
+            # one that cannot be snapped is judged by the straight line (its leg is infeasible anyway)
+            a2 = self.world.snap_to_free(a, self.reach_tolerance_m)
+            b2 = self.world.snap_to_free(b, self.reach_tolerance_m)
+            if a2 is None or b2 is None:
+                return 1.0
+            a, b = a2, b2
+        d = self.vis.distances(np.vstack([a, b]))[0, 1]
+        return max(1.0, d / eu) if math.isfinite(d) else math.inf
+
+    # ------------------------------------------------------------------ one leg
+    def _feasible(self, tid: int, ic) -> bool:
+        if ic is None:
+            self.last_reason[tid] = "no intercept before the end of its prediction from this leg"
+            return False
+        if self.world is not None and not self.world.point_free(ic.xy):
+            if self.world.snap_to_free(ic.xy, self.reach_tolerance_m) is None:
+                self.last_reason[tid] = f"intercept {self.world.where_blocked(ic.xy)}"
+                return False
+        return True
+
+    def _reachable_free(self, tid: int, ic, from_xy, t_s: float, speed: float):
+        """The earliest meeting at a usable point: the intercept itself when it is free, else the
+        first later moment the floater has drifted to a usable point the boat can be at by then (it
+        waits or follows): scanned in wait_step_s steps, then bisected to the exact moment. Exact
+        moments keep arrival times monotone (FIFO), so the DP stays exact with intercepts near reefs."""
+        if ic is None or self.world is None or self._usable(ic.xy):
+            return ic
+        limit = min(self.query.limit_s(tid), ic.t_s + self.max_wait_s)
+        from_xy = np.asarray(from_xy, dtype=float)
+
+        def ok(t: float) -> bool:
+            xy, _ = self.query.position(tid, t)
+            return self._usable(xy) and float(np.hypot(*(np.asarray(xy) - from_xy))) <= speed * (t - t_s) + 1e-9
+
+        lo, t = float(ic.t_s), float(ic.t_s) + self.wait_step_s
+        while t <= limit:
+            if ok(t):
+                hi = t
+                for _ in range(40):
+                    mid = 0.5 * (lo + hi)
+                    lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+                xy, cov = self.query.position(tid, hi)
+                return type(ic)(tid, float(hi), np.asarray(xy, dtype=float), np.asarray(cov, dtype=float))
+            lo, t = t, t + self.wait_step_s
+        return ic                      # still blocked: _feasible reports it
+
+    def _usable(self, xy) -> bool:
+        return self.world.point_free(xy) or self.world.snap_to_free(xy, self.reach_tolerance_m) is not None
+
+    def intercept(self, tid: int, from_xy, t_s: float, ratio: float):
+        """Earliest usable meeting with the boat at speed / ratio, or None."""
+        speed = self.speed / ratio
+        ic = self.query.earliest_intercept(tid, from_xy, speed, t_s)
+        return self._reachable_free(tid, ic, from_xy, t_s, speed)
+
+    def leg(self, from_site: int, from_xy, t_s: float, k: int):
+        """Intercept of target index k (into self.ids) from a site, or None (reason in last_reason)."""
+        tid = self.ids[k]
+        r = self.ratio[from_site, k + 1]
+        if not math.isfinite(r):
+            self.last_reason[tid] = "not reachable around the obstacles"
+            return None
+        ic = self.intercept(tid, from_xy, t_s, r)
+        return ic if self._feasible(tid, ic) else None
+
+    def final_time(self, from_site: int, from_xy, t_s: float) -> float:
+        r = self.ratio[from_site, len(self.ids) + 1]
+        return t_s + r * float(np.hypot(*(self.final_xy - np.asarray(from_xy)))) / self.speed
+
+    def route(self, order: Sequence[int]) -> tuple[float, list]:
+        """Final arrival time and intercepts for target indices in this order (inf if infeasible)."""
+        site, xy, t = 0, self.boat_xy, self.t0_s
+        out = []
+        for k in order:
+            ic = self.leg(site, xy, t, k)
+            if ic is None:
+                return math.inf, out
+            out.append(ic)
+            site, xy, t = k + 1, np.asarray(ic.xy, dtype=float), float(ic.t_s)
+        return self.final_time(site, xy, t), out
+
+    def detour_intercept(self, tid: int, from_xy, t_s: float):
+        """Intercept with the detour ratio measured between from_xy and the intercept itself (two
+        fixed-point passes), or None ('not reachable' when the point cannot be reached at all)."""
+        r = 1.0
+        ic = None
+        for _ in range(2):
+            ic = self.intercept(tid, from_xy, t_s, r)
+            if ic is None:
+                return None
+            r = self.detour_ratio(from_xy, ic.xy)
+            if not math.isfinite(r):
+                self.last_reason[tid] = "not reachable around the obstacles"
+                return None
+        return self.intercept(tid, from_xy, t_s, r)
+
+    def retime(self, order: Sequence[int]) -> tuple[float, list[Visit], list[Skipped]]:
+        """Time the order again with detour ratios measured between the actual points (two fixed-
+        point passes per leg); targets that became infeasible are skipped with the reason."""
+        xy, t = self.boat_xy, self.t0_s
+        visits, skipped = [], []
+        for k in order:
+            tid = self.ids[k]
+            ic = self.detour_intercept(tid, xy, t)
+            if not self._feasible(tid, ic):
+                skipped.append(Skipped(tid, self.last_reason.get(tid, "infeasible")))
+                continue
+            visits.append(Visit(tid, float(ic.t_s), np.asarray(ic.xy, dtype=float), np.asarray(ic.cov, dtype=float)))
+            xy, t = np.asarray(ic.xy, dtype=float), float(ic.t_s)
+        r = self.detour_ratio(xy, self.final_xy)
+        return t + r * float(np.hypot(*(self.final_xy - xy))) / self.speed, visits, skipped
+
+
+def _exact(timer: RouteTimer) -> list[int]:
+    """Held-Karp on earliest arrival: the largest collectable set, then the earliest finish."""
+    n = len(timer.ids)
+    if n == 0:
+        return []
+    full = 1 << n
+    t_at = np.full((full, n), math.inf)
+    xy_at = np.zeros((full, n, 2))
+    prev = np.full((full, n), -1, dtype=int)
+    for k in range(n):
+        ic = timer.leg(0, timer.boat_xy, timer.t0_s, k)
+        if ic is not None:
+            t_at[1 << k, k] = ic.t_s
+            xy_at[1 << k, k] = ic.xy
+    for mask in range(1, full):
+        for j in range(n):
+            if not (mask >> j) & 1 or not math.isfinite(t_at[mask, j]):
+                continue
+            for k in range(n):
+                if (mask >> k) & 1:
+                    continue
+                ic = timer.leg(j + 1, xy_at[mask, j], t_at[mask, j], k)
+                if ic is None:
+                    continue
+                m2 = mask | (1 << k)
+                if ic.t_s < t_at[m2, k]:
+                    t_at[m2, k] = ic.t_s
+                    xy_at[m2, k] = ic.xy
+                    prev[m2, k] = j
+    best = (-1, math.inf, 0, -1)       # (size, final time, mask, last)
+    for mask in range(1, full):
+        size = bin(mask).count("1")
+        for j in range(n):
+            if not math.isfinite(t_at[mask, j]):
+                continue
+            tf = timer.final_time(j + 1, xy_at[mask, j], t_at[mask, j])
+            if size > best[0] or (size == best[0] and tf < best[1]):
+                best = (size, tf, mask, j)
+    if best[0] < 0:
+        return []
+    order = []
+    mask, j = best[2], best[3]
+    while j >= 0:
+        order.append(int(j))
+        pj = int(prev[mask, j])
+        mask &= ~(1 << j)
+        j = pj
+    return order[::-1]
+
+
+def _heuristic(timer: RouteTimer, passes: int) -> list[int]:
+    n = len(timer.ids)
+    remaining = set(range(n))
+    order: list[int] = []
+    site, xy, t = 0, timer.boat_xy, timer.t0_s
+    while remaining:
+        best = None
+        for k in sorted(remaining):
+            ic = timer.leg(site, xy, t, k)
+            if ic is not None and (best is None or ic.t_s < best[1].t_s):
+                best = (k, ic)
+        if best is None:
+            break
+        k, ic = best
+        order.append(k)
+        remaining.discard(k)
+        site, xy, t = k + 1, np.asarray(ic.xy, dtype=float), float(ic.t_s)
+    for k in sorted(remaining):                   # left out by the greedy pass: cheapest insertion
+        best_c, best_o = math.inf, None
+        for i in range(len(order) + 1):
+            cand = order[:i] + [k] + order[i:]
+            c = timer.route(cand)[0]
+            if c < best_c:
+                best_c, best_o = c, cand
+        if best_o is not None:
+            order = best_o
+    cost = timer.route(order)[0]
+    for _ in range(passes):
+        improved = False
+        m = len(order)
+        for i in range(m - 1):                    # 2-opt: reverse order[i..j]
+            for j in range(i + 1, m):
+                cand = order[:i] + order[i:j + 1][::-1] + order[j + 1:]
+                c = timer.route(cand)[0]
+                if c < cost - 1e-9:
+                    order, cost, improved = cand, c, True
+        for i in range(m):                        # or-opt: move one target elsewhere
+            for j in range(m):
+                if i == j:
+                    continue
+                cand = order[:i] + order[i + 1:]
+                cand.insert(j, order[i])
+                c = timer.route(cand)[0]
+                if c < cost - 1e-9:
+                    order, cost, improved = cand, c, True
+        for k in [x for x in range(n) if x not in order]:   # swap in a target the order left out
+            for i in range(m):
+                cand = order[:i] + [k] + order[i + 1:]
+                c = timer.route(cand)[0]
+                if c < cost - 1e-9:
+                    order, cost, improved = cand, c, True
+                    break
+        if not improved:
+            break
+    return order
+
+
+def order_targets(query, boat_xy, t0_s: float, speed_mps: float, final_xy, *,
+                  world: CollisionWorld | None = None, vis=None, track_ids: Sequence[int] | None = None,
+                  settings: OrderSettings = OrderSettings(), reach_tolerance_m: float = 0.0) -> OrderResult:
+    """Visiting order of the targets (see the module docstring). An intercept inside the
+    clearance still counts when a free point lies within reach_tolerance_m of it (the capture
+    radius: the boat collects the floater from there)."""
+    timer = RouteTimer(query, boat_xy, t0_s, speed_mps, final_xy, world=world, vis=vis, track_ids=track_ids,
+                       reach_tolerance_m=reach_tolerance_m)
+    n = len(timer.ids)
+    if n == 0:
+        tf, _, _ = timer.retime([])
+        return OrderResult((), tuple(timer.skipped), tf, "none")
+    if n <= settings.exact_max_targets:
+        order, method = _exact(timer), "exact"
+    else:
+        order, method = _heuristic(timer, settings.improve_passes), "heuristic"
+    skipped = list(timer.skipped)
+    for k in range(n):
+        if k not in order:
+            tid = timer.ids[k]
+            why = timer.last_reason.get(tid, "not reachable in any order")
+            skipped.append(Skipped(tid, f"not collectable in any order: {why}"))
+    tf, visits, late = timer.retime(order)
+    return OrderResult(tuple(visits), tuple(skipped + late), tf, method)
+
+
+def brute_force_order(timer: RouteTimer) -> tuple[list[int], float]:
+    """Reference for tests: the best order over all permutations of all subsets (most targets,
+    then earliest finish), with the same timing as the DP."""
+    n = len(timer.ids)
+    best, best_key = [], (0, timer.route([])[0])
+    for size in range(n, 0, -1):
+        for perm in permutations(range(n), size):
+            c = timer.route(list(perm))[0]
+            if math.isfinite(c) and (size > best_key[0] or (size == best_key[0] and c < best_key[1])):
+                best, best_key = list(perm), (size, c)
+        if best and len(best) == size:
+            break
+    return best, best_key[1]

@@ -1,0 +1,235 @@
+"""Whole cleaning mission: start -> ordered intercepts (cleaning points / key nodes) -> final target.
+
+``plan_mission(world, start_xy, t0_s, final_xy, query, rrt, speed_mps, ...) -> MissionPlan``
+
+1. The start and the final target are checked first: inside an obstacle (or outside the area) is
+   an explicit error. A start that is only inside the safety margin (the boat drifted close to a
+   reef) may escape: with ``allow_start_escape`` the path begins with the shortest straight move to
+   the free space that stays ``hull_radius_m`` clear of every reef.
+2. ``ordering.order_targets`` orders the targets (obstacle-aware earliest intercepts). An
+   intercept inside the clearance is moved to the nearest free point within
+   ``reach_tolerance_m`` (the capture radius), else the target is skipped with the reason.
+3. Every leg is planned with the chosen RRT* variant to the target's intercept, re-timed from the
+   boat's actual arrival at the previous point (path length / speed; when it is early it waits for
+   the floater, e.g. one that first has to drift clear of a reef). When the leg's real length
+   puts the floater more than ``intercept_tolerance_m`` away from the point at the boat's arrival,
+   the intercept is solved again with the leg's detour ratio and the leg planned once more. Cleaning points the leg
+   passes (key nodes, Figure 4) count as collected there. A target whose leg finds no path is
+   skipped with the RRT*'s reason; the mission goes on from the same point.
+4. The final leg ends at the final target; when it fails the mission fails (with the reason).
+The concatenated path is checked again with exact geometry. Never a path through a reef.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from shapely.geometry import LineString, Point
+
+from .collision import CollisionWorld, polyline_length
+from .ordering import OrderSettings, RouteTimer, Visit, order_targets
+from .rrt import CleaningPoints, RrtResult, RrtSettings, plan_rrt
+
+STATUS_PLANNED = 0
+STATUS_SKIPPED = 1
+
+
+@dataclass(frozen=True)
+class PlannedTarget:
+    track_id: int
+    status: int                      # STATUS_PLANNED / STATUS_SKIPPED
+    xy: np.ndarray                   # planned intercept (NaN when skipped without one) [m]
+    eta_s: float                     # predicted time the boat gets there [s] (NaN when skipped)
+    std_m: float                     # 1-sigma of the predicted position there (largest axis) [m]
+    reason: str = ""
+    intercept_t_s: float = math.nan  # time the prediction puts the floater at xy [s]
+
+
+@dataclass(frozen=True)
+class MissionPlan:
+    success: bool
+    path: np.ndarray                 # (N, 2) start ... final target
+    key_node_indices: tuple[int, ...]  # path index of each planned target, then of the final target
+    targets: tuple[PlannedTarget, ...]  # planned in visiting order, then skipped
+    final_xy: np.ndarray
+    eta_final_s: float
+    iterations: int
+    node_count: int
+    planning_time_s: float
+    failure_reason: str = ""
+    start_escaped: bool = False
+    legs: tuple[RrtResult, ...] = ()
+
+    @property
+    def length_m(self) -> float:
+        return polyline_length(self.path)
+
+
+def escape_point(world: CollisionWorld, xy, max_distance_m: float | None = None) -> np.ndarray | None:
+    """Nearest free point reachable in a straight line that keeps hull_radius_m from every reef,
+    for a start inside the safety margin; None when there is none within max_distance_m."""
+    xy = np.asarray(xy, dtype=float)
+    hull = world.settings.hull_radius_m
+    max_d = max_distance_m if max_distance_m is not None else 2.0 * world.buffer_distance_m
+    radii = np.linspace(max_d / 16.0, max_d, 16)
+    ang = np.linspace(0.0, 2.0 * math.pi, 48, endpoint=False)
+    for r in radii:
+        cand = xy + r * np.column_stack([np.cos(ang), np.sin(ang)])
+        ok = world.points_free(cand)
+        for c in cand[ok]:
+            seg = LineString([xy, c])
+            if world.boundary.buffer(-hull).covers(seg) and all(rf.distance(seg) >= hull for rf in world.reefs):
+                return c
+    return None
+
+
+def _fail(reason: str, t_start: float, final_xy, targets=()) -> MissionPlan:
+    return MissionPlan(False, np.zeros((0, 2)), (), tuple(targets), np.asarray(final_xy, dtype=float),
+                       math.nan, 0, 0, time.perf_counter() - t_start, reason)
+
+
+def _velocity(query, tid: int, t_s: float) -> np.ndarray:
+    a, _ = query.position(tid, t_s)
+    b, _ = query.position(tid, t_s + 1.0)
+    return np.asarray(b, dtype=float) - np.asarray(a, dtype=float)
+
+
+def plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query, rrt: RrtSettings,
+                 speed_mps: float, *, vis=None, track_ids=None, order: OrderSettings = OrderSettings(),
+                 allow_start_escape: bool = False, intercept_tolerance_m: float = 0.2,
+                 reach_tolerance_m: float = 0.0) -> MissionPlan:
+    t_start = time.perf_counter()
+    start = np.asarray(start_xy, dtype=float).reshape(2)
+    final = np.asarray(final_xy, dtype=float).reshape(2)
+    if not (np.all(np.isfinite(start)) and np.all(np.isfinite(final)) and math.isfinite(t0_s)):
+        return _fail("start, final target or time is not finite", t_start, final)
+    if not (math.isfinite(speed_mps) and speed_mps > 0.0):
+        return _fail(f"boat speed must be > 0, got {speed_mps}", t_start, final)
+    prefix: list[np.ndarray] = []
+    escaped = False
+    why = world.where_blocked(start)
+    if why:
+        inside = any(r.covers(Point(start)) for r in world.reefs) or not world.boundary.contains(Point(start))
+        esc = escape_point(world, start) if (allow_start_escape and not inside) else None
+        if esc is None:
+            return _fail(f"start {why}", t_start, final)
+        prefix = [start]
+        start = esc
+        escaped = True
+    why = world.where_blocked(final)
+    if why:
+        return _fail(f"final target {why}", t_start, final)
+
+    t0 = float(t0_s)
+    t_escape = float(np.hypot(*(start - prefix[0]))) / speed_mps if prefix else 0.0
+    ids = list(query.track_ids()) if (query is not None and track_ids is None) else list(track_ids or [])
+    targets_done: list[PlannedTarget] = []
+    skipped: list[PlannedTarget] = []
+    visit_order: list[int] = []
+    if query is not None and ids:
+        res = order_targets(query, start, t0 + t_escape, speed_mps, final, world=world, vis=vis,
+                            track_ids=ids, settings=order, reach_tolerance_m=reach_tolerance_m)
+        visit_order = [v.track_id for v in res.visits]
+        for s in res.skipped:
+            skipped.append(PlannedTarget(s.track_id, STATUS_SKIPPED, np.full(2, np.nan), math.nan, math.nan, s.reason))
+        timer = RouteTimer(query, start, t0, speed_mps, final, world=world, vis=vis, track_ids=[],
+                           reach_tolerance_m=reach_tolerance_m)
+
+    pieces: list[np.ndarray] = [np.asarray(prefix).reshape(-1, 2)] if prefix else []
+    key_pos: list[int] = []           # index into the concatenated path
+    legs: list[RrtResult] = []
+    cur, t = start, t0 + t_escape
+    n_path = len(prefix)
+
+    def append_leg(path: np.ndarray) -> int:
+        """Append a leg's path (dropping its first point when it repeats the last one); returns
+        the concatenated index of the leg's last point. The leg's point i lands at base + i with
+        base = the returned index - (len(path) - 1)."""
+        nonlocal n_path
+        repeat = n_path > 0 and np.array_equal(pieces[-1][-1], path[0])
+        p = path[1:] if repeat else path
+        pieces.append(p)
+        n_path += len(p)
+        return n_path - 1
+
+    remaining = list(visit_order)
+    leg_index = 0
+    while remaining:
+        tid = remaining.pop(0)
+        ic = timer.detour_intercept(tid, cur, t)   # detour-aware, from where the boat really is
+        if ic is None:
+            skipped.append(PlannedTarget(tid, STATUS_SKIPPED, np.full(2, np.nan), math.nan, math.nan,
+                                         "no intercept from the boat's arrival at the previous point"))
+            continue
+        goal = world.snap_to_free(ic.xy, reach_tolerance_m)
+        if goal is None:
+            skipped.append(PlannedTarget(tid, STATUS_SKIPPED, np.asarray(ic.xy, dtype=float), float(ic.t_s),
+                                         Visit(tid, ic.t_s, ic.xy, ic.cov).std_m, f"intercept {world.where_blocked(ic.xy)}"))
+            continue
+        cleaning = None
+        if rrt.use_key_nodes and remaining:
+            cleaning = CleaningPoints(np.array([query.position(j, t)[0] for j in remaining], dtype=float),
+                                      np.array([_velocity(query, j, t) for j in remaining], dtype=float),
+                                      t, speed_mps)
+        leg = plan_rrt(world, cur, goal, dataclasses.replace(rrt, seed=(rrt.seed + 7919 * leg_index) % (2**31)), cleaning)
+        leg_index += 1
+        legs.append(leg)
+        if leg.success:
+            # re-time with the leg's real length: the floater must be at the point when the boat is
+            # (arriving early is fine: the boat waits for it)
+            t_arr = max(t + leg.length_m / speed_mps, float(ic.t_s))
+            if float(np.hypot(*(query.position(tid, t_arr)[0] - goal))) > intercept_tolerance_m:
+                straight = float(np.hypot(*(np.asarray(ic.xy) - cur)))
+                r2 = leg.length_m / straight if straight > 1e-9 else 1.0
+                ic2 = timer.intercept(tid, cur, t, max(r2, 1.0))
+                goal2 = world.snap_to_free(ic2.xy, reach_tolerance_m) if ic2 is not None else None
+                if goal2 is not None:
+                    leg2 = plan_rrt(world, cur, goal2, dataclasses.replace(rrt, seed=(rrt.seed + 7919 * leg_index) % (2**31)), cleaning)
+                    leg_index += 1
+                    legs.append(leg2)
+                    if leg2.success:
+                        leg, ic, goal = leg2, ic2, goal2
+        if not leg.success:
+            skipped.append(PlannedTarget(tid, STATUS_SKIPPED, np.asarray(ic.xy, dtype=float), float(ic.t_s),
+                                         Visit(tid, ic.t_s, ic.xy, ic.cov).std_m, f"no path: {leg.failure_reason}"))
+            continue
+        last = append_leg(leg.path)
+        base = last - (len(leg.path) - 1)
+        # cleaning points the leg went through (Figure 4): collected on the way
+        for ci, pi, tk in zip(leg.key_points, leg.key_node_indices, leg.key_times_s):
+            jid = remaining[ci]
+            xy, cov = query.position(jid, tk)
+            targets_done.append(PlannedTarget(jid, STATUS_PLANNED, leg.path[pi].copy(), tk,
+                                              Visit(jid, tk, xy, cov).std_m, "", tk))
+            key_pos.append(base + pi)
+        for ci in sorted(leg.key_points, reverse=True):
+            remaining.pop(ci)
+        t_arr = max(t + leg.length_m / speed_mps, float(ic.t_s))     # waits when early
+        xy_tgt, cov_tgt = query.position(tid, t_arr)
+        targets_done.append(PlannedTarget(tid, STATUS_PLANNED, np.asarray(goal, dtype=float), t_arr,
+                                          Visit(tid, t_arr, xy_tgt, cov_tgt).std_m, "", float(ic.t_s)))
+        key_pos.append(last)
+        cur, t = np.asarray(goal, dtype=float), t_arr
+
+    leg = plan_rrt(world, cur, final, dataclasses.replace(rrt, seed=(rrt.seed + 7919 * leg_index) % (2**31)))
+    legs.append(leg)
+    iters = sum(lg.iterations for lg in legs)
+    nodes = sum(lg.node_count for lg in legs)
+    if not leg.success:
+        plan = _fail(f"no path to the final target: {leg.failure_reason}", t_start, final, [*targets_done, *skipped])
+        return dataclasses.replace(plan, iterations=iters, node_count=nodes, legs=tuple(legs))
+    last = append_leg(leg.path)
+    path = np.vstack(pieces)
+    check_from = 1 if escaped else 0           # the escape move is checked against the hull instead
+    ok, why = world.path_is_free(path[check_from:])
+    if not ok:
+        return _fail(f"internal: mission path failed the exact collision check ({why})", t_start, final)
+    order_idx = np.argsort([pi for pi in key_pos], kind="stable")
+    targets_sorted = [targets_done[i] for i in order_idx]
+    keys_sorted = [key_pos[i] for i in order_idx]
+    return MissionPlan(True, path, (*keys_sorted, last), (*targets_sorted, *skipped), final,
+                       float(t + leg.length_m / speed_mps), iters, nodes, time.perf_counter() - t_start,
+                       "", escaped, tuple(legs))

@@ -1,0 +1,123 @@
+"""Cleaning order with the real drift_predictor PredictionQuery: the DP is optimal (brute force
+over permutations with the same timing), skipped targets say why, leg times respect obstacles,
+and the visibility graph finds the true optimum around a convex obstacle."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from shapely.geometry import MultiPoint, Point, box
+
+from drift_predictor.query import PredictionQuery, TrackPrediction
+from global_planner.collision import CollisionSettings, CollisionWorld
+from global_planner.ordering import OrderSettings, RouteTimer, _exact, _heuristic, brute_force_order, order_targets
+from global_planner.visibility import VisibilityGraph
+
+SPEED = 0.8
+
+
+def drifting(targets: dict[int, tuple], vel, t0=0.0, horizon=200.0) -> PredictionQuery:
+    t = t0 + np.linspace(0.0, horizon, 41)
+    preds = []
+    for tid, xy in targets.items():
+        v = np.asarray(vel[tid] if isinstance(vel, dict) else vel, dtype=float)
+        preds.append(TrackPrediction(tid, t, np.asarray(xy) + np.outer(t - t0, v), np.tile(np.eye(2) * 0.01, (len(t), 1, 1))))
+    return PredictionQuery(preds)
+
+
+@pytest.fixture(scope="module")
+def open_world():
+    return CollisionWorld(box(0, 0, 30, 30), [box(14, 10, 16, 20)], CollisionSettings(0.25, 0.5))
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_dp_matches_brute_force(seed, open_world):
+    rng = np.random.default_rng(seed)
+    n = 3 + seed % 3                                       # 3..5 targets
+    targets = {i + 1: tuple(rng.uniform(3, 27, 2)) for i in range(n)}
+    vel = {i + 1: tuple(rng.normal(0, 0.06, 2)) for i in range(n)}
+    q = drifting(targets, vel, horizon=120.0)
+    vis = VisibilityGraph(open_world)
+    timer = RouteTimer(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), world=open_world, vis=vis)
+    order = _exact(timer)
+    best, best_t = brute_force_order(timer)
+    assert len(order) == len(best)
+    assert timer.route(order)[0] == pytest.approx(best_t, abs=1e-9)
+    # the heuristic is never better than the optimum, and finds it on these small cases or comes close
+    h = _heuristic(timer, passes=4)
+    assert timer.route(h)[0] >= best_t - 1e-9
+    assert timer.route(h)[0] <= 1.1 * best_t
+
+
+def test_order_result_is_timed_and_uses_the_exact_method(open_world):
+    q = drifting({1: (5.0, 25.0), 2: (25.0, 5.0), 3: (10.0, 10.0)}, (0.0, 0.05))
+    res = order_targets(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), world=open_world, vis=VisibilityGraph(open_world))
+    assert res.method == "exact" and len(res.visits) == 3 and not res.skipped
+    t_prev, xy_prev = 0.0, np.array([2.0, 2.0])
+    for v in res.visits:
+        # each intercept is where the floater is at that time, and no faster than the boat
+        assert np.allclose(v.xy, q.position(v.track_id, v.t_s)[0], atol=1e-6)
+        assert v.t_s - t_prev >= np.hypot(*(v.xy - xy_prev)) / SPEED - 1e-6
+        t_prev, xy_prev = v.t_s, v.xy
+    assert res.final_time_s >= t_prev + np.hypot(*(np.array([28.0, 28.0]) - xy_prev)) / SPEED - 1e-6
+
+
+def test_heuristic_above_exact_limit(open_world):
+    rng = np.random.default_rng(5)
+    targets = {i: tuple(rng.uniform(3, 27, 2)) for i in range(1, 11)}
+    q = drifting(targets, (0.02, 0.0))
+    res = order_targets(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), world=open_world, vis=VisibilityGraph(open_world),
+                        settings=OrderSettings(exact_max_targets=8))
+    assert res.method == "heuristic" and len(res.visits) == 10
+    assert sorted(v.track_id for v in res.visits) == list(range(1, 11))
+
+
+def test_skipped_targets_have_reasons(open_world):
+    q = drifting({1: (5.0, 5.0),            # fine
+                  2: (20.0, 20.0),          # runs away faster than the boat
+                  3: (15.0, 15.0),          # sits inside the reef
+                  4: (29.9, 15.0)},         # too close to the area boundary (static)
+                 {1: (0, 0), 2: (1.5, 1.5), 3: (0, 0), 4: (0, 0)}, horizon=60.0)
+    res = order_targets(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), world=open_world, vis=VisibilityGraph(open_world))
+    assert [v.track_id for v in res.visits] == [1]
+    why = {s.track_id: s.reason for s in res.skipped}
+    assert set(why) == {2, 3, 4}
+    assert "no intercept" in why[2]
+    assert "inside obstacle 'reef_0'" in why[3]
+    assert "area boundary" in why[4]
+
+
+def test_capture_radius_lets_a_target_near_a_reef_count(open_world):
+    q = PredictionQuery.static({1: (16.6, 15.0)}, 0.0)      # 0.6 m from the reef: inside the clearance
+    vis = VisibilityGraph(open_world)
+    assert order_targets(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), world=open_world, vis=vis).skipped
+    res = order_targets(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), world=open_world, vis=vis, reach_tolerance_m=0.35)
+    assert [v.track_id for v in res.visits] == [1] and not res.skipped
+
+
+def test_leg_times_follow_the_detour_around_obstacles(open_world):
+    vis = VisibilityGraph(open_world)
+    q = PredictionQuery.static({1: (20.0, 15.0)}, 0.0)       # behind the wall seen from (10, 15)
+    res = order_targets(q, (10.0, 15.0), 0.0, SPEED, (20.0, 16.0), world=open_world, vis=vis)
+    detour, _ = vis.shortest_path((10.0, 15.0), (20.0, 15.0))
+    assert detour > 10.0 + 1.0
+    assert res.visits[0].t_s == pytest.approx(detour / SPEED, rel=1e-6)
+
+
+def test_visibility_graph_is_the_optimum_around_a_convex_obstacle(open_world):
+    """Ground truth: around one convex obstacle the shortest path is the shorter side of the convex
+    hull of the (buffered) obstacle, the start and the goal."""
+    vis = VisibilityGraph(open_world)
+    a, b = (10.0, 13.0), (20.0, 16.0)
+    length, path = vis.shortest_path(a, b)
+    assert open_world.path_is_free(path)[0]
+    hull = MultiPoint([*open_world.buffered[0].exterior.coords, a, b]).convex_hull.exterior
+    sa, sb = hull.project(Point(a)), hull.project(Point(b))
+    one = abs(sb - sa)
+    truth = min(one, hull.length - one)
+    assert length == pytest.approx(truth, rel=2e-4)
+    # no obstacle between: the straight line
+    assert vis.shortest_path((2.0, 2.0), (8.0, 9.0))[0] == pytest.approx(math.hypot(6.0, 7.0))
+    # a point inside the reef: unreachable
+    assert vis.shortest_path((2.0, 2.0), (15.0, 15.0))[0] == math.inf

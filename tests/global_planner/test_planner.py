@@ -1,0 +1,116 @@
+"""Whole cleaning missions on the paper map: start -> intercepts -> final target, never through a reef."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from gp_testmaps import assert_path_clear
+
+from asv_sim.scenario import load_scenario
+from drift_predictor.query import PredictionQuery, TrackPrediction
+from global_planner.collision import CollisionWorld
+from global_planner.planner import STATUS_PLANNED, STATUS_SKIPPED, escape_point, plan_mission
+from global_planner.rrt import RrtSettings
+from global_planner.visibility import VisibilityGraph
+from rostest_helpers import REPO
+
+PAPER = load_scenario(REPO / "bringup" / "scenarios" / "uniform_0p10.yaml")
+RRT = RrtSettings.for_variant("improved", refine_iterations=80, seed=1)
+SPEED = 0.6
+
+
+@pytest.fixture(scope="module")
+def world():
+    return CollisionWorld.from_scenario(PAPER)
+
+
+@pytest.fixture(scope="module")
+def vis(world):
+    return VisibilityGraph(world)
+
+
+def drifting_floaters(t0: float = 0.0) -> PredictionQuery:
+    """The scenario's floaters drifting with its 0.10 m/s northward current."""
+    t = t0 + np.arange(0.0, 121.0, 4.0)
+    return PredictionQuery(TrackPrediction(i + 1, t, np.asarray(xy) + np.outer(t - t0, (0.0, 0.1)),
+                                           np.tile(np.eye(2) * 0.01, (len(t), 1, 1)))
+                           for i, xy in enumerate(PAPER.floaters))
+
+
+@pytest.mark.parametrize("variant", ["rrt_star", "improved"])
+def test_mission_through_drifting_floaters(world, vis, variant):
+    q = drifting_floaters()
+    plan = plan_mission(world, PAPER.start_xy, 0.0, PAPER.final_target, q,
+                        RrtSettings.for_variant(variant, refine_iterations=80, seed=2), SPEED, vis=vis,
+                        reach_tolerance_m=0.35)
+    assert plan.success, plan.failure_reason
+    assert_path_clear(world, plan.path, PAPER.start_xy, PAPER.final_target)
+    planned = [t for t in plan.targets if t.status == STATUS_PLANNED]
+    skipped = [t for t in plan.targets if t.status == STATUS_SKIPPED]
+    assert len(planned) + len(skipped) == len(PAPER.floaters)
+    assert all(t.reason for t in skipped) and len(planned) >= 4
+    assert len(plan.key_node_indices) == len(planned) + 1 and plan.key_node_indices[-1] == len(plan.path) - 1
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(plan.path, axis=0), axis=1))])
+    etas = [t.eta_s for t in planned]
+    assert etas == sorted(etas) and plan.eta_final_s >= etas[-1]
+    for t, k in zip(planned, plan.key_node_indices):
+        assert np.allclose(plan.path[k], t.xy)
+        assert t.eta_s >= s[k] / SPEED - 1e-9                      # no faster than the path allows (it may wait)
+        # the floater is within the capture radius + re-timing tolerance when the boat arrives
+        assert np.hypot(*(q.position(t.track_id, t.eta_s)[0] - t.xy)) <= 0.35 + 0.2 + 1e-6
+    assert plan.iterations == sum(leg.iterations for leg in plan.legs)
+    assert plan.node_count == sum(leg.node_count for leg in plan.legs)
+
+
+def test_mission_with_no_targets_goes_to_the_final_target(world, vis):
+    plan = plan_mission(world, PAPER.start_xy, 5.0, PAPER.final_target, None, RRT, SPEED, vis=vis)
+    assert plan.success and plan.targets == ()
+    assert_path_clear(world, plan.path, PAPER.start_xy, PAPER.final_target)
+    assert plan.key_node_indices == (len(plan.path) - 1,)
+    assert plan.eta_final_s == pytest.approx(5.0 + plan.length_m / SPEED)
+
+
+def test_target_in_a_reef_is_skipped_with_reason_others_planned(world, vis):
+    q = PredictionQuery.static({1: (2.2, 2.8), 2: (3.5, 1.2), 3: (6.8, 4.2)}, 0.0)     # 2 is in reef_a
+    plan = plan_mission(world, PAPER.start_xy, 0.0, PAPER.final_target, q, RRT, SPEED, vis=vis)
+    assert plan.success
+    status = {t.track_id: t for t in plan.targets}
+    assert status[2].status == STATUS_SKIPPED and "reef_a" in status[2].reason
+    assert status[1].status == STATUS_PLANNED and status[3].status == STATUS_PLANNED
+    assert_path_clear(world, plan.path, PAPER.start_xy, PAPER.final_target)
+
+
+@pytest.mark.parametrize("start,final,fragment", [
+    ((3.5, 1.0), (9.0, 2.0), "start (3.50, 1.00) is inside obstacle 'reef_a'"),
+    ((1.0, 1.0), (6.5, 2.0), "final target (6.50, 2.00) is inside obstacle 'reef_b'"),
+    ((1.0, 1.0), (6.5, 3.2), "final target (6.50, 3.20) is 0.40 m from obstacle 'reef_b'"),
+])
+def test_start_or_final_blocked_is_an_explicit_error(world, vis, start, final, fragment):
+    plan = plan_mission(world, start, 0.0, final, None, RRT, SPEED, vis=vis, allow_start_escape=True)
+    assert not plan.success and fragment in plan.failure_reason and len(plan.path) == 0
+
+
+def test_start_inside_the_safety_margin_escapes_only_when_allowed(world, vis):
+    start = (2.75, 1.5)               # 0.25 m west of reef_a: inside the 0.75 m clearance, not the reef
+    plan = plan_mission(world, start, 0.0, PAPER.final_target, None, RRT, SPEED, vis=vis)
+    assert not plan.success and "from obstacle 'reef_a'" in plan.failure_reason
+    plan = plan_mission(world, start, 0.0, PAPER.final_target, None, RRT, SPEED, vis=vis, allow_start_escape=True)
+    assert plan.success and plan.start_escaped
+    esc = escape_point(world, start)
+    assert np.array_equal(plan.path[0], start) and np.array_equal(plan.path[1], esc)
+    assert world.path_is_free(plan.path[1:])[0]
+    # the escape move itself keeps the hull off the reef
+    from shapely.geometry import LineString
+    assert min(r.distance(LineString(plan.path[:2])) for r in world.reefs) >= world.settings.hull_radius_m - 1e-9
+
+
+def test_unreachable_target_is_skipped_not_fatal():
+    from shapely.geometry import box
+    ring = box(3, 3, 7, 7).difference(box(4.0, 4.0, 6.0, 6.0))          # a lagoon with no way in
+    w = CollisionWorld(box(0, 0, 10, 10), [ring])
+    q = PredictionQuery.static({1: (5.0, 5.0), 2: (1.5, 8.5)}, 0.0)
+    plan = plan_mission(w, (1.0, 1.0), 0.0, (9.0, 9.0), q, RRT, SPEED, vis=VisibilityGraph(w))
+    assert plan.success
+    st = {t.track_id: t for t in plan.targets}
+    assert st[2].status == STATUS_PLANNED
+    assert st[1].status == STATUS_SKIPPED and "not reachable around the obstacles" in st[1].reason
+    assert_path_clear(w, plan.path, (1.0, 1.0), (9.0, 9.0))

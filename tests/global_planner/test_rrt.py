@@ -1,0 +1,219 @@
+"""RRT* (traditional and improved) and its collision model against plain-shapely ground truth."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from gp_testmaps import CLEARANCE, assert_path_clear, random_free_point, random_world
+from shapely.geometry import LineString, Point, box
+
+from asv_sim.scenario import load_scenario
+from global_planner.collision import CollisionSettings, CollisionWorld, polyline_length
+from global_planner.rrt import CleaningPoints, RrtSettings, compute_band, plan_rrt, shortcut_path
+from global_planner.visibility import VisibilityGraph
+from rostest_helpers import REPO
+
+PAPER = load_scenario(REPO / "bringup" / "scenarios" / "uniform_0p10.yaml")
+CHEAP = dict(step_size_m=0.5, goal_tolerance_m=0.5, max_iterations=2000, refine_iterations=30)
+FAST = dict(step_size_m=0.8, goal_tolerance_m=0.8, rewire_radius_max_m=1.6, max_iterations=1500, refine_iterations=10)
+
+
+@pytest.fixture(scope="module")
+def paper_world() -> CollisionWorld:
+    return CollisionWorld.from_scenario(PAPER)
+
+
+# ------------------------------------------------------------------ collision model
+@pytest.mark.parametrize("seed", range(5))
+def test_segment_checks_agree_with_true_distance(seed):
+    """Conservative and tight: a segment closer than the clearance to a reef is never free; one
+    farther than the circumscribed buffer (0.75 / cos(pi/16)) is always free."""
+    w = random_world(seed)
+    rng = np.random.default_rng(100 + seed)
+    a = rng.uniform(0.8, 9.2, (400, 2))
+    b = a + rng.normal(0.0, 2.0, (400, 2))
+    b = np.clip(b, 0.8, 9.2)
+    free = w.segments_free(a, b)
+    for ok, p, q in zip(free, a, b):
+        d = min(r.distance(LineString([p, q])) for r in w.reefs)
+        if d < CLEARANCE:
+            assert not ok
+        if d > w.buffer_distance_m + 1e-9:
+            assert ok
+
+
+@pytest.mark.parametrize("xy,free", [((5.0, 6.74), False), ((5.0, 6.80), True), ((6.5, 6.5), False), ((6.57, 6.57), True),
+                                     ((6.0 + 0.75 / math.sqrt(2) - 0.01, 6.0 + 0.75 / math.sqrt(2) - 0.01), False),
+                                     ((0.74, 3.0), False), ((0.77, 3.0), True), ((5.0, 5.0), False)])
+def test_point_clearance_edges(xy, free):
+    w = CollisionWorld(box(0, 0, 10, 10), [box(4, 4, 6, 6)], CollisionSettings(0.25, 0.5))
+    assert w.point_free(xy) is free
+
+
+def test_nearest_obstacle_points_match_shapely():
+    w = random_world(3)
+    from shapely.ops import nearest_points
+    q = np.array([2.0, 7.5])
+    pts, d = w.nearest_obstacle_points(q)
+    shapes = [*w.reefs, w.boundary.exterior]
+    assert len(pts) == len(shapes)
+    for p, dist, s in zip(pts, d, shapes):
+        ref = nearest_points(s, Point(q))[0]
+        assert dist == pytest.approx(s.distance(Point(q)), abs=1e-9)
+        assert np.allclose(p, [ref.x, ref.y], atol=1e-9)
+    near, _ = w.nearest_obstacle_points(q, within_m=float(np.sort(d)[1]) + 1e-9)
+    assert len(near) == 2
+
+
+# ------------------------------------------------------------------ every returned path is clear
+def test_random_maps_paths_clear_and_never_shorter_than_optimum():
+    """200 seeded maps, both variants (alternating): every success is collision-free by plain
+    shapely, starts and ends where asked and is no shorter than the visibility-graph optimum;
+    unreachable goals fail with a reason, reachable ones are (almost always) solved."""
+    solved = reachable = 0
+    for seed in range(200):
+        w = random_world(seed)
+        rng = np.random.default_rng(seed)
+        start, goal = random_free_point(w, rng), random_free_point(w, rng)
+        variant = "improved" if seed % 2 else "rrt_star"
+        res = plan_rrt(w, start, goal, RrtSettings.for_variant(variant, seed=seed, **FAST))
+        opt, _ = VisibilityGraph(w).shortest_path(start, goal)
+        if math.isfinite(opt):
+            reachable += 1
+        if res.success:
+            solved += 1
+            assert_path_clear(w, res.path, start, goal)
+            assert res.length_m == pytest.approx(polyline_length(res.path))
+            assert res.length_m >= opt - 1e-6
+            assert 0 <= res.iterations_to_first_solution <= res.iterations <= FAST["max_iterations"]
+            assert res.node_count <= res.iterations + 1
+        else:
+            assert res.failure_reason and len(res.path) == 0
+        if not math.isfinite(opt):
+            assert not res.success
+    assert reachable >= 150
+    assert solved >= 0.95 * reachable
+
+
+# ------------------------------------------------------------------ explicit errors
+@pytest.mark.parametrize("start,goal,fragment", [
+    ((5.0, 5.0), (9.0, 9.0), "start (5.00, 5.00) is inside obstacle 'reef_0'"),
+    ((1.0, 1.0), (5.0, 5.0), "goal (5.00, 5.00) is inside obstacle 'reef_0'"),
+    ((1.0, 1.0), (6.5, 5.0), "goal (6.50, 5.00) is 0.50 m from obstacle 'reef_0'"),
+    ((0.3, 1.0), (9.0, 9.0), "closer than the clearance"),
+    ((1.0, 1.0), (12.0, 5.0), "outside the area"),
+    ((math.nan, 1.0), (9.0, 9.0), "not finite"),
+])
+def test_start_or_goal_blocked_is_an_explicit_error(start, goal, fragment):
+    w = CollisionWorld(box(0, 0, 10, 10), [box(4, 4, 6, 6)], CollisionSettings(0.25, 0.5))
+    res = plan_rrt(w, start, goal, RrtSettings.for_variant("improved", **CHEAP))
+    assert not res.success
+    assert fragment in res.failure_reason
+    assert res.path.shape == (0, 2)
+
+
+def test_enclosed_goal_fails_within_budget():
+    ring = box(3, 3, 7, 7).difference(box(4.9, 4.9, 5.1, 5.1))     # the goal is walled in
+    w = CollisionWorld(box(0, 0, 10, 10), [ring], CollisionSettings(0.05, 0.0))
+    res = plan_rrt(w, (1.0, 1.0), (5.0, 5.0), RrtSettings(max_iterations=300, step_size_m=0.5))
+    assert not res.success and "no path within 300 iterations" in res.failure_reason
+
+
+# ------------------------------------------------------------------ the paper's claim, measured
+def test_improved_needs_fewer_iterations_than_rrt_star_on_paper_map(paper_world):
+    it = {}
+    for variant in ("rrt_star", "improved"):
+        runs = [plan_rrt(paper_world, PAPER.start_xy, PAPER.final_target,
+                         RrtSettings.for_variant(variant, seed=s, refine_iterations=0)) for s in range(15)]
+        assert all(r.success for r in runs)
+        it[variant] = float(np.median([r.iterations_to_first_solution for r in runs]))
+    assert it["improved"] < it["rrt_star"], it
+
+
+def test_deterministic_for_a_seed(paper_world):
+    s = RrtSettings.for_variant("improved", seed=11, **CHEAP)
+    a = plan_rrt(paper_world, PAPER.start_xy, PAPER.final_target, s)
+    b = plan_rrt(paper_world, PAPER.start_xy, PAPER.final_target, s)
+    c = plan_rrt(paper_world, PAPER.start_xy, PAPER.final_target, dataclasses.replace(s, seed=12))
+    assert np.array_equal(a.path, b.path) and a.iterations == b.iterations
+    assert not np.array_equal(a.path, c.path)
+
+
+# ------------------------------------------------------------------ band (eq. 2, Table 1)
+def _band_world():
+    # one reef on the start-goal line (y in [4, 7]), one off it (ignored: not an initial obstacle)
+    return CollisionWorld(box(0, 0, 20, 12), [box(9, 4, 11, 7), box(15, 9, 17, 11)], CollisionSettings(0.25, 0.5))
+
+
+@pytest.mark.parametrize("extra", [0, 2])
+def test_band_offsets_until_each_side_clears_the_initial_obstacles(extra):
+    w = _band_world()
+    d = w.buffer_distance_m                         # 0.7647 m: the buffered reef spans y in [3.235, 7.765]
+    band = compute_band(w, (1.0, 5.0), (19.0, 5.0), 0.5, extra)
+    assert band.initial_obstacles == (0,)
+    # upward: 5 + k 0.5 > 7 + d  -> k = 6 (3.0 m); downward: 5 - k 0.5 < 4 - d -> k = 4 (2.0 m)
+    assert band.t_plus == pytest.approx(0.5 * (6 + extra))
+    assert band.t_minus == pytest.approx(0.5 * (4 + extra))
+    assert math.ceil((7 + d - 5) / 0.5) == 6 and math.ceil((5 - 4 + d) / 0.5) == 4
+    assert band.contains([(10.0, 5.0 + band.t_plus - 1e-6), (10.0, 5.0 - band.t_minus + 1e-6)]).all()
+    assert not band.contains([(10.0, 5.0 + band.t_plus + 1e-3), (10.0, 5.0 - band.t_minus - 1e-3)]).any()
+    # the final offsets really clear the initial obstacle, the one before does not (upwards)
+    up = lambda t: LineString([(1.0, 5.0 + t), (19.0, 5.0 + t)])
+    assert not w.buffered[0].intersects(up(0.5 * 6)) and w.buffered[0].intersects(up(0.5 * 5))
+
+
+def test_band_restricts_the_samples_and_tree(paper_world):
+    """With the band on and an ample patience, every tree node lies in the band: path nodes show it."""
+    s = RrtSettings.for_variant("rrt_star", use_band=True, seed=4, goal_bias=0.0, band_patience_iterations=10**6,
+                                **CHEAP)
+    res = plan_rrt(paper_world, PAPER.start_xy, PAPER.final_target, s)
+    assert res.success and res.band is not None and res.band_widenings == 0
+    assert res.band.contains(res.path).all()
+
+
+def test_band_widens_when_it_holds_no_path():
+    # a wall across the whole band forces the detour far outside it
+    w = CollisionWorld(box(0, 0, 20, 20), [box(9, 0, 11, 16)], CollisionSettings(0.25, 0.5))
+    s = RrtSettings.for_variant("rrt_star", use_band=True, seed=1, band_patience_iterations=200, delta_s_m=0.5,
+                                band_extra_steps=0, max_iterations=20000, refine_iterations=10)
+    res = plan_rrt(w, (2.0, 2.0), (18.0, 2.0), s)
+    assert res.success and res.band_widenings >= 1
+    assert res.path[:, 1].max() > 16.7
+
+
+# ------------------------------------------------------------------ key nodes (Figure 4), shortcut
+def test_cleaning_point_near_the_path_becomes_a_key_node():
+    w = CollisionWorld(box(0, 0, 20, 6), [], CollisionSettings(0.25, 0.5))
+    # a floater drifting north, 0.6 m below the straight line at the moment the boat passes x = 8
+    speed = 0.8
+    t_pass = 7.0 / speed
+    cp = CleaningPoints(np.array([[8.0, 3.0 - 0.6 - 0.05 * t_pass]]), np.array([[0.0, 0.05]]), 0.0, speed)
+    on = RrtSettings.for_variant("improved", seed=2, **CHEAP)
+    res = plan_rrt(w, (1.0, 3.0), (19.0, 3.0), on, cp)
+    assert res.success and res.key_points == (0,)
+    k = res.key_node_indices[0]
+    t_k = res.key_times_s[0]
+    assert np.allclose(res.path[k], cp.at(t_k)[0], atol=0.3)       # the floater is there then (re-timed)
+    assert np.hypot(*(res.path[k] - cp.at(t_pass)[0])) < 0.3
+    off = plan_rrt(w, (1.0, 3.0), (19.0, 3.0), dataclasses.replace(on, use_key_nodes=False), cp)
+    assert off.key_points == ()
+    far = CleaningPoints(np.array([[8.0, 0.9]]), np.zeros((1, 2)), 0.0, speed)   # 2.1 m off the line
+    assert plan_rrt(w, (1.0, 3.0), (19.0, 3.0), on, far).key_points == ()
+
+
+def test_shortcut_never_lengthens_and_keeps_key_nodes(paper_world):
+    res = plan_rrt(paper_world, PAPER.start_xy, PAPER.final_target, RrtSettings.for_variant("rrt_star", seed=5, **CHEAP))
+    keep = (len(res.path) // 2,)
+    short, kept = shortcut_path(paper_world, res.path, keep)
+    assert polyline_length(short) <= res.length_m + 1e-9
+    assert np.array_equal(short[kept[0]], res.path[keep[0]])
+    assert paper_world.path_is_free(short)[0]
+
+
+@pytest.mark.parametrize("field,value", [("step_size_m", 0.0), ("goal_bias", 1.5), ("max_iterations", 0),
+                                         ("delta_s_m", -1.0), ("rho0_m", math.nan), ("band_growth", 1.0)])
+def test_settings_reject_bad_values_naming_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        RrtSettings(**{field: value})
