@@ -25,7 +25,7 @@ global_planner:
     goal_tolerance_m: 0.5
     rewire_gamma_m: 0.0             # 0: from the free area
     rewire_radius_max_m: 1.5
-    refine_iterations: 500
+    refine_iterations: 150
     time_budget_s: 0.0              # 0: no wall-time budget per leg
     delta_s_m: 0.5                  # band offset step (eq. 2)
     band_extra_steps: 3

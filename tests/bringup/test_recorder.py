@@ -199,7 +199,8 @@ def test_hard_kill_keeps_written_chunks(ros, tmp_path):
                     log_time_order=False):
                 if ch.topic == "/chatter":
                     decoded.append(dec.data)
-    assert len(decoded) >= 3 * 4096 // 600
+    # three chunks hold at least a few /chatter messages (other topics share them: /clock, /rosout)
+    assert len(decoded) >= 8
     assert decoded == sent[:len(decoded)]
     # our reader (also used by replay) sees the same, and the repaired bag opens in rosbags
     ours = [m for m in bag.iter_messages(bag_dir) if m.topic == "/chatter"]

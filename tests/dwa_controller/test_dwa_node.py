@@ -117,6 +117,7 @@ def test_node_steers_to_the_first_key_node_and_stops_on_stale_odometry(ros):
     wm.obstacles = [polygon([(6.5, 6.5), (8.0, 6.5), (8.0, 8.0), (6.5, 8.0)])]
     wm.obstacle_names = ["reef"]
     pub_map.publish(wm)
+    ODOM_TIMEOUT_S = 0.5  # noqa: N806
     plan = make_plan(from_sec(0.0))
     pub_plan.publish(plan)
     pub_path.publish(plan.path)
@@ -124,7 +125,7 @@ def test_node_steers_to_the_first_key_node_and_stops_on_stale_odometry(ros):
     ros.start("dwa_controller.node", name="dwa_controller",
               params_file=REPO / "bringup" / "config" / "dwa_controller.yaml",
               params={"use_sim_time": True, "max_speed_mps": 0.8, "max_accel_mps2": 0.8,
-                      "hull_radius_m": 0.25, "arrive_radius_m": 0.4})
+                      "hull_radius_m": 0.25, "arrive_radius_m": 0.4, "odom_timeout_s": ODOM_TIMEOUT_S})
 
     def dist_to_key() -> float:
         return math.hypot(boat.x - KEY[0], boat.y - KEY[1])
@@ -149,10 +150,10 @@ def test_node_steers_to_the_first_key_node_and_stops_on_stale_odometry(ros):
     assert len(ev.samples[0].critic_costs) == len(ev.critic_names)
     assert (ev.segment_target.x, ev.segment_target.y) == KEY and ev.segment_index == 0
 
-    # stop the odometry: within odom_timeout_s (0.5 s sim) the commands go to zero and stay there
+    # stop the odometry: within odom_timeout_s the commands go to zero and stay there
     sim["odom"] = False
     t_stop = sim["t"]
-    late = lambda: [c for c in cmds if c[0] > t_stop + 0.6]  # noqa: E731
+    late = lambda: [c for c in cmds if c[0] > t_stop + ODOM_TIMEOUT_S + 0.1]  # noqa: E731
     ros.wait_for(lambda: len(late()) >= 10, 20.0, "commands after the odometry stopped")
     assert all(c[1] == 0.0 and c[2] == 0.0 for c in late()), late()[:5]
 

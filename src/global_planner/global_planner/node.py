@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -73,6 +74,7 @@ class PlannerNodeSettings:
     predictions_max_age_s: float = field(default=10.0, metadata=_spec("older predictions are rejected [sim s]", 0.01, 3600.0))
     allow_start_escape: bool = field(default=True, metadata=_spec("a start inside the safety margin (not the reef) escapes to free space first"))
     request_resurvey: bool = field(default=True, metadata=_spec("call /uav/survey when the next segment starts"))
+    first_plan_wait_s: float = field(default=5.0, metadata=_spec("before the first confirmed track, wait this long (sim time) before planning straight to the final target [s]", 0.0, 3600.0))
 
     def __post_init__(self) -> None:
         check(self.variant in (*VARIANTS, "custom"), "variant", f"must be rrt_star, improved or custom, got {self.variant!r}")
@@ -130,6 +132,8 @@ class GlobalPlannerNode(Node):
         self._last_attempt_s = -math.inf
         self._last_failed = False
         self._segment = 0
+        self._worker: threading.Thread | None = None
+        self._worker_result: tuple = ()
         qos_latched = qos.LATCHED
         self._plan_pub = self.create_publisher(CleaningPlan, "/planner/plan", qos_latched)
         self._path_pub = self.create_publisher(Path, "/planner/path", qos_latched)
@@ -253,6 +257,11 @@ class GlobalPlannerNode(Node):
 
     def _tick(self) -> None:
         s = self._node_binding.settings
+        if self._worker is not None:
+            if self._worker.is_alive():
+                return                      # a plan is being computed off the executor thread
+            self._worker = None
+            self._finish_plan(*self._worker_result)
         now = now_sec(self)
         reasons = []
         if self._map_dirty:
@@ -265,6 +274,8 @@ class GlobalPlannerNode(Node):
             self.get_logger().warning("global_planner: no final_targets_xy set; not planning", throttle_duration_sec=10.0)
             return
         ids = self._target_ids()
+        if self._plan is None and not ids and now < s.first_plan_wait_s:
+            return                          # the first survey frames are on their way: plan with targets
         urgent = bool(reasons) or self._plan is None
         if self._plan is None:
             reasons.append("first plan")
@@ -315,14 +326,37 @@ class GlobalPlannerNode(Node):
             f"global_planner: re-survey requested: {f.result().message if f.result() else 'no answer'}"))
 
     def _make_plan(self, now: float, final: np.ndarray, ids: list[int], reason: str) -> None:
+        """Start planning on a worker thread from a snapshot of the inputs.
+
+        Planning takes a noticeable fraction of a second; on the executor thread it would freeze the
+        node's clock and subscriptions meanwhile. The timer publishes the result when it is done
+        (_finish_plan); the controller keeps following the previous plan until then."""
         s = self._node_binding.settings
         base = self._rrt_binding.settings
         rrt = base if s.variant == "custom" else RrtSettings.for_variant(s.variant, base=base)
         rrt = dataclasses.replace(rrt, seed=(base.seed + self._plan_id) % (2**31))
         speed = s.boat_speed_mps * s.cruise_speed_fraction
-        plan = plan_mission(self._world, self._boat_xy, now, final, self._query if ids else None, rrt, speed,
-                            vis=self._vis, track_ids=ids, order=self._order_binding.settings,
-                            allow_start_escape=s.allow_start_escape, reach_tolerance_m=s.capture_radius_m)
+        args = (self._world, np.array(self._boat_xy), now, final, self._query if ids else None, rrt, speed)
+        kwargs = dict(vis=self._vis, track_ids=list(ids), order=self._order_binding.settings,
+                      allow_start_escape=s.allow_start_escape, reach_tolerance_m=s.capture_radius_m)
+
+        def work() -> None:
+            try:
+                plan = plan_mission(*args, **kwargs)
+            except Exception as exc:  # noqa: BLE001 - reported and retried by the timer, never lost
+                plan = exc
+            self._worker_result = (plan, now, list(ids), reason)
+
+        self._worker = threading.Thread(target=work, name="planner", daemon=True)
+        self._worker.start()
+
+    def _finish_plan(self, plan: MissionPlan | Exception, now: float, ids: list[int], reason: str) -> None:
+        s = self._node_binding.settings
+        if isinstance(plan, Exception):
+            self._last_failed = True
+            self._pending.append("retry after a failed plan")
+            self.get_logger().error(f"global_planner: planner raised {plan!r} ({reason})")
+            return
         self._last_failed = not plan.success
         if not plan.success:
             if "retry after a failed plan" not in self._pending:
