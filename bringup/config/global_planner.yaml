@@ -11,7 +11,7 @@ global_planner:
     capture_radius_m: 0.35          # an intercept inside the clearance is reached from a free point this close
     cruise_speed_fraction: 0.75     # intercepts are timed at this fraction of boat_speed_mps
     rate_hz: 4.0
-    replan_intercept_shift_m: 0.5
+    replan_intercept_shift_m: 1.0
     replan_path_deviation_m: 1.0
     replan_min_interval_s: 2.0
     odom_max_age_s: 2.0
@@ -25,12 +25,12 @@ global_planner:
     goal_tolerance_m: 0.5
     rewire_gamma_m: 0.0             # 0: from the free area
     rewire_radius_max_m: 1.5
-    refine_iterations: 150
+    refine_iterations: 60            # replanning runs while the boat moves: keep a plan well under a second
     time_budget_s: 0.0              # 0: no wall-time budget per leg
     delta_s_m: 0.5                  # band offset step (eq. 2)
     band_extra_steps: 3
     band_sample_fraction: 1.0
-    band_patience_iterations: 1500
+    band_patience_iterations: 200
     band_growth: 1.5
     zeta: 1.0                       # eq. 3
     eta: 1.0                        # eq. 4

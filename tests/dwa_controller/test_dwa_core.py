@@ -154,9 +154,22 @@ def test_planner_all_invalid_stops():
     field = build_distance_field([(0, -5), (10, -5), (10, 5), (0, 5)], [[(2.0, -5), (3.0, -5), (3.0, 5), (2.0, 5)]])
     p = DwaPlanner(DwaSettings(), default_critics())
     res = p.plan(BoatState(1.45, 0.0, 0.0, v=0.8), LocalProblem(goal_xy=(5.0, 0.0), distance_field=field))
-    assert res.blocked
+    assert res.blocked and not res.evading
     assert res.best_index == -1 and res.v_mps == 0.0 and res.w_radps == 0.0
     assert not res.valid.any() and np.isinf(res.total).all()
+
+
+def test_planner_evades_when_only_moving_obstacles_block_every_sample():
+    # a fast obstacle bearing down on a slow boat: every rollout meets it within the horizon, so
+    # holding still is no option; the boat takes the sample that stays farthest from it
+    p = DwaPlanner(DwaSettings(), default_critics())
+    ob = ObstacleSet(np.array([[1.6, 0.0]]), np.array([[-0.6, 0.0]]), np.array([0.3]))
+    res = p.plan(BoatState(0.0, 0.0, 0.0, v=0.1), LocalProblem(goal_xy=(5.0, 0.0), obstacles=ob))
+    assert res.blocked and res.evading and not res.valid.any()
+    oc = np.hypot(*(res.rollouts.xy - ob.at(res.rollouts.t_s)[None, :, 0, :]).transpose(2, 0, 1)).min(axis=1)
+    assert oc[res.best_index] == pytest.approx(oc.max())
+    hold = np.hypot(*(ob.at(res.rollouts.t_s)[:, 0, :]).T).min()      # a boat staying at the origin
+    assert oc[res.best_index] > hold + 0.1
 
 
 def test_planner_picks_valid_samples_only_around_an_obstacle():

@@ -19,7 +19,9 @@ One control cycle (:meth:`DwaPlanner.plan`):
 4. every critic (critics.py) scores every rollout; colliding rollouts are invalid; the total is
    sum(weight * normalised cost) (eq. 7, with the normalisation across samples chosen by
    ``normalization``); the valid sample with the lowest total wins. When every sample is invalid
-   the result is ``blocked`` and the command is zero (stop and hold, never creep).
+   the result is ``blocked`` and the command is zero (stop and hold, never creep) -- unless only
+   moving obstacles invalidate the samples: a boat holding still would be run into, so it takes the
+   reef-safe sample with the largest clearance from them (``evading``).
 
 Frames: map ENU [m], yaw from east CCW [rad]; commands are base_link FLU (v forward through the
 water, w CCW).
@@ -279,7 +281,8 @@ class DwaResult:
     v_mps: float                 # command (0 when blocked)
     w_radps: float
     blocked: bool                # every sample invalid
-    best_index: int              # -1 when blocked
+    evading: bool                # blocked by moving obstacles only: best_index is the evasive sample
+    best_index: int              # -1 when blocked (and not evading)
     window: Window
     critic_names: tuple[str, ...]
     critic_weights: tuple[float, ...]
@@ -342,21 +345,33 @@ class DwaPlanner:
         n = v.size
         costs = np.zeros((n, len(self.critics)))
         valid = np.ones(n, dtype=bool)
+        static_valid = np.ones(n, dtype=bool)     # valid apart from the moving obstacles
         for k, critic in enumerate(self.critics):
             res = critic.evaluate(ctx)
             costs[:, k] = res.cost
             if res.invalid is not None:
                 valid &= ~res.invalid
+                if critic.name != "obstacles":
+                    static_valid &= ~res.invalid
         weights = np.array([c.weight for c in self.critics], dtype=float)
         norm = _normalise(costs, valid, s.normalization)
         total = np.where(valid, norm @ weights if len(weights) else np.zeros(n), np.inf)
         blocked = not bool(np.any(valid))
-        if blocked:
+        evading = False
+        if blocked and len(ctx.obstacles) > 0 and bool(np.any(static_valid)):
+            # Only moving obstacles block every rollout: holding still lets them run into the boat.
+            # Evade instead: the reef-safe sample that keeps the largest clearance from them.
+            oc = ctx.obstacle_clearance()[0]
+            clear = np.where(static_valid, oc.min(axis=1), -np.inf)
+            best = int(np.argmax(clear))
+            vc, wc = float(v[best]), float(w[best])
+            evading = True
+        elif blocked:
             best, vc, wc = -1, 0.0, 0.0
         else:
             best = int(np.argmin(total))
             vc, wc = float(v[best]), float(w[best])
-        return DwaResult(v_mps=vc, w_radps=wc, blocked=blocked, best_index=best, window=win,
+        return DwaResult(v_mps=vc, w_radps=wc, blocked=blocked, evading=evading, best_index=best, window=win,
                          critic_names=tuple(c.name for c in self.critics),
                          critic_weights=tuple(float(x) for x in weights), costs=costs, valid=valid,
                          total=total, rollouts=ro, compute_time_s=time.perf_counter() - t0)

@@ -380,8 +380,12 @@ class DwaControllerNode(Node):
                                speed_cap_mps=None if status.finished else status.speed_cap_mps)
         res = self._planner.plan(state, problem)
         if res.blocked:
-            self.get_logger().warning("every DWA sample collides: stopping and holding",
-                                      throttle_duration_sec=5.0)
+            if res.evading:
+                self.get_logger().warning("every DWA sample meets a moving obstacle: evading (largest clearance)",
+                                          throttle_duration_sec=5.0)
+            else:
+                self.get_logger().warning("every DWA sample collides: stopping and holding",
+                                          throttle_duration_sec=5.0)
             self._request_replan(now, ReplanRequest.REASON_BLOCKED,
                                  f"all {res.total.size} samples invalid at ({odom.x:.2f}, {odom.y:.2f})")
             self._progress.reset()

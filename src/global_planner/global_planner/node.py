@@ -357,6 +357,11 @@ class GlobalPlannerNode(Node):
             self._pending.append("retry after a failed plan")
             self.get_logger().error(f"global_planner: planner raised {plan!r} ({reason})")
             return
+        if set(self._target_ids()) != set(ids):
+            # a target was collected or confirmed while planning: that plan is already stale
+            self._pending.append("targets changed while planning")
+            self._last_attempt_s = -math.inf
+            return
         self._last_failed = not plan.success
         if not plan.success:
             if "retry after a failed plan" not in self._pending:

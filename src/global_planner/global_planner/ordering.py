@@ -165,7 +165,7 @@ class RouteTimer:
         while t <= limit:
             if ok(t):
                 hi = t
-                for _ in range(40):
+                for _ in range(20):           # wait_step_s / 2**20: microseconds
                     mid = 0.5 * (lo + hi)
                     lo, hi = (lo, mid) if ok(mid) else (mid, hi)
                 xy, cov = self.query.position(tid, hi)
