@@ -28,14 +28,14 @@ dwa_controller:
     constant_arcs_too: true       # ... and every (v, w) is also scored as a constant arc (2x rollouts)
     turn_slowdown_start_rad: 0.6  # goal this far off the bow lowers the top speed ...
     turn_slowdown_full_rad: 1.4   # ... down to turn_speed_mps here
-    turn_speed_mps: 0.2
+    turn_speed_mps: 0.35
     step_s: 0.1
     velocity_response: ramp       # ramp | instant
     current_mode: along_rollout   # along_rollout | at_boat
     normalization: none           # none | max | minmax (per-critic, across the valid samples)
     # segments
-    homing_radius_m: 2.0
-    homing_speed_mps: 0.5
+    homing_radius_m: 1.5
+    homing_speed_mps: 0.6
     lookahead_m: 3.0
     collect_match_radius_m: 1.5
     homing_timeout_s: 30.0
