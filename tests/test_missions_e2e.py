@@ -20,7 +20,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 REPO = Path(__file__).resolve().parents[1]
-RTF = 5.0
+RTF = 3.0   # 2 shared cores: higher factors starve the controller loop (see README)
 SCENARIOS = ("static", "uniform_0p05")
 SUMMARY_KEYS = ("success", "collected", "total", "lost", "collisions", "mission_time_s", "path_length_m",
                 "min_clearance_m", "realtime_factor_achieved", "cross_track_error_m_mean", "plan_count",

@@ -47,7 +47,7 @@ CONFIG_DIR = REPO / "bringup" / "config"
 RUNS_DIR = REPO / "runs"
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
-DEFAULT_RTF = 4.0
+DEFAULT_RTF = 3.0   # on 2 shared cores higher factors starve the 10 Hz (sim) controller loop
 DEFAULT_MAVLINK_PORT = 5760
 PROGRESS_PERIOD_S = 2.0
 TIMEOUT_GRACE_WALL_S = 1.5     # after sim time passes --timeout, wait this long for the final status
@@ -105,7 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="random seed of every node (default: %(default)s)")
     p.add_argument("--rtf", type=float, default=DEFAULT_RTF,
                    help="real-time factor of the simulator (default: %(default)s, i.e. sim time runs "
-                        "four times faster than wall time; use 1 to watch or fly a GCS in real time)")
+                        "three times faster than wall time; use 1 to watch or fly a GCS in real time)")
     p.add_argument("--timeout", type=float, default=None,
                    help="mission timeout in sim seconds (default: the scenario's mission.timeout_s)")
     p.add_argument("--nodes", default=None,
