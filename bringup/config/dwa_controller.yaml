@@ -52,7 +52,7 @@ dwa_controller:
       reef: {weight: 0.3, range_m: 1.0, contact_margin_m: 0.05}
       obstacles: {weight: 0.3, range_m: 1.0, contact_margin_m: 0.05}
       path: {weight: 0.4, scale_m: 1.0}                # eq. 9
-      velocity: {weight: 0.6}     # paper gamma, eq. 10
-      apf: {weight: 0.6, safety_distance_m: 0.75, eta: 0.5}   # eq. 4, gamma = 0.75, k_rep = 1/2
+      velocity: {weight: 0.4}     # paper gamma, eq. 10
+      apf: {weight: 1.0, safety_distance_m: 0.75, eta: 0.5}   # eq. 4, gamma = 0.75, k_rep = 1/2
       progress: {weight: 1.0}
       twirling: {weight: 0.05}

@@ -356,7 +356,7 @@ class PathDistanceCritic:
 
 @dataclass(frozen=True)
 class VelocitySettings:
-    weight: float = field(default=0.6, metadata=_spec("velocity critic weight (paper gamma)", 0.0, 100.0))
+    weight: float = field(default=0.4, metadata=_spec("velocity critic weight (paper gamma)", 0.0, 100.0))
 
     def __post_init__(self) -> None:
         _finite_nonneg(self.weight, "weight")
@@ -381,7 +381,7 @@ class VelocityCritic:
 
 @dataclass(frozen=True)
 class ApfSettings:
-    weight: float = field(default=0.6, metadata=_spec("APF repulsion critic weight", 0.0, 100.0))
+    weight: float = field(default=1.0, metadata=_spec("APF repulsion critic weight", 0.0, 100.0))
     safety_distance_m: float = field(default=0.75, metadata=_spec(
         "repulsion range rho0 (paper gamma = 0.75), hull-to-obstacle clearance [m]", 0.01, 10.0))
     eta: float = field(default=0.5, metadata=_spec(
