@@ -101,7 +101,7 @@ def test_mission_end_to_end(scenario, domain_id, tmp_path):
 
     # the mission itself. Every run must show the whole stack working: the boat collects
     # floaters, the exit code matches the outcome, and a successful run is consistent. Full
-    # success on every run is not yet reliable (README, "Known limitations"; issue 5 stays open),
+    # success on every run is not yet reliable (README, Results, "Missions"; issue 5 stays open),
     # so it is not required here.
     assert summary["outcome"] in ("completed", "timeout"), tail
     assert proc.returncode == (0 if summary["success"] else 1), tail

@@ -97,8 +97,11 @@ def test_survey_camera_and_maps_against_the_truth(ros, tmp_path):
     ros.wait_for(lambda: any(m.survey_id == 2 for m in rx.samples), 30.0, "a reading of survey 2")
 
     # camera: ~1 Hz sim, an 18 m footprint around the UAV, every true floater inside it seen ~90 % of the time
-    frames = [f for f in rx.frames if rx.truth and to_sec(f.header.stamp) >= to_sec(rx.truth[0].header.stamp)]
-    assert len(frames) >= 10
+    def frames_since_truth():
+        return [f for f in rx.frames if rx.truth and to_sec(f.header.stamp) >= to_sec(rx.truth[0].header.stamp)]
+
+    ros.wait_for(lambda: len(frames_since_truth()) >= 10, 60.0, "ten camera frames after the first truth")
+    frames = frames_since_truth()
     t = np.array([to_sec(f.header.stamp) for f in frames])
     assert np.median(np.diff(t)) == pytest.approx(1.0, abs=0.05)
     hits = []
