@@ -187,6 +187,18 @@ def _clearance_cost(min_clear: np.ndarray, range_m: float) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 # Critics
 
+class _WeightedCritic:
+    """What every critic shares: its frozen settings (``settings_type``, default-built) and weight."""
+    settings_type: type
+
+    def __init__(self, settings=None) -> None:
+        self.settings = settings if settings is not None else self.settings_type()
+
+    @property
+    def weight(self) -> float:
+        return self.settings.weight
+
+
 @dataclass(frozen=True)
 class HeadingSettings:
     weight: float = field(default=0.3, metadata=_spec("heading critic weight (paper alpha)", 0.0, 100.0))
@@ -200,16 +212,11 @@ class HeadingSettings:
         _finite_nonneg(self.fade_distance_m, "fade_distance_m")
 
 
-class HeadingCritic:
+class HeadingCritic(_WeightedCritic):
     """Paper eq. 8: angle between the end course and the bearing to the goal, divided by pi."""
     name = "heading"
 
-    def __init__(self, settings: HeadingSettings = HeadingSettings()) -> None:
-        self.settings = settings
-
-    @property
-    def weight(self) -> float:
-        return self.settings.weight
+    settings_type = HeadingSettings
 
     def evaluate(self, ctx: CriticContext) -> CriticResult:
         r = ctx.rollouts
@@ -247,16 +254,11 @@ class ClearanceSettings:
         _finite_nonneg(self.contact_margin_m, "contact_margin_m")
 
 
-class _ClearanceCritic:
+class _ClearanceCritic(_WeightedCritic):
     name = "clearance"
     _source: Callable[[CriticContext], tuple[np.ndarray | None, float]]
 
-    def __init__(self, settings: ClearanceSettings = ClearanceSettings()) -> None:
-        self.settings = settings
-
-    @property
-    def weight(self) -> float:
-        return self.settings.weight
+    settings_type = ClearanceSettings
 
     def evaluate(self, ctx: CriticContext) -> CriticResult:
         clear, now = type(self)._source(ctx)
@@ -331,16 +333,11 @@ def crop_polyline(poly: np.ndarray, center, radius_m: float) -> np.ndarray:
     return poly[max(lo - 1, 0):min(hi + 2, len(poly))]
 
 
-class PathDistanceCritic:
+class PathDistanceCritic(_WeightedCritic):
     """Paper eq. 9 in spirit: keeps the rollout near the global path (current segment)."""
     name = "path"
 
-    def __init__(self, settings: PathSettings = PathSettings()) -> None:
-        self.settings = settings
-
-    @property
-    def weight(self) -> float:
-        return self.settings.weight
+    settings_type = PathSettings
 
     def evaluate(self, ctx: CriticContext) -> CriticResult:
         r = ctx.rollouts
@@ -362,16 +359,11 @@ class VelocitySettings:
         _finite_nonneg(self.weight, "weight")
 
 
-class VelocityCritic:
+class VelocityCritic(_WeightedCritic):
     """Paper eq. 10, (v_max - v) / v, made finite at v = 0 by dividing by v_max instead."""
     name = "velocity"
 
-    def __init__(self, settings: VelocitySettings = VelocitySettings()) -> None:
-        self.settings = settings
-
-    @property
-    def weight(self) -> float:
-        return self.settings.weight
+    settings_type = VelocitySettings
 
     def evaluate(self, ctx: CriticContext) -> CriticResult:
         vmax = max(ctx.max_speed_mps, 1e-6)
@@ -407,18 +399,13 @@ def apf_repulsion(rho: np.ndarray, rho0: float, eta: float, rho_min: float) -> n
     return np.where(r < rho0, 0.5 * eta * u * u, 0.0)
 
 
-class ApfCritic:
+class ApfCritic(_WeightedCritic):
     """Paper eq. 4 (section 3.3) with the safety distance gamma: repulsion from reefs and
     obstacles, summed over the rollout steps as in the paper's Table 4 (fit = fit + Frep), i.e.
     the mean over the steps, each step taking its nearest source."""
     name = "apf"
 
-    def __init__(self, settings: ApfSettings = ApfSettings()) -> None:
-        self.settings = settings
-
-    @property
-    def weight(self) -> float:
-        return self.settings.weight
+    settings_type = ApfSettings
 
     def evaluate(self, ctx: CriticContext) -> CriticResult:
         s = self.settings
@@ -443,17 +430,12 @@ class GoalProgressSettings:
         _finite_nonneg(self.weight, "weight")
 
 
-class GoalProgressCritic:
+class GoalProgressCritic(_WeightedCritic):
     """Distance to the local goal after the rollout, relative to the reach of the horizon:
     0 = gained the full max_speed * horizon, 1 = lost it."""
     name = "progress"
 
-    def __init__(self, settings: GoalProgressSettings = GoalProgressSettings()) -> None:
-        self.settings = settings
-
-    @property
-    def weight(self) -> float:
-        return self.settings.weight
+    settings_type = GoalProgressSettings
 
     def evaluate(self, ctx: CriticContext) -> CriticResult:
         r = ctx.rollouts
@@ -473,16 +455,11 @@ class TwirlingSettings:
         _finite_nonneg(self.weight, "weight")
 
 
-class TwirlingCritic:
+class TwirlingCritic(_WeightedCritic):
     """|w| / w_max: prefers straight motion among otherwise equal samples (Nav2 Twirling)."""
     name = "twirling"
 
-    def __init__(self, settings: TwirlingSettings = TwirlingSettings()) -> None:
-        self.settings = settings
-
-    @property
-    def weight(self) -> float:
-        return self.settings.weight
+    settings_type = TwirlingSettings
 
     def evaluate(self, ctx: CriticContext) -> CriticResult:
         wmax = max(ctx.max_yaw_rate_radps, 1e-6)
