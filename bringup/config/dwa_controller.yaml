@@ -37,6 +37,8 @@ dwa_controller:
     homing_radius_m: 1.5
     homing_speed_mps: 0.6
     lookahead_m: 3.0
+    lookahead_step_m: 0.25        # a local goal out of sight is pulled back along the path this much at a time
+    sight_clearance_m: 0.5        # ... until the straight line to it keeps this distance from the reefs (boat centre)
     collect_match_radius_m: 1.5
     homing_timeout_s: 30.0
     final_decel_mps2: 0.4
@@ -53,6 +55,6 @@ dwa_controller:
       obstacles: {weight: 0.3, range_m: 1.0, contact_margin_m: 0.05}
       path: {weight: 0.4, scale_m: 1.0}                # eq. 9
       velocity: {weight: 0.4}     # paper gamma, eq. 10
-      apf: {weight: 1.0, safety_distance_m: 0.75, eta: 0.5}   # eq. 4, gamma = 0.75, k_rep = 1/2
+      apf: {weight: 1.0, safety_distance_m: 0.75, eta: 0.5, homing_safety_distance_m: 0.3}   # eq. 4, gamma = 0.75, k_rep = 1/2; reefs within 0.3 m while homing
       progress: {weight: 1.0}
       twirling: {weight: 0.05}

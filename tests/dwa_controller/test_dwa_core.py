@@ -149,14 +149,34 @@ def test_planner_heads_for_the_goal():
     assert res.total[res.best_index] == pytest.approx(res.total.min())
 
 
-def test_planner_all_invalid_stops():
-    # full speed 0.3 m short of a wall: no sample in the window can avoid it
+def test_planner_all_invalid_takes_the_largest_clearance_sample():
+    # full speed 0.3 m short of a wall: no sample in the window can avoid it. Holding still is no
+    # answer on moving water, so the boat takes the sample that stays farthest from the wall.
     field = build_distance_field([(0, -5), (10, -5), (10, 5), (0, 5)], [[(2.0, -5), (3.0, -5), (3.0, 5), (2.0, 5)]])
     p = DwaPlanner(DwaSettings(), default_critics())
     res = p.plan(BoatState(1.45, 0.0, 0.0, v=0.8), LocalProblem(goal_xy=(5.0, 0.0), distance_field=field))
-    assert res.blocked and not res.evading
-    assert res.best_index == -1 and res.v_mps == 0.0 and res.w_radps == 0.0
+    assert res.blocked and res.evading
     assert not res.valid.any() and np.isinf(res.total).all()
+    clear = field.lookup(res.rollouts.xy) - DwaSettings().hull_radius_m        # (S, T)
+    T = clear.shape[1]
+    first = np.where((clear <= 0).any(axis=1), (clear <= 0).argmax(axis=1), T)
+    assert first[res.best_index] == first.max()                # the latest contact: most time to re-plan
+    straight = int(np.argmin(np.abs(res.rollouts.w_cmd) + np.abs(res.rollouts.v_cmd - 0.8)))
+    assert first[res.best_index] > first[straight]             # better than ploughing on
+
+
+def test_planner_blocked_in_a_current_does_not_drift_into_the_reef():
+    # stopped 0.07 m from a reef with a 0.2 m/s current setting onto it: every rollout comes closer;
+    # the chosen one must keep more clearance than drifting with the current would
+    field = build_distance_field([(-5, -5), (10, -5), (10, 5), (-5, 5)], [[(0.0, 0.6), (4.0, 0.6), (4.0, 2.0), (0.0, 2.0)]])
+    p = DwaPlanner(DwaSettings(), default_critics())
+    state = BoatState(2.0, 0.28, 0.0, v=0.0)
+    res = p.plan(state, LocalProblem(goal_xy=(2.0, 4.0), distance_field=field, current=(0.0, 0.2)))
+    assert res.blocked and res.evading
+    drift_end = np.array([[2.0, 0.28 + 0.2 * DwaSettings().horizon_s]])
+    drift_clear = float(field.lookup(drift_end)[0]) - DwaSettings().hull_radius_m
+    chosen_clear = float(field.lookup(res.rollouts.xy[res.best_index]).min()) - DwaSettings().hull_radius_m
+    assert chosen_clear > drift_clear + 0.1
 
 
 def test_planner_evades_when_only_moving_obstacles_block_every_sample():

@@ -87,6 +87,23 @@ class DistanceField:
         oy = np.maximum(0.0, np.maximum(-fy, fy - (h - 1)))
         return d - np.sqrt(ox * ox + oy * oy) * self.resolution_m
 
+    def segment_clearance(self, a, b) -> float:
+        """Smallest signed distance along the straight segment a -> b (sampled at half the
+        resolution) [m]."""
+        a = np.asarray(a, dtype=float).reshape(2)
+        b = np.asarray(b, dtype=float).reshape(2)
+        n = max(2, int(math.ceil(float(np.hypot(*(b - a))) / (0.5 * self.resolution_m))) + 1)
+        f = np.linspace(0.0, 1.0, n)[:, None]
+        return float(self.lookup(a + f * (b - a)).min())
+
+    def line_of_sight(self, clearance_m: float):
+        """line_free(a, b) for the segment manager: the straight line keeps clearance_m from the
+        blocked space -- or, for a boat already closer than that, does not get closer than it is."""
+        def line_free(a, b) -> bool:
+            here = float(self.lookup(np.asarray(a, dtype=float).reshape(1, 2))[0])
+            return self.segment_clearance(a, b) >= min(clearance_m, here - 1e-3)
+        return line_free
+
 
 def build_distance_field(boundary: Sequence[Sequence[float]] | None,
                          obstacles: Sequence[Sequence[Sequence[float]]],

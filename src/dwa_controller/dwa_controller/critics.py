@@ -102,9 +102,12 @@ class CriticContext:
     def __init__(self, rollouts: Rollouts, *, goal_xy, hull_radius_m: float, max_speed_mps: float,
                  max_yaw_rate_radps: float, path_xy: np.ndarray | None = None,
                  distance_field: DistanceField | None = None,
-                 obstacles: ObstacleSet | None = None) -> None:
+                 obstacles: ObstacleSet | None = None, goal_velocity_mps=None, homing: bool = False) -> None:
         self.rollouts = rollouts
         self.goal_xy = np.asarray(goal_xy, dtype=float).reshape(2)
+        gv = np.zeros(2) if goal_velocity_mps is None else np.asarray(goal_velocity_mps, dtype=float).reshape(2)
+        self.goal_velocity = gv if np.all(np.isfinite(gv)) else np.zeros(2)
+        self.homing = bool(homing)          # the goal is a floater to be picked up (final metres)
         self.hull_radius_m = float(hull_radius_m)
         self.max_speed_mps = float(max_speed_mps)
         self.max_yaw_rate_radps = float(max_yaw_rate_radps)
@@ -115,12 +118,18 @@ class CriticContext:
         self._obst: tuple[np.ndarray, float] | None = None
         self._goal_d: np.ndarray | None = None
 
+    def goal_at(self, t_s) -> np.ndarray:
+        """Where the local goal is t_s after now (a drifting floater moves with its velocity) -> (..., 2)."""
+        t = np.asarray(t_s, dtype=float)[..., None]
+        return self.goal_xy + t * self.goal_velocity
+
     def goal_distance(self) -> np.ndarray:
-        """(S, T) distance of every rollout point to the local goal [m]."""
+        """(S, T) distance of every rollout point to the local goal at that point's time [m]."""
         if self._goal_d is None:
             xy = self.rollouts.xy
-            dx = xy[..., 0] - self.goal_xy[0]
-            dy = xy[..., 1] - self.goal_xy[1]
+            g = self.goal_at(self.rollouts.t_s)                      # (T, 2)
+            dx = xy[..., 0] - g[None, :, 0]
+            dy = xy[..., 1] - g[None, :, 1]
             self._goal_d = np.sqrt(dx * dx + dy * dy)
         return self._goal_d
 
@@ -206,10 +215,14 @@ class HeadingSettings:
         "heading cost fades to 0 when the rollout passes this close to the goal [m]", 0.0, 10.0))
     use_course: bool = field(default=True, metadata=_spec(
         "score the course over ground (heading + current) instead of the bow heading"))
+    course_min_surge_mps: float = field(default=0.2, metadata=_spec(
+        "below this surge through the water the course is the current's, not the boat's: score "
+        "the bow heading instead [m/s]", 0.0, 10.0))
 
     def __post_init__(self) -> None:
         _finite_nonneg(self.weight, "weight")
         _finite_nonneg(self.fade_distance_m, "fade_distance_m")
+        _finite_nonneg(self.course_min_surge_mps, "course_min_surge_mps")
 
 
 class HeadingCritic(_WeightedCritic):
@@ -221,15 +234,17 @@ class HeadingCritic(_WeightedCritic):
     def evaluate(self, ctx: CriticContext) -> CriticResult:
         r = ctx.rollouts
         end = r.xy[:, -1, :]
-        to_goal = ctx.goal_xy[None, :] - end
+        to_goal = ctx.goal_at(r.t_s[-1])[None, :] - end
         bearing = np.arctan2(to_goal[:, 1], to_goal[:, 0])
         heading = r.yaw[:, -1]
         if self.settings.use_course:
             g = r.ground_vel[:, -1, :]
             gs = np.hypot(g[:, 0], g[:, 1])
             course = np.arctan2(g[:, 1], g[:, 0])
-            # course is meaningless when hardly moving: fall back to the bow heading
-            heading = np.where(gs > 0.05, course, heading)
+            # a boat hardly moving through the water goes where the current takes it: its course
+            # says nothing about where it points, so score the bow heading then
+            moving = (r.surge[:, -1] >= self.settings.course_min_surge_mps) & (gs > 0.05)
+            heading = np.where(moving, course, heading)
         diff = np.abs((bearing - heading + np.pi) % (2.0 * np.pi) - np.pi)
         cost = diff / np.pi
         fade = self.settings.fade_distance_m
@@ -382,6 +397,10 @@ class ApfSettings:
         "clearances below this count as this (bounds the repulsion) [m]", 0.001, 10.0))
     include_obstacles: bool = field(default=True, metadata=_spec(
         "repel from moving obstacles too, not only reefs"))
+    homing_safety_distance_m: float = field(default=0.3, metadata=_spec(
+        "repulsion range from reefs while homing on a floater: floaters drift along reefs, closer "
+        "than the safety distance, and a full-range barrier would hold the boat off them (the "
+        "reef critic's contact check still applies) [m]", 0.01, 10.0))
 
     def __post_init__(self) -> None:
         _finite_nonneg(self.weight, "weight")
@@ -390,6 +409,9 @@ class ApfSettings:
         _positive(self.min_distance_m, "min_distance_m")
         _require(self.min_distance_m < self.safety_distance_m, "min_distance_m",
                  f"must be < safety_distance_m ({self.safety_distance_m}), got {self.min_distance_m}")
+        _positive(self.homing_safety_distance_m, "homing_safety_distance_m")
+        _require(self.min_distance_m < self.homing_safety_distance_m, "min_distance_m",
+                 f"must be < homing_safety_distance_m ({self.homing_safety_distance_m}), got {self.min_distance_m}")
 
 
 def apf_repulsion(rho: np.ndarray, rho0: float, eta: float, rho_min: float) -> np.ndarray:
@@ -409,14 +431,16 @@ class ApfCritic(_WeightedCritic):
 
     def evaluate(self, ctx: CriticContext) -> CriticResult:
         s = self.settings
-        clear = ctx.reef_clearance()[0]
-        if s.include_obstacles:
-            oc = ctx.obstacle_clearance()[0]
-            if oc is not None:
-                clear = oc if clear is None else np.minimum(clear, oc)
-        if clear is None:
+        rc = ctx.reef_clearance()[0]
+        oc = ctx.obstacle_clearance()[0] if s.include_obstacles else None
+        if rc is None and oc is None:
             return CriticResult(np.zeros(ctx.rollouts.n_samples))
-        u = apf_repulsion(clear, s.safety_distance_m, s.eta, s.min_distance_m)
+        u = 0.0
+        if rc is not None:
+            rho0 = s.homing_safety_distance_m if ctx.homing else s.safety_distance_m
+            u = apf_repulsion(rc, rho0, s.eta, s.min_distance_m)
+        if oc is not None:       # each step takes its nearest source
+            u = np.maximum(u, apf_repulsion(oc, s.safety_distance_m, s.eta, s.min_distance_m))
         return CriticResult(u.mean(axis=1))
 
 

@@ -19,9 +19,10 @@ One control cycle (:meth:`DwaPlanner.plan`):
 4. every critic (critics.py) scores every rollout; colliding rollouts are invalid; the total is
    sum(weight * normalised cost) (eq. 7, with the normalisation across samples chosen by
    ``normalization``); the valid sample with the lowest total wins. When every sample is invalid
-   the result is ``blocked`` and the command is zero (stop and hold, never creep) -- unless only
-   moving obstacles invalidate the samples: a boat holding still would be run into, so it takes the
-   reef-safe sample with the largest clearance from them (``evading``).
+   the result is ``blocked``, and the boat does not hold still (on moving water the current would
+   carry it into the reef; a moving obstacle would run into it): it takes the least-bad sample,
+   the largest clearance over the horizon, among the reef-safe samples when only moving obstacles
+   block (``evading``).
 
 Frames: map ENU [m], yaw from east CCW [rad]; commands are base_link FLU (v forward through the
 water, w CCW).
@@ -274,6 +275,8 @@ class LocalProblem:
     obstacles: ObstacleSet | None = None         # moving obstacles
     current: Current = None                      # estimated surface current: (2,) or f(xy (...,2))
     speed_cap_mps: float | None = None           # lower top speed (homing, final approach)
+    goal_velocity_mps: tuple[float, float] | None = None   # a drifting goal (homing on a floater) [m/s]
+    homing: bool = False                         # the goal is a floater to pick up (critics may relax)
 
 
 @dataclass(frozen=True)
@@ -281,8 +284,8 @@ class DwaResult:
     v_mps: float                 # command (0 when blocked)
     w_radps: float
     blocked: bool                # every sample invalid
-    evading: bool                # blocked by moving obstacles only: best_index is the evasive sample
-    best_index: int              # -1 when blocked (and not evading)
+    evading: bool                # blocked: best_index is the least-bad (largest clearance) sample
+    best_index: int              # -1 when blocked without any clearance information
     window: Window
     critic_names: tuple[str, ...]
     critic_weights: tuple[float, ...]
@@ -320,6 +323,26 @@ class DwaPlanner:
         self.settings = settings
         self.critics = list(critics)
 
+    def _least_bad(self, ctx: CriticContext, static_valid: np.ndarray) -> int:
+        """Every rollout meets something within the horizon. Holding still is no answer on moving
+        water (the current carries a stopped boat into the reef) nor with moving obstacles (they
+        run into it). Only moving obstacles block: the reef-safe sample with the largest
+        clearance from them. A reef blocks: the sample whose first contact comes latest (the
+        controller re-plans long before), the larger clearance among equals. -1 without any
+        clearance information."""
+        oc = ctx.obstacle_clearance()[0]
+        rc = ctx.reef_clearance()[0]
+        if oc is not None and bool(np.any(static_valid)):
+            return int(np.argmax(np.where(static_valid, oc.min(axis=1), -np.inf)))
+        parts = [c for c in (oc, rc) if c is not None]
+        if not parts:
+            return -1
+        clear = np.minimum.reduce(parts)                           # (S, T)
+        touching = clear <= 0.0
+        first = np.where(touching.any(axis=1), touching.argmax(axis=1), clear.shape[1])
+        score = first + 0.5 * np.tanh(clear.min(axis=1))           # steps first, clearance breaks ties
+        return int(np.argmax(score))
+
     def plan(self, state: BoatState, problem: LocalProblem) -> DwaResult:
         t0 = time.perf_counter()
         s = self.settings
@@ -341,7 +364,8 @@ class DwaPlanner:
         ctx = CriticContext(ro, goal_xy=problem.goal_xy, hull_radius_m=s.hull_radius_m,
                             max_speed_mps=s.max_speed_mps, max_yaw_rate_radps=s.max_yaw_rate_radps,
                             path_xy=problem.path_xy, distance_field=problem.distance_field,
-                            obstacles=problem.obstacles)
+                            obstacles=problem.obstacles, goal_velocity_mps=problem.goal_velocity_mps,
+                            homing=problem.homing)
         n = v.size
         costs = np.zeros((n, len(self.critics)))
         valid = np.ones(n, dtype=bool)
@@ -358,16 +382,10 @@ class DwaPlanner:
         total = np.where(valid, norm @ weights if len(weights) else np.zeros(n), np.inf)
         blocked = not bool(np.any(valid))
         evading = False
-        if blocked and len(ctx.obstacles) > 0 and bool(np.any(static_valid)):
-            # Only moving obstacles block every rollout: holding still lets them run into the boat.
-            # Evade instead: the reef-safe sample that keeps the largest clearance from them.
-            oc = ctx.obstacle_clearance()[0]
-            clear = np.where(static_valid, oc.min(axis=1), -np.inf)
-            best = int(np.argmax(clear))
-            vc, wc = float(v[best]), float(w[best])
-            evading = True
-        elif blocked:
-            best, vc, wc = -1, 0.0, 0.0
+        if blocked:
+            best = self._least_bad(ctx, static_valid)
+            vc, wc = (0.0, 0.0) if best < 0 else (float(v[best]), float(w[best]))
+            evading = best >= 0
         else:
             best = int(np.argmin(total))
             vc, wc = float(v[best]), float(w[best])

@@ -15,8 +15,7 @@ SENSOR), /dwa/replan_request (ReplanRequest, COMMAND) on stuck / oscillation / b
 
 Zero command: no odometry, odometry older than ``odom_timeout_s`` (sim time) or with a NaN pose,
 no plan, plan older than ``plan_timeout_s`` (0 = plans never go stale), no water map yet
-(``require_map``), every DWA sample invalid
-(blocked), and after the final target is reached (hold) -- unless a moving obstacle is predicted
+(``require_map``), and after the final target is reached (hold) -- unless a moving obstacle is predicted
 to hit the holding boat (then the DWA moves it, aiming at the final target), or the current has
 pushed it beyond ``station_keep_radius_m`` (then it approaches the target again).
 
@@ -308,7 +307,8 @@ class DwaControllerNode(Node):
         tracks = {}
         for t in msg.tracks:
             if finite(t.position.x, t.position.y):
-                tracks[int(t.id)] = TrackInfo(int(t.id), (float(t.position.x), float(t.position.y)), int(t.status))
+                vel = (float(t.velocity.x), float(t.velocity.y)) if finite(t.velocity.x, t.velocity.y) else (0.0, 0.0)
+                tracks[int(t.id)] = TrackInfo(int(t.id), (float(t.position.x), float(t.position.y)), int(t.status), vel)
         self._tracks = (to_sec(msg.header.stamp), tracks)
 
     def _on_collected(self, msg: FloaterCollected) -> None:
@@ -351,7 +351,8 @@ class DwaControllerNode(Node):
         events = list(self._collected)
         self._collected.clear()
         xy = (odom.x, odom.y)
-        status = self._segments.update(xy, now, tracks, events)
+        sight = None if self._field is None else self._field.line_of_sight(self._seg_b.settings.sight_clearance_m)
+        status = self._segments.update(xy, now, tracks, events, sight)
         self._last_status = status
         for d in status.done:
             what = "final target" if d.track_id is None else f"track {d.track_id}"
@@ -377,20 +378,22 @@ class DwaControllerNode(Node):
         state = self._boat_state(odom, current)
         problem = LocalProblem(goal_xy=tuple(status.goal_xy), path_xy=status.path_xy,
                                distance_field=self._field, obstacles=obstacles, current=current,
-                               speed_cap_mps=None if status.finished else status.speed_cap_mps)
+                               speed_cap_mps=None if status.finished else status.speed_cap_mps,
+                               goal_velocity_mps=status.goal_velocity_mps, homing=status.homing)
         res = self._planner.plan(state, problem)
         if res.blocked:
             if res.evading:
-                self.get_logger().warning("every DWA sample meets a moving obstacle: evading (largest clearance)",
+                self.get_logger().warning("every DWA sample meets a reef or a moving obstacle within the "
+                                          "horizon: taking the largest-clearance one",
                                           throttle_duration_sec=5.0)
             else:
-                self.get_logger().warning("every DWA sample collides: stopping and holding",
+                self.get_logger().warning("every DWA sample collides and no clearance is known: stopping",
                                           throttle_duration_sec=5.0)
             self._request_replan(now, ReplanRequest.REASON_BLOCKED,
                                  f"all {res.total.size} samples invalid at ({odom.x:.2f}, {odom.y:.2f})")
             self._progress.reset()
         elif not status.finished:      # (evading while holding is no lack of progress)
-            if self._progress.check(xy, now):
+            if self._progress.check(xy, now, status.progress_m, (status.index, status.homing)):
                 self.get_logger().warning("no progress: rotating towards the goal and asking for a replan")
                 self._recovery.start(Recovery.ROTATE, now)
                 self._request_replan(now, ReplanRequest.REASON_STUCK,

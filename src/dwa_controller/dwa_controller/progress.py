@@ -1,8 +1,12 @@
 """Progress and oscillation checks and the recovery they trigger (pure Python/numpy).
 
-- :class:`ProgressChecker` (Nav2 SimpleProgressChecker): stuck when the boat has not moved more
-  than ``required_movement_radius_m`` from where it last made progress within
-  ``movement_time_allowance_s``.
+- :class:`ProgressChecker` (Nav2 SimpleProgressChecker, made current-aware): stuck when the boat
+  has not made ``required_movement_radius_m`` of progress within ``movement_time_allowance_s``.
+  Progress is measured on the mission, not over ground: a boat the current carries along is not
+  making progress. The caller passes ``progress_m`` (the segment manager's: arc length gained along
+  the planned segment, or, while homing, the distance to the floater closed) and a ``phase`` key
+  that restarts the baseline when the measure changes meaning; without ``progress_m`` the
+  movement over ground counts, as in Nav2.
 - :class:`OscillationChecker`: oscillating when the commanded yaw rate flips sign (each side
   beyond ``oscillation_min_yaw_rate_radps``) at least ``oscillation_max_flips`` times within
   ``oscillation_window_s``.
@@ -67,22 +71,28 @@ class ProgressChecker:
     def __init__(self, settings: ProgressSettings = ProgressSettings()) -> None:
         self.settings = settings
         self._base_xy: np.ndarray | None = None
+        self._base_progress = 0.0
+        self._phase = None
         self._base_t = 0.0
 
     def reset(self) -> None:
         self._base_xy = None
 
-    def check(self, xy, t_s: float) -> bool:
-        """Feed the current position; True when stuck (the baseline restarts then)."""
+    def check(self, xy, t_s: float, progress_m: float | None = None, phase=None) -> bool:
+        """Feed the current position (and the mission progress measure, see the module doc);
+        True when stuck (the baseline restarts then)."""
         p = np.asarray(xy, dtype=float).reshape(2)
-        if self._base_xy is None or t_s < self._base_t:
-            self._base_xy, self._base_t = p, t_s
+        prog = None if progress_m is None or not math.isfinite(progress_m) else float(progress_m)
+        if self._base_xy is None or t_s < self._base_t or phase != self._phase or \
+                (prog is None) != (self._base_progress is None):
+            self._base_xy, self._base_t, self._base_progress, self._phase = p, t_s, prog, phase
             return False
-        if np.hypot(*(p - self._base_xy)) > self.settings.required_movement_radius_m:
-            self._base_xy, self._base_t = p, t_s
+        gained = np.hypot(*(p - self._base_xy)) if prog is None else prog - self._base_progress
+        if gained > self.settings.required_movement_radius_m:
+            self._base_xy, self._base_t, self._base_progress = p, t_s, prog
             return False
         if t_s - self._base_t > self.settings.movement_time_allowance_s:
-            self._base_xy, self._base_t = p, t_s
+            self._base_xy, self._base_t, self._base_progress = p, t_s, prog
             return True
         return False
 

@@ -6,7 +6,12 @@ Segment k runs from key node k-1 (the path start for k = 0) to key node k.
 
 - the segment target is key node k; the local goal (what the heading / progress critics aim at) is
   the point ``lookahead_m`` further along the segment than the boat's projection on it, so the
-  boat follows the planned way around reefs instead of heading straight for the key node;
+  boat follows the planned way around reefs instead of heading straight for the key node -- but
+  never a point the boat cannot see: with a line-of-sight test (``update(..., line_free=...)``)
+  the goal is pulled back along the path (``lookahead_step_m`` at a time, down to the boat's
+  projection) until the straight line to it is free. A goal behind a reef corner would pull the
+  boat's rollouts into the reef while the reef critics push them back: the local minimum where a
+  boat stalls next to a reef;
 - within ``homing_radius_m`` of a cleaning target the boat homes on the tracked floater's current
   estimate (paper: approach at reduced speed, corrected by the camera) at ``homing_speed_mps``;
 - a cleaning segment is done when its floater is collected: a bin-sensor event (/asv/collected)
@@ -24,7 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -40,6 +45,11 @@ class SegmentSettings:
     homing_radius_m: float = field(default=2.0, metadata=_spec("home on the tracked floater within this distance [m]", 0.0, 100.0))
     homing_speed_mps: float = field(default=0.5, metadata=_spec("top speed while homing on a floater [m/s]", 0.01, 10.0))
     lookahead_m: float = field(default=3.0, metadata=_spec("local goal distance ahead along the segment [m]", 0.0, 100.0))
+    lookahead_step_m: float = field(default=0.25, metadata=_spec(
+        "a local goal out of sight is pulled back along the path by this much at a time [m]", 0.01, 100.0))
+    sight_clearance_m: float = field(default=0.5, metadata=_spec(
+        "line of sight to the local goal: the straight line keeps this distance from reefs and "
+        "banks (boat centre; hull 0.25 m + a 0.25 m gap) [m]", 0.0, 100.0))
     collect_match_radius_m: float = field(default=1.5, metadata=_spec(
         "a collection event this close to the target completes the segment [m]", 0.01, 100.0))
     intercept_reached_radius_m: float = field(default=0.4, metadata=_spec(
@@ -56,11 +66,11 @@ class SegmentSettings:
 
     def __post_init__(self) -> None:
         for name in ("arrive_radius_m", "homing_speed_mps", "collect_match_radius_m",
-                     "intercept_reached_radius_m", "homing_timeout_s"):
+                     "intercept_reached_radius_m", "homing_timeout_s", "lookahead_step_m"):
             v = getattr(self, name)
             _require(math.isfinite(v) and v > 0.0, name, f"must be finite and > 0, got {v}")
         for name in ("homing_radius_m", "lookahead_m", "final_decel_mps2", "min_approach_speed_mps",
-                     "station_keep_radius_m"):
+                     "station_keep_radius_m", "sight_clearance_m"):
             v = getattr(self, name)
             _require(math.isfinite(v) and v >= 0.0, name, f"must be finite and >= 0, got {v}")
 
@@ -103,6 +113,7 @@ class TrackInfo:
     id: int
     xy: tuple[float, float]
     status: int
+    vel: tuple[float, float] = (0.0, 0.0)    # estimated ground velocity, map ENU [m/s]
 
 
 @dataclass(frozen=True)
@@ -131,6 +142,9 @@ class SegmentStatus:
     speed_cap_mps: float | None
     path_xy: np.ndarray | None         # (P, 2) the remaining segment polyline (None when homing)
     done: tuple[SegmentDone, ...] = ()  # segments completed in this update
+    goal_velocity_mps: tuple[float, float] | None = None   # homing: the floater's drift [m/s]
+    progress_m: float | None = None    # for the progress check: arc length along the segment, or
+                                       # minus the distance to the floater while homing [m]
 
 
 def _polyline_arclength(p: np.ndarray) -> np.ndarray:
@@ -184,6 +198,7 @@ class SegmentManager:
         self._s_progress = 0.0
         self._seg_path: np.ndarray | None = None
         self._seg_s: np.ndarray | None = None
+        self._line_free = None
 
     @property
     def n_segments(self) -> int:
@@ -231,9 +246,12 @@ class SegmentManager:
         self._enter_segment(t_s)
 
     def update(self, boat_xy, t_s: float, tracks: Mapping[int, TrackInfo] | None = None,
-               collected: Sequence[CollectedEvent] = ()) -> SegmentStatus:
+               collected: Sequence[CollectedEvent] = (),
+               line_free: Callable[[np.ndarray, np.ndarray], bool] | None = None) -> SegmentStatus:
         """Advance past completed segments and return what to track now. `tracks` is None when no
-        track list has been received; `collected` are the bin events since the last update."""
+        track list has been received; `collected` are the bin events since the last update;
+        `line_free(a, b)` says whether the boat can go straight from a to b (None: always)."""
+        self._line_free = line_free
         st = self.settings
         xy = np.asarray(boat_xy, dtype=float).reshape(2)
         done: list[SegmentDone] = []
@@ -292,6 +310,24 @@ class SegmentManager:
                                  0.0, None, tuple(done))
         return self._status(xy, t_s, tracks, tuple(done))
 
+    def _visible_goal(self, seg: np.ndarray, s_cum: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        """The point lookahead_m ahead of the boat's progress along the segment, pulled back until
+        the boat sees it (line_free); the progress point itself when nothing ahead is in sight."""
+        st = self.settings
+        s0 = self._s_progress
+        s_goal = min(s0 + st.lookahead_m, float(s_cum[-1]))
+        goal = point_at(seg, s_cum, s_goal)
+        free = self._line_free
+        if free is None:
+            return goal
+        s = s_goal
+        while s > s0 + 1e-9:
+            goal = point_at(seg, s_cum, s)
+            if free(xy, goal):
+                return goal
+            s -= st.lookahead_step_m
+        return point_at(seg, s_cum, s0)
+
     def _status(self, xy: np.ndarray, t_s: float, tracks, done) -> SegmentStatus:
         st = self.settings
         idx = self.index
@@ -305,24 +341,29 @@ class SegmentManager:
         s_new = project_on_polyline(seg, s_cum, xy, self._s_progress,
                                     self._s_progress + 2.0 * st.lookahead_m + 1.0)
         self._s_progress = max(self._s_progress, s_new)
-        goal = point_at(seg, s_cum, self._s_progress + st.lookahead_m)
+        goal = self._visible_goal(seg, s_cum, xy)
         rest = seg[np.searchsorted(s_cum, self._s_progress, side="right"):]
         path = np.vstack([point_at(seg, s_cum, self._s_progress)[None, :], rest]) if len(rest) else seg[-1:]
         homing = False
         cap = None
+        goal_vel = None
         if not is_final:
             aim = key_xy
-            if track is not None and track.status in (TRACK_TENTATIVE, TRACK_CONFIRMED):
+            tracked = track is not None and track.status in (TRACK_TENTATIVE, TRACK_CONFIRMED)
+            if tracked:
                 aim = np.asarray(track.xy, dtype=float)
             if min(np.hypot(*(xy - aim)), np.hypot(*(xy - key_xy))) <= st.homing_radius_m:
                 homing = True
                 goal = aim.copy()
                 path = None
                 cap = st.homing_speed_mps
+                if tracked:
+                    goal_vel = (float(track.vel[0]), float(track.vel[1]))
                 if self._homing_since is None:
                     self._homing_since = t_s
         elif st.final_decel_mps2 > 0.0:
             d = float(np.hypot(*(xy - key_xy)))
             cap = max(st.min_approach_speed_mps, math.sqrt(2.0 * st.final_decel_mps2 * d))
+        progress = -float(np.hypot(*(xy - goal))) if homing else self._s_progress
         return SegmentStatus(True, False, idx, is_final, tid, key_xy, np.asarray(goal, dtype=float),
-                             homing, cap, path, done)
+                             homing, cap, path, done, goal_vel, progress)

@@ -358,10 +358,11 @@ class GlobalPlannerNode(Node):
             self.get_logger().error(f"global_planner: planner raised {plan!r} ({reason})")
             return
         if set(self._target_ids()) != set(ids):
-            # a target was collected or confirmed while planning: that plan is already stale
+            # a target was collected or confirmed while planning: plan again at once. The plan is
+            # still published when it succeeded -- it is better than the one the controller
+            # follows now (a collected target in it is skipped by the controller).
             self._pending.append("targets changed while planning")
             self._last_attempt_s = -math.inf
-            return
         self._last_failed = not plan.success
         if not plan.success:
             if "retry after a failed plan" not in self._pending:

@@ -97,6 +97,21 @@ def _velocity(query, tid: int, t_s: float) -> np.ndarray:
     return np.asarray(b, dtype=float) - np.asarray(a, dtype=float)
 
 
+def _plan_leg(world: CollisionWorld, a, b, rrt: RrtSettings, cleaning=None, vis=None) -> RrtResult:
+    """One leg by RRT*; should the RRT find nothing within its budget (a goal in a sliver of free
+    water the samples hardly hit), the visibility graph's shortest path, when it passes the exact
+    collision check, stands in for it (reported with failure_reason "rrt failed: ...")."""
+    leg = plan_rrt(world, a, b, rrt, cleaning)
+    if leg.success or vis is None:
+        return leg
+    length, path = vis.shortest_path(a, b)
+    if not math.isfinite(length) or len(path) < 2 or not world.path_is_free(path)[0]:
+        return leg
+    return dataclasses.replace(leg, success=True, path=path, length_m=float(length),
+                               failure_reason=f"rrt failed ({leg.failure_reason}): visibility-graph path",
+                               key_points=(), key_node_indices=(), key_times_s=(), first_length_m=float(length))
+
+
 def plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query, rrt: RrtSettings,
                  speed_mps: float, *, vis=None, track_ids=None, order: OrderSettings = OrderSettings(),
                  allow_start_escape: bool = False, intercept_tolerance_m: float = 0.2,
@@ -169,12 +184,19 @@ def plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query, 
             skipped.append(PlannedTarget(tid, STATUS_SKIPPED, np.asarray(ic.xy, dtype=float), float(ic.t_s),
                                          Visit(tid, ic.t_s, ic.xy, ic.cov).std_m, f"intercept {world.where_blocked(ic.xy)}"))
             continue
+        if vis is not None and not math.isfinite(vis.shortest_path(cur, goal)[0]):
+            # no collision-free connection at all (e.g. a pocket narrower than the clearance):
+            # the RRT would spend its whole iteration budget finding nothing
+            skipped.append(PlannedTarget(tid, STATUS_SKIPPED, np.asarray(goal, dtype=float), float(ic.t_s),
+                                         Visit(tid, ic.t_s, ic.xy, ic.cov).std_m,
+                                         "intercept not connected to the boat's position (visibility graph)"))
+            continue
         cleaning = None
         if rrt.use_key_nodes and remaining:
             cleaning = CleaningPoints(np.array([query.position(j, t)[0] for j in remaining], dtype=float),
                                       np.array([_velocity(query, j, t) for j in remaining], dtype=float),
                                       t, speed_mps)
-        leg = plan_rrt(world, cur, goal, dataclasses.replace(rrt, seed=(rrt.seed + 7919 * leg_index) % (2**31)), cleaning)
+        leg = _plan_leg(world, cur, goal, dataclasses.replace(rrt, seed=(rrt.seed + 7919 * leg_index) % (2**31)), cleaning, vis)
         leg_index += 1
         legs.append(leg)
         if leg.success:
@@ -186,8 +208,10 @@ def plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query, 
                 r2 = leg.length_m / straight if straight > 1e-9 else 1.0
                 ic2 = timer.intercept(tid, cur, t, max(r2, 1.0))
                 goal2 = world.snap_to_free(ic2.xy, reach_tolerance_m) if ic2 is not None else None
+                if goal2 is not None and vis is not None and not math.isfinite(vis.shortest_path(cur, goal2)[0]):
+                    goal2 = None
                 if goal2 is not None:
-                    leg2 = plan_rrt(world, cur, goal2, dataclasses.replace(rrt, seed=(rrt.seed + 7919 * leg_index) % (2**31)), cleaning)
+                    leg2 = _plan_leg(world, cur, goal2, dataclasses.replace(rrt, seed=(rrt.seed + 7919 * leg_index) % (2**31)), cleaning, vis)
                     leg_index += 1
                     legs.append(leg2)
                     if leg2.success:
@@ -214,7 +238,10 @@ def plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query, 
         key_pos.append(last)
         cur, t = np.asarray(goal, dtype=float), t_arr
 
-    leg = plan_rrt(world, cur, final, dataclasses.replace(rrt, seed=(rrt.seed + 7919 * leg_index) % (2**31)))
+    if vis is not None and not math.isfinite(vis.shortest_path(cur, final)[0]):
+        return _fail("no path to the final target: not connected to the boat's position (visibility graph)",
+                     t_start, final, [*targets_done, *skipped])
+    leg = _plan_leg(world, cur, final, dataclasses.replace(rrt, seed=(rrt.seed + 7919 * leg_index) % (2**31)), None, vis)
     legs.append(leg)
     iters = sum(lg.iterations for lg in legs)
     nodes = sum(lg.node_count for lg in legs)
