@@ -10,8 +10,9 @@ plan is ready in the same control cycle). The whole system with all of those is
 ``bringup/run_all.py``.
 
 The loop mirrors the nodes' logic: the global planner (``plan_mission``) plans on the first
-cycle, when a segment is done, when the controller asks (stuck, blocked, oscillating) and when a
-planned intercept moved by more than ``replan_intercept_shift_m``; the controller runs the
+cycle, when a segment is done, when the controller asks (stuck, blocked, oscillating), when a
+planned intercept moved by more than ``replan_intercept_shift_m`` and every ``retry_skipped_s``
+while a plan skips an active floater; the controller runs the
 segment manager, progress and oscillation checks with their recoveries, and the DWA at
 ``rate_hz``; the simulator steps at its own dt in between.
 """
@@ -50,6 +51,7 @@ class LoopSettings:
     safety_margin_m: float = 0.5           # planner: clearance = hull + this [m]
     replan_intercept_shift_m: float = 1.0
     replan_min_interval_s: float = 2.0
+    retry_skipped_s: float = 5.0           # a plan that skipped an active floater is re-planned this often
     prediction_horizon_s: float = 120.0
     prediction_step_s: float = 1.0
     planner_variant: str = "improved"
@@ -73,6 +75,7 @@ class LoopSettings:
             safety_margin_m=float(gp.get("safety_margin_m", cls.safety_margin_m)),
             replan_intercept_shift_m=float(gp.get("replan_intercept_shift_m", cls.replan_intercept_shift_m)),
             replan_min_interval_s=float(gp.get("replan_min_interval_s", cls.replan_min_interval_s)),
+            retry_skipped_s=float(gp.get("retry_skipped_s", cls.retry_skipped_s)),
             dwa=_pick(DwaSettings, dwa, ""), segments=_pick(SegmentSettings, dwa, ""),
             progress=_pick(ProgressSettings, dwa, "progress."), rrt=_pick(RrtSettings, gp, ""),
             order=_pick(OrderSettings, gp, ""), critic_overrides=critics)
@@ -298,7 +301,9 @@ class ClosedLoop:
                 self.final_index += 1
                 self._replan = True
             due = t - self._last_plan_t >= self.s.replan_min_interval_s
-            if self.plan is None or (self._replan and due) or (due and self._intercept_moved(t)):
+            retry = self.plan is not None and t - self._last_plan_t >= self.s.retry_skipped_s and any(
+                tg.status != STATUS_PLANNED and w.floater_status[tg.track_id] == ACTIVE for tg in self.plan.targets)
+            if self.plan is None or (self._replan and due) or retry or (due and self._intercept_moved(t)):
                 self._make_plan(t)
             self._control(t, events)
             events = []

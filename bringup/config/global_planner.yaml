@@ -14,6 +14,7 @@ global_planner:
     replan_intercept_shift_m: 1.0
     replan_path_deviation_m: 1.0
     replan_min_interval_s: 2.0
+    retry_skipped_s: 5.0            # a plan that skipped a confirmed target is re-planned this often
     odom_max_age_s: 2.0
     predictions_max_age_s: 10.0
     allow_start_escape: true

@@ -259,3 +259,39 @@ def test_twirling_critic():
 def test_critic_settings_reject_bad_values(cls, kw, name):
     with pytest.raises(ValueError, match=name):
         cls(**kw)
+
+
+# --- added for missions: a drifting goal, a boat the current carries, homing next to a reef ----
+
+def test_heading_scores_the_bow_of_a_boat_hardly_moving_through_the_water():
+    # stopped, bow east, a 0.1 m/s current north, goal to the north: the course over ground
+    # points at the goal, but that is the current's doing; the bow is 90 deg off
+    c = HeadingCritic(HeadingSettings(fade_distance_m=0.0, course_min_surge_mps=0.2))
+    res = c.evaluate(ctx_for([0.0, 0.5], [0.0, 0.0], goal=(0.0, 50.0), current=(0.0, 0.1)))
+    assert res.cost[0] == pytest.approx(0.5, abs=0.01)       # bow east, goal north
+    assert res.cost[1] < 0.5                                  # moving: its course counts
+
+
+def test_progress_critic_aims_at_the_drifting_goal():
+    # a floater 1 m ahead drifting 0.3 m/s to the left (+y): the rollout turning towards where it
+    # will be gets closer than the one aiming at where it is now
+    s = DwaSettings(velocity_response="instant", horizon_s=2.0, max_speed_mps=1.0)
+    kw = dict(s=s, goal=(1.0, 0.0))
+    still = GoalProgressCritic().evaluate(ctx_for([0.5, 0.5], [0.3, 0.0], **kw)).cost
+    drift = GoalProgressCritic().evaluate(ctx_for([0.5, 0.5], [0.3, 0.0], goal_velocity_mps=(0.0, 0.3), **kw)).cost
+    assert still[1] <= still[0]               # a goal standing still: straight on is as good
+    assert drift[0] < drift[1]                # drifting left: turning left wins
+    ctx = ctx_for([0.5], [0.0], goal_velocity_mps=(0.0, 0.3), **kw)
+    assert ctx.goal_at(2.0).tolist() == pytest.approx([1.0, 0.6])
+
+
+def test_apf_relaxes_near_reefs_while_homing_only(reef_field):
+    # 0.45 m from the reef: inside the 0.75 m safety distance, outside the 0.3 m homing one
+    st = BoatState(2.0, -0.2, 0.0)
+    c = ApfCritic(ApfSettings(safety_distance_m=0.75, homing_safety_distance_m=0.3))
+    cruising = c.evaluate(ctx_for([0.5], [0.0], state=st, distance_field=reef_field)).cost[0]
+    homing = c.evaluate(ctx_for([0.5], [0.0], state=st, distance_field=reef_field, homing=True)).cost[0]
+    assert cruising > 0.0 and homing == 0.0
+    ob = ObstacleSet(np.array([[1.0, 0.9]]), np.zeros((1, 2)), np.array([0.3]))   # clearance 0.35
+    near_obstacle = c.evaluate(ctx_for([0.5], [0.0], obstacles=ob, homing=True)).cost[0]
+    assert near_obstacle > 0.0                # moving obstacles keep the full range

@@ -228,3 +228,53 @@ def test_station_keeping_after_arrival():
     off.set_plan(PlanInput(1, np.array([[0.0, 0.0], [5.0, 0.0]]), (1,), ()))
     off.update((4.8, 0.0), 0.0)
     assert off.update((5.0, 9.0), 60.0).finished
+
+
+# --- added for missions: line of sight to the local goal, a drifting floater, mission progress --
+
+def test_lookahead_goal_stays_in_sight_around_a_reef_corner():
+    # the path turns a corner around a reef at (2..4, 1..3); from the boat at (2.5, 0.2), 3 m
+    # ahead along the path lies behind the reef. The goal is pulled back until the boat sees it.
+    from dwa_controller.costmap import build_distance_field
+    field = build_distance_field([(-5, -5), (10, -5), (10, 10), (-5, 10)], [[(2.0, 1.0), (4.0, 1.0), (4.0, 3.0), (2.0, 3.0)]])
+    path = np.array([[0.0, 0.0], [4.7, 0.0], [4.7, 4.0], [0.0, 4.0]])
+    m = SegmentManager(SegmentSettings(lookahead_m=3.0, lookahead_step_m=0.25, sight_clearance_m=0.5))
+    m.set_plan(PlanInput.from_path(1, path))
+    blind = SegmentManager(SegmentSettings(lookahead_m=3.0))
+    blind.set_plan(PlanInput.from_path(1, path))
+    boat = np.array([2.5, 0.2])
+    see = field.line_of_sight(0.5)
+    s = m.update(boat, 0.0, line_free=see)
+    b = blind.update(boat, 0.0)
+    assert b.goal_xy == pytest.approx([4.7, 0.8])             # 3 m on: behind the reef's corner
+    assert not see(boat, b.goal_xy)
+    assert see(boat, s.goal_xy)
+    assert s.goal_xy[1] == pytest.approx(0.0, abs=1e-9) or s.goal_xy[0] == pytest.approx(4.7)
+    assert 1.0 < float(np.hypot(*(s.goal_xy - boat))) < 3.0    # still ahead, not at the boat
+    # past the corner the full lookahead is in sight again
+    s2 = m.update(np.array([4.7, 0.3]), 1.0, line_free=see)
+    assert s2.goal_xy == pytest.approx([4.7, 3.3], abs=1e-6)
+
+
+def test_homing_passes_the_floater_drift_and_measures_progress_by_distance():
+    m = manager()
+    tr = {7: TrackInfo(7, (4.3, 0.6), TRACK_CONFIRMED, (0.0, 0.1)), 9: TrackInfo(9, (4.0, 4.0), TRACK_CONFIRMED)}
+    s = m.update((3.2, 0.2), 0.0, tr)
+    assert s.homing and s.goal_velocity_mps == (0.0, 0.1)
+    assert s.progress_m == pytest.approx(-math.hypot(1.1, 0.4))
+    far = manager().update((0.5, 0.1), 0.0, tr)
+    assert not far.homing and far.goal_velocity_mps is None
+    assert far.progress_m == pytest.approx(0.5)               # arc length along the segment
+
+
+def test_progress_checker_drifting_with_the_current_is_no_progress():
+    # the boat moves 0.1 m/s over ground (the current carries it) but its mission progress stays
+    c = ProgressChecker(P)
+    flags = [c.check((0.0, 0.01 * k), 0.1 * k, progress_m=-1.0, phase=(0, True)) for k in range(80)]
+    assert any(flags) and 0.1 * flags.index(True) == pytest.approx(5.1, abs=0.15)
+    # gaining on the floater 0.15 m/s is progress
+    c = ProgressChecker(P)
+    assert not any(c.check((0.0, 0.0), 0.1 * k, progress_m=-3.0 + 0.015 * k, phase=(0, True)) for k in range(150))
+    # a new phase (segment, homing) restarts the baseline
+    c = ProgressChecker(P)
+    assert not any(c.check((0.0, 0.0), 0.1 * k, progress_m=0.0, phase=(k // 40, False)) for k in range(160))

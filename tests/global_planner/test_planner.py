@@ -114,3 +114,31 @@ def test_unreachable_target_is_skipped_not_fatal():
     assert st[2].status == STATUS_PLANNED
     assert st[1].status == STATUS_SKIPPED and "not reachable around the obstacles" in st[1].reason
     assert_path_clear(w, plan.path, (1.0, 1.0), (9.0, 9.0))
+
+
+def test_leg_falls_back_to_the_visibility_graph_when_the_rrt_finds_nothing(world, vis):
+    # an RRT with a budget of 3 samples cannot route around reef_a; the visibility graph can
+    starved = RrtSettings.for_variant("improved", max_iterations=3, seed=1)
+    static = PredictionQuery.static({1: (5.0, 1.0)}, 0.0)
+    plan = plan_mission(world, (1.0, 1.0), 0.0, PAPER.final_target, static, starved, SPEED, vis=vis)
+    assert plan.success
+    assert any(lg.failure_reason.startswith("rrt failed") for lg in plan.legs)
+    ok, why = world.path_is_free(plan.path)
+    assert ok, why
+    without = plan_mission(world, (1.0, 1.0), 0.0, PAPER.final_target, static, starved, SPEED)
+    assert not without.success                      # no graph to fall back on
+
+
+def test_target_in_a_sealed_pocket_is_skipped_without_searching():
+    # a ring of reefs around (5, 5): the floater inside cannot be reached; the planner says so
+    # at once instead of spending the RRT's 50000 iterations
+    ring = [[(3.0, 3.0), (7.0, 3.0), (7.0, 3.6), (3.0, 3.6)], [(3.0, 6.4), (7.0, 6.4), (7.0, 7.0), (3.0, 7.0)],
+            [(3.0, 3.0), (3.6, 3.0), (3.6, 7.0), (3.0, 7.0)], [(6.4, 3.0), (7.0, 3.0), (7.0, 7.0), (6.4, 7.0)]]
+    w = CollisionWorld([(0, 0), (10, 0), (10, 10), (0, 10)], ring)
+    v = VisibilityGraph(w)
+    plan = plan_mission(w, (1.0, 1.0), 0.0, (9.0, 9.0), PredictionQuery.static({1: (5.0, 5.0)}, 0.0),
+                        RRT, SPEED, vis=v)
+    assert plan.success
+    (tg,) = plan.targets
+    assert tg.status == STATUS_SKIPPED
+    assert plan.iterations < 5000

@@ -74,6 +74,9 @@ class PlannerNodeSettings:
     predictions_max_age_s: float = field(default=10.0, metadata=_spec("older predictions are rejected [sim s]", 0.01, 3600.0))
     allow_start_escape: bool = field(default=True, metadata=_spec("a start inside the safety margin (not the reef) escapes to free space first"))
     request_resurvey: bool = field(default=True, metadata=_spec("call /uav/survey when the next segment starts"))
+    retry_skipped_s: float = field(default=5.0, metadata=_spec(
+        "a plan that skipped a confirmed target is re-planned this often: a floater out of reach now "
+        "(behind a reef, in a sliver along a bank) may come within reach [sim s]; 0 = never", 0.0, 3600.0))
     first_plan_wait_s: float = field(default=5.0, metadata=_spec("before the first confirmed track, wait this long (sim time) before planning straight to the final target [s]", 0.0, 3600.0))
 
     def __post_init__(self) -> None:
@@ -124,6 +127,7 @@ class GlobalPlannerNode(Node):
         self._query: PredictionQuery | None = None
         self._track_status: dict[int, int] | None = None
         self._pending: list[str] = []
+        self._plan_t_s = -math.inf
         self._survey_idle: str | None = None
         # plan state
         self._plan: MissionPlan | None = None
@@ -304,6 +308,11 @@ class GlobalPlannerNode(Node):
                     if shift > s.replan_intercept_shift_m:
                         reasons.append(f"intercept of track {tg.track_id} moved {shift:.2f} m")
                         break
+            if s.retry_skipped_s > 0.0 and now - self._plan_t_s >= s.retry_skipped_s:
+                skipped = [tg.track_id for tg in self._plan.targets
+                           if tg.status != STATUS_PLANNED and tg.track_id in ids]
+                if skipped:
+                    reasons.append(f"retry skipped track(s) {', '.join(str(i) for i in skipped)}")
             dev = _point_to_polyline_distance(self._boat_xy, self._plan.path)
             if dev > s.replan_path_deviation_m:
                 reasons.append(f"boat {dev:.2f} m off the path")
@@ -371,6 +380,7 @@ class GlobalPlannerNode(Node):
                                     f"[{plan.planning_time_s:.2f} s]", throttle_duration_sec=5.0)
             return
         self._plan = plan
+        self._plan_t_s = now
         self._plan_ids = set(ids)
         self._plan_id += 1
         self._publish(plan, now, reason, s.variant)
