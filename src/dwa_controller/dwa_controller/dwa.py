@@ -20,9 +20,9 @@ One control cycle (:meth:`DwaPlanner.plan`):
    sum(weight * normalised cost) (eq. 7, with the normalisation across samples chosen by
    ``normalization``); the valid sample with the lowest total wins. When every sample is invalid
    the result is ``blocked``, and the boat does not hold still (on moving water the current would
-   carry it into the reef; a moving obstacle would run into it): it takes the least-bad sample,
-   the largest clearance over the horizon, among the reef-safe samples when only moving obstacles
-   block (``evading``).
+   carry it into the reef; a moving obstacle would run into it): it takes the least-bad sample
+   (``evading``): when only moving obstacles block, the reef-safe one with the largest clearance
+   from them; otherwise the one whose first contact comes latest.
 
 Frames: map ENU [m], yaw from east CCW [rad]; commands are base_link FLU (v forward through the
 water, w CCW).
@@ -281,10 +281,10 @@ class LocalProblem:
 
 @dataclass(frozen=True)
 class DwaResult:
-    v_mps: float                 # command (0 when blocked)
+    v_mps: float                 # command (the least-bad sample's when blocked)
     w_radps: float
     blocked: bool                # every sample invalid
-    evading: bool                # blocked: best_index is the least-bad (largest clearance) sample
+    evading: bool                # blocked: best_index is the least-bad sample (see _least_bad)
     best_index: int              # -1 when blocked without any clearance information
     window: Window
     critic_names: tuple[str, ...]
