@@ -384,7 +384,7 @@ class DwaControllerNode(Node):
         if res.blocked:
             if res.evading:
                 self.get_logger().warning("every DWA sample meets a reef or a moving obstacle within the "
-                                          "horizon: taking the largest-clearance one",
+                                          "horizon: taking the least-bad one (latest contact / largest clearance)",
                                           throttle_duration_sec=5.0)
             else:
                 self.get_logger().warning("every DWA sample collides and no clearance is known: stopping",
