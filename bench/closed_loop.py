@@ -43,7 +43,7 @@ def _typed(old, text: str):
 
 
 def build_settings(assignments: list[str], planner: str) -> LoopSettings:
-    """--set group.name=value: group is loop, dwa, segments, progress or critics.<critic>."""
+    """--set group.name=value: group is loop, dwa, segments, progress, rrt, order or critics.<critic>."""
     s = LoopSettings.from_config(planner_variant=planner)
     critics = dict(s.critic_overrides)
     for a in assignments:
@@ -59,12 +59,12 @@ def build_settings(assignments: list[str], planner: str) -> LoopSettings:
             critics[name] = dataclasses.replace(base, **{attr: _typed(getattr(base, attr), value)})
         elif parts[0] == "loop" and len(parts) == 2:
             s = dataclasses.replace(s, **{parts[1]: _typed(getattr(s, parts[1]), value)})
-        elif parts[0] in ("dwa", "segments", "progress") and len(parts) == 2:
+        elif parts[0] in ("dwa", "segments", "progress", "rrt", "order") and len(parts) == 2:
             group = getattr(s, parts[0])
             s = dataclasses.replace(s, **{parts[0]: dataclasses.replace(
                 group, **{parts[1]: _typed(getattr(group, parts[1]), value)})})
         else:
-            raise SystemExit(f"--set {a!r}: unknown group (loop, dwa, segments, progress, critics.<name>)")
+            raise SystemExit(f"--set {a!r}: unknown group (loop, dwa, segments, progress, rrt, order, critics.<name>)")
     return dataclasses.replace(s, critic_overrides=critics)
 
 

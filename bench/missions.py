@@ -47,7 +47,7 @@ RUN_ALL = REPO / "bringup" / "run_all.py"
 DEFAULT_MODES = ("field/improved", "uniform/improved", "none/improved", "field/rrt_star")
 PREDICTS = ("none", "uniform", "field")
 PLANNERS = ("rrt_star", "improved")
-DEFAULT_RTF = 3.0   # as bringup/run_all.py: higher starves the controller on 2 cores
+DEFAULT_RTF = 2.0   # as bringup/run_all.py: planning latency in sim time grows with it on 2 cores
 WALL_SLACK_S = 120.0          # start-up, shutdown and evaluation on top of the sim time / rtf
 
 

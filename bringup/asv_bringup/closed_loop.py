@@ -190,6 +190,7 @@ class ClosedLoop:
         plan = plan_mission(self.cworld, boat, t, self._final(), query, rrt,
                             self.scenario.max_speed_mps * self.s.cruise_speed_fraction, vis=self.vis,
                             track_ids=ids, order=self.s.order, allow_start_escape=True,
+                            prefer_first=self._heading_for(ids),
                             reach_tolerance_m=self.scenario.capture_radius_m)
         self._last_plan_t = t
         self._replan = False
@@ -204,6 +205,12 @@ class ClosedLoop:
         self.progress.reset()
         self.oscillation.reset()
         self.recovery.cancel()
+
+    def _heading_for(self, ids: list[int]) -> int | None:
+        if self.plan is None:
+            return None
+        return next((int(tg.track_id) for tg in self.plan.targets
+                     if tg.status == STATUS_PLANNED and tg.track_id in ids), None)
 
     def _intercept_moved(self, t: float) -> bool:
         if self.plan is None:

@@ -47,7 +47,8 @@ CONFIG_DIR = REPO / "bringup" / "config"
 RUNS_DIR = REPO / "runs"
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
-DEFAULT_RTF = 3.0   # on 2 shared cores higher factors starve the 10 Hz (sim) controller loop
+DEFAULT_RTF = 2.0   # sim s per wall s. Planning takes 0.3-2 s of wall time on 2 shared cores, i.e. rtf x
+                    # that in sim time while the floaters drift on; at 3 the last floater is lost more often
 DEFAULT_MAVLINK_PORT = 5760
 PROGRESS_PERIOD_S = 2.0
 TIMEOUT_GRACE_WALL_S = 1.5     # after sim time passes --timeout, wait this long for the final status

@@ -121,3 +121,23 @@ def test_visibility_graph_is_the_optimum_around_a_convex_obstacle(open_world):
     assert vis.shortest_path((2.0, 2.0), (8.0, 9.0))[0] == pytest.approx(math.hypot(6.0, 7.0))
     # a point inside the reef: unreachable
     assert vis.shortest_path((2.0, 2.0), (15.0, 15.0))[0] == math.inf
+
+
+def test_current_target_stays_first_unless_switching_clearly_pays(open_world):
+    # two static targets about as far from the boat, the final target beyond them: the DP prefers
+    # one order; asked to keep the other target first, it does while that costs < switch_gain_s
+    q = PredictionQuery.static({1: (8.0, 3.0), 2: (3.0, 8.0)}, 0.0)
+    vis = VisibilityGraph(open_world)
+    kw = dict(world=open_world, vis=vis)
+    free = order_targets(q, (2.0, 2.0), 0.0, SPEED, (12.0, 4.0), **kw)
+    first, other = free.visits[0].track_id, free.visits[1].track_id
+    kept = order_targets(q, (2.0, 2.0), 0.0, SPEED, (12.0, 4.0), prefer_first=other,
+                         settings=OrderSettings(switch_gain_s=60.0), **kw)
+    assert [v.track_id for v in kept.visits] == [other, first] and "kept" in kept.method
+    assert kept.final_time_s > free.final_time_s           # it does cost something
+    switched = order_targets(q, (2.0, 2.0), 0.0, SPEED, (12.0, 4.0), prefer_first=other,
+                             settings=OrderSettings(switch_gain_s=0.5), **kw)
+    assert [v.track_id for v in switched.visits] == [first, other]
+    # a preferred track that is no target any more changes nothing
+    gone = order_targets(q, (2.0, 2.0), 0.0, SPEED, (12.0, 4.0), prefer_first=99, **kw)
+    assert [v.track_id for v in gone.visits] == [first, other]

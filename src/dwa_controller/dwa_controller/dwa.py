@@ -22,7 +22,9 @@ One control cycle (:meth:`DwaPlanner.plan`):
    the result is ``blocked``, and the boat does not hold still (on moving water the current would
    carry it into the reef; a moving obstacle would run into it): it takes the least-bad sample
    (``evading``): when only moving obstacles block, the reef-safe one with the largest clearance
-   from them; otherwise the one whose first contact comes latest.
+   from them; otherwise the one whose first contact comes latest. Escape commands beyond the
+   window (astern down to ``evade_reverse_speed_mps``: backing away, and the whole yaw-rate range)
+   are scored too; a collision-free one among them wins by the critics' total.
 
 Frames: map ENU [m], yaw from east CCW [rad]; commands are base_link FLU (v forward through the
 water, w CCW).
@@ -80,6 +82,11 @@ class DwaSettings:
         "rollout velocity model: ramp (acceleration-limited approach to the command) or instant"))
     current_mode: str = field(default="along_rollout", metadata=_spec(
         "where the current is looked up: at_boat (once) or along_rollout (every point)"))
+    evade_reverse_speed_mps: float = field(default=0.3, metadata=_spec(
+        "blocked (every sample meets a reef or a moving obstacle), the least-bad sample is also "
+        "sought among escape commands from this astern speed to full ahead over the whole yaw-rate "
+        "range (the ramp rollouts model the acceleration): backing away is often the only escape "
+        "from an obstacle coming at the boat; 0 = the window's samples only [m/s]", 0.0, 10.0))
     normalization: str = field(default="none", metadata=_spec(
         "per-critic normalisation across the valid samples before weighting (the paper's "
         "smoothing sigma): none, max (divide by the max) or minmax"))
@@ -102,6 +109,8 @@ class DwaSettings:
                  f"must be finite, got {self.turn_slowdown_full_rad}")
         _require(math.isfinite(self.turn_speed_mps) and self.turn_speed_mps >= 0.0, "turn_speed_mps",
                  f"must be finite and >= 0, got {self.turn_speed_mps}")
+        _require(math.isfinite(self.evade_reverse_speed_mps) and self.evade_reverse_speed_mps >= 0.0,
+                 "evade_reverse_speed_mps", f"must be finite and >= 0, got {self.evade_reverse_speed_mps}")
         _require(self.v_samples >= 1, "v_samples", f"must be >= 1, got {self.v_samples}")
         _require(self.w_samples >= 1, "w_samples", f"must be >= 1, got {self.w_samples}")
         _require(self.step_s <= self.horizon_s, "step_s",
@@ -323,37 +332,33 @@ class DwaPlanner:
         self.settings = settings
         self.critics = list(critics)
 
-    def _least_bad(self, ctx: CriticContext, static_valid: np.ndarray) -> int:
+    def _least_bad(self, ctx: CriticContext, static_valid: np.ndarray) -> tuple[int, tuple[int, float]]:
         """Every rollout meets something within the horizon. Holding still is no answer on moving
         water (the current carries a stopped boat into the reef) nor with moving obstacles (they
         run into it). Only moving obstacles block: the reef-safe sample with the largest
         clearance from them. A reef blocks: the sample whose first contact comes latest (the
-        controller re-plans long before), the larger clearance among equals. -1 without any
-        clearance information."""
+        controller re-plans long before), the larger clearance among equals. -> (index, score;
+        larger is better, comparable across sample sets); index -1 without clearance information."""
         oc = ctx.obstacle_clearance()[0]
         rc = ctx.reef_clearance()[0]
         if oc is not None and bool(np.any(static_valid)):
-            return int(np.argmax(np.where(static_valid, oc.min(axis=1), -np.inf)))
+            c = np.where(static_valid, oc.min(axis=1), -np.inf)
+            k = int(np.argmax(c))
+            return k, (1, float(c[k]))
         parts = [c for c in (oc, rc) if c is not None]
         if not parts:
-            return -1
+            return -1, (-1, -math.inf)
         clear = np.minimum.reduce(parts)                           # (S, T)
         touching = clear <= 0.0
         first = np.where(touching.any(axis=1), touching.argmax(axis=1), clear.shape[1])
         score = first + 0.5 * np.tanh(clear.min(axis=1))           # steps first, clearance breaks ties
-        return int(np.argmax(score))
+        k = int(np.argmax(score))
+        return k, (0, float(score[k]))
 
-    def plan(self, state: BoatState, problem: LocalProblem) -> DwaResult:
-        t0 = time.perf_counter()
+    def _evaluate(self, state: BoatState, problem: LocalProblem, v: np.ndarray, w: np.ndarray):
+        """Roll the commands out (twice with constant arcs, see the module doc) and score them:
+        -> (v, w, rollouts, context, costs (S, C), valid (S,), valid apart from moving obstacles (S,))."""
         s = self.settings
-        if not state.finite():
-            raise ValueError(f"state must be finite, got {state}")
-        cap = problem.speed_cap_mps
-        turn_cap = turn_speed_cap(s, state, problem.goal_xy)
-        if turn_cap is not None:
-            cap = turn_cap if cap is None else min(cap, turn_cap)
-        win = dynamic_window(s, state.v, state.w, cap)
-        v, w = sample_window(s, win)
         hold = None
         if s.velocity_response == "ramp" and 0.0 < s.yaw_rate_hold_s < s.horizon_s:
             hold = np.full(v.size, s.yaw_rate_hold_s)
@@ -377,13 +382,44 @@ class DwaPlanner:
                 valid &= ~res.invalid
                 if critic.name != "obstacles":
                     static_valid &= ~res.invalid
+        return v, w, ro, ctx, costs, valid, static_valid
+
+    def plan(self, state: BoatState, problem: LocalProblem) -> DwaResult:
+        t0 = time.perf_counter()
+        s = self.settings
+        if not state.finite():
+            raise ValueError(f"state must be finite, got {state}")
+        cap = problem.speed_cap_mps
+        turn_cap = turn_speed_cap(s, state, problem.goal_xy)
+        if turn_cap is not None:
+            cap = turn_cap if cap is None else min(cap, turn_cap)
+        win = dynamic_window(s, state.v, state.w, cap)
+        v, w, ro, ctx, costs, valid, static_valid = self._evaluate(state, problem, *sample_window(s, win))
         weights = np.array([c.weight for c in self.critics], dtype=float)
         norm = _normalise(costs, valid, s.normalization)
-        total = np.where(valid, norm @ weights if len(weights) else np.zeros(n), np.inf)
+        total = np.where(valid, norm @ weights if len(weights) else np.zeros(v.size), np.inf)
         blocked = not bool(np.any(valid))
         evading = False
         if blocked:
-            best = self._least_bad(ctx, static_valid)
+            best, score = self._least_bad(ctx, static_valid)
+            if s.evade_reverse_speed_mps > 0.0:
+                # escape commands: astern to full ahead, the whole yaw-rate range
+                esc = Window(min(s.min_speed_mps, -s.evade_reverse_speed_mps), s.max_speed_mps,
+                             -s.max_yaw_rate_radps, s.max_yaw_rate_radps)
+                got = self._evaluate(state, problem, *sample_window(s, esc))
+                if bool(np.any(got[5])):
+                    # a collision-free escape exists: the best-scored of those
+                    v, w, ro, ctx, costs, valid, static_valid = got
+                    win = esc
+                    norm = _normalise(costs, valid, s.normalization)
+                    total = np.where(valid, norm @ weights if len(weights) else np.zeros(v.size), np.inf)
+                    best, score = int(np.argmin(total)), (2, 0.0)
+                else:
+                    best2, score2 = self._least_bad(got[3], got[6])
+                    if best2 >= 0 and score2 > score:
+                        best, win = best2, esc
+                        v, w, ro, ctx, costs, valid, static_valid = got
+                        total = np.full(v.size, np.inf)
             vc, wc = (0.0, 0.0) if best < 0 else (float(v[best]), float(w[best]))
             evading = best >= 0
         else:

@@ -324,6 +324,16 @@ class GlobalPlannerNode(Node):
         self._last_attempt_s = now
         self._make_plan(now, final, ids, "; ".join(reasons))
 
+    def _heading_for(self, ids: list[int]) -> int | None:
+        """The track the boat is on its way to: the current plan's first planned target that is
+        still a target (the controller skips collected and lost ones)."""
+        if self._plan is None or not self._plan.success:
+            return None
+        for tg in self._plan.targets:
+            if tg.status == STATUS_PLANNED and tg.track_id in ids:
+                return int(tg.track_id)
+        return None
+
     def _request_survey(self) -> None:
         if not self._node_binding.settings.request_resurvey:
             return
@@ -347,7 +357,8 @@ class GlobalPlannerNode(Node):
         speed = s.boat_speed_mps * s.cruise_speed_fraction
         args = (self._world, np.array(self._boat_xy), now, final, self._query if ids else None, rrt, speed)
         kwargs = dict(vis=self._vis, track_ids=list(ids), order=self._order_binding.settings,
-                      allow_start_escape=s.allow_start_escape, reach_tolerance_m=s.capture_radius_m)
+                      allow_start_escape=s.allow_start_escape, reach_tolerance_m=s.capture_radius_m,
+                      prefer_first=self._heading_for(ids))
 
         def work() -> None:
             try:

@@ -18,6 +18,11 @@ order is then re-timed with ratios measured between the actual intercept points
 
 A target is skipped, with a reason, when it has no intercept before its prediction limit, when its
 intercept lies inside an obstacle or outside the area, or when no order reaches it.
+
+Hysteresis (``prefer_first``, exact orders only): re-planning while the boat is on its way, the
+target it is heading for stays first unless another order collects more targets or reaches the
+final target more than ``switch_gain_s`` earlier. Without it consecutive plans flip between
+near-equal orders on small prediction changes, and the boat turns back and forth.
 """
 from __future__ import annotations
 
@@ -35,10 +40,15 @@ from .collision import CollisionWorld, check
 class OrderSettings:
     exact_max_targets: int = field(default=8, metadata={"description": "largest target count ordered exactly (DP over subsets)", "lo": 0, "hi": 12})
     improve_passes: int = field(default=4, metadata={"description": "2-opt / or-opt passes of the heuristic", "lo": 0, "hi": 100})
+    switch_gain_s: float = field(default=5.0, metadata={
+        "description": "re-planning, the current first target stays first unless another order finishes this "
+                       "much earlier (or collects more) [s]", "lo": 0.0, "hi": 3600.0})
 
     def __post_init__(self) -> None:
         check(0 <= self.exact_max_targets <= 12, "exact_max_targets", "must be in [0, 12] (2^n states)")
         check(self.improve_passes >= 0, "improve_passes", "must be >= 0")
+        check(math.isfinite(self.switch_gain_s) and self.switch_gain_s >= 0.0, "switch_gain_s",
+              f"must be finite and >= 0, got {self.switch_gain_s}")
 
 
 @dataclass(frozen=True)
@@ -240,16 +250,22 @@ class RouteTimer:
         return t + r * float(np.hypot(*(self.final_xy - xy))) / self.speed, visits, skipped
 
 
-def _exact(timer: RouteTimer) -> list[int]:
-    """Held-Karp on earliest arrival: the largest collectable set, then the earliest finish."""
+def _exact(timer: RouteTimer, first: int | None = None) -> list[int]:
+    """Held-Karp on earliest arrival: the largest collectable set, then the earliest finish
+    (orders starting with target index ``first`` only, when given)."""
+    return _exact_scored(timer, first)[0]
+
+
+def _exact_scored(timer: RouteTimer, first: int | None = None) -> tuple[list[int], int, float]:
+    """_exact with the best order's size and final arrival time."""
     n = len(timer.ids)
     if n == 0:
-        return []
+        return [], 0, math.inf
     full = 1 << n
     t_at = np.full((full, n), math.inf)
     xy_at = np.zeros((full, n, 2))
     prev = np.full((full, n), -1, dtype=int)
-    for k in range(n):
+    for k in range(n) if first is None else [first]:
         ic = timer.leg(0, timer.boat_xy, timer.t0_s, k)
         if ic is not None:
             t_at[1 << k, k] = ic.t_s
@@ -279,7 +295,7 @@ def _exact(timer: RouteTimer) -> list[int]:
             if size > best[0] or (size == best[0] and tf < best[1]):
                 best = (size, tf, mask, j)
     if best[0] < 0:
-        return []
+        return [], 0, math.inf
     order = []
     mask, j = best[2], best[3]
     while j >= 0:
@@ -287,7 +303,7 @@ def _exact(timer: RouteTimer) -> list[int]:
         pj = int(prev[mask, j])
         mask &= ~(1 << j)
         j = pj
-    return order[::-1]
+    return order[::-1], best[0], best[1]
 
 
 def _heuristic(timer: RouteTimer, passes: int) -> list[int]:
@@ -349,10 +365,12 @@ def _heuristic(timer: RouteTimer, passes: int) -> list[int]:
 
 def order_targets(query, boat_xy, t0_s: float, speed_mps: float, final_xy, *,
                   world: CollisionWorld | None = None, vis=None, track_ids: Sequence[int] | None = None,
-                  settings: OrderSettings = OrderSettings(), reach_tolerance_m: float = 0.0) -> OrderResult:
+                  settings: OrderSettings = OrderSettings(), reach_tolerance_m: float = 0.0,
+                  prefer_first: int | None = None) -> OrderResult:
     """Visiting order of the targets (see the module docstring). An intercept inside the
     clearance still counts when a free point lies within reach_tolerance_m of it (the capture
-    radius: the boat collects the floater from there)."""
+    radius: the boat collects the floater from there). prefer_first: the track the boat is
+    heading for (hysteresis, see the module docstring)."""
     timer = RouteTimer(query, boat_xy, t0_s, speed_mps, final_xy, world=world, vis=vis, track_ids=track_ids,
                        reach_tolerance_m=reach_tolerance_m)
     n = len(timer.ids)
@@ -360,7 +378,12 @@ def order_targets(query, boat_xy, t0_s: float, speed_mps: float, final_xy, *,
         tf, _, _ = timer.retime([])
         return OrderResult((), tuple(timer.skipped), tf, "none")
     if n <= settings.exact_max_targets:
-        order, method = _exact(timer), "exact"
+        order, size, tf = _exact_scored(timer)
+        method = "exact"
+        if prefer_first is not None and prefer_first in timer.ids and order and timer.ids[order[0]] != prefer_first:
+            kept, size_k, tf_k = _exact_scored(timer, timer.ids.index(prefer_first))
+            if kept and size_k >= size and tf_k <= tf + settings.switch_gain_s:
+                order, method = kept, "exact, current target kept"
     else:
         order, method = _heuristic(timer, settings.improve_passes), "heuristic"
     skipped = list(timer.skipped)

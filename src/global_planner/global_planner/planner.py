@@ -115,7 +115,7 @@ def _plan_leg(world: CollisionWorld, a, b, rrt: RrtSettings, cleaning=None, vis=
 def plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query, rrt: RrtSettings,
                  speed_mps: float, *, vis=None, track_ids=None, order: OrderSettings = OrderSettings(),
                  allow_start_escape: bool = False, intercept_tolerance_m: float = 0.2,
-                 reach_tolerance_m: float = 0.0) -> MissionPlan:
+                 reach_tolerance_m: float = 0.0, prefer_first: int | None = None) -> MissionPlan:
     t_start = time.perf_counter()
     start = np.asarray(start_xy, dtype=float).reshape(2)
     final = np.asarray(final_xy, dtype=float).reshape(2)
@@ -146,7 +146,8 @@ def plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query, 
     visit_order: list[int] = []
     if query is not None and ids:
         res = order_targets(query, start, t0 + t_escape, speed_mps, final, world=world, vis=vis,
-                            track_ids=ids, settings=order, reach_tolerance_m=reach_tolerance_m)
+                            track_ids=ids, settings=order, reach_tolerance_m=reach_tolerance_m,
+                            prefer_first=prefer_first)
         visit_order = [v.track_id for v in res.visits]
         for s in res.skipped:
             skipped.append(PlannedTarget(s.track_id, STATUS_SKIPPED, np.full(2, np.nan), math.nan, math.nan, s.reason))
