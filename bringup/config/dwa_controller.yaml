@@ -33,6 +33,7 @@ dwa_controller:
     velocity_response: ramp       # ramp | instant
     current_mode: along_rollout   # along_rollout | at_boat
     normalization: none           # none | max | minmax (per-critic, across the valid samples)
+    evade_reverse_speed_mps: 0.0  # blocked: escape commands over the whole range, none astern (Rover GUIDED cannot reverse)
     # segments
     homing_radius_m: 1.5
     homing_speed_mps: 0.6

@@ -184,19 +184,21 @@ def test_planner_evades_when_only_moving_obstacles_block_every_sample():
     # holding still is no option; the boat takes the sample that stays farthest from it
     p = DwaPlanner(DwaSettings(), default_critics())
     ob = ObstacleSet(np.array([[1.6, 0.0]]), np.array([[-0.6, 0.0]]), np.array([0.3]))
-    forward_only = DwaPlanner(DwaSettings(evade_reverse_speed_mps=0.0), default_critics())
-    res = forward_only.plan(BoatState(0.0, 0.0, 0.0, v=0.1), LocalProblem(goal_xy=(5.0, 0.0), obstacles=ob))
-    assert res.blocked and res.evading and not res.valid.any()
+    res = p.plan(BoatState(0.0, 0.0, 0.0, v=0.1), LocalProblem(goal_xy=(5.0, 0.0), obstacles=ob))
+    assert res.blocked and res.evading
+    assert res.window.v_min >= 0.0                       # no astern by default (ArduPilot Rover GUIDED)
     oc = np.hypot(*(res.rollouts.xy - ob.at(res.rollouts.t_s)[None, :, 0, :]).transpose(2, 0, 1)).min(axis=1)
-    assert oc[res.best_index] == pytest.approx(oc.max())
+    if not res.valid.any():
+        assert oc[res.best_index] == pytest.approx(oc.max())
     hold = np.hypot(*(ob.at(res.rollouts.t_s)[:, 0, :]).T).min()      # a boat staying at the origin
     assert oc[res.best_index] > hold + 0.1
-    # with escape commands (astern, full yaw-rate range) the boat gets out of the way altogether
-    res = p.plan(BoatState(0.0, 0.0, 0.0, v=0.1), LocalProblem(goal_xy=(5.0, 0.0), obstacles=ob))
-    assert res.blocked and res.evading and res.valid[res.best_index]
-    assert res.window.v_min < 0.0
-    oc2 = np.hypot(*(res.rollouts.xy - ob.at(res.rollouts.t_s)[None, :, 0, :]).transpose(2, 0, 1)).min(axis=1)
-    assert oc2[res.best_index] > oc.max()
+    # where the vehicle can back away, astern escape commands get it out of the way altogether
+    astern = DwaPlanner(DwaSettings(evade_reverse_speed_mps=0.3), default_critics())
+    res2 = astern.plan(BoatState(0.0, 0.0, 0.0, v=0.1), LocalProblem(goal_xy=(5.0, 0.0), obstacles=ob))
+    assert res2.blocked and res2.evading and res2.valid[res2.best_index]
+    assert res2.window.v_min < 0.0
+    oc2 = np.hypot(*(res2.rollouts.xy - ob.at(res2.rollouts.t_s)[None, :, 0, :]).transpose(2, 0, 1)).min(axis=1)
+    assert oc2[res2.best_index] > oc[res.best_index]
 
 
 def test_planner_picks_valid_samples_only_around_an_obstacle():

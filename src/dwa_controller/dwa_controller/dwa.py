@@ -23,8 +23,9 @@ One control cycle (:meth:`DwaPlanner.plan`):
    carry it into the reef; a moving obstacle would run into it): it takes the least-bad sample
    (``evading``): when only moving obstacles block, the reef-safe one with the largest clearance
    from them; otherwise the one whose first contact comes latest. Escape commands beyond the
-   window (astern down to ``evade_reverse_speed_mps``: backing away, and the whole yaw-rate range)
-   are scored too; a collision-free one among them wins by the critics' total.
+   window (the whole speed and yaw-rate range, astern down to ``evade_reverse_speed_mps`` where
+   the vehicle can back away) are scored too; a collision-free one among them wins by the
+   critics' total.
 
 Frames: map ENU [m], yaw from east CCW [rad]; commands are base_link FLU (v forward through the
 water, w CCW).
@@ -82,11 +83,12 @@ class DwaSettings:
         "rollout velocity model: ramp (acceleration-limited approach to the command) or instant"))
     current_mode: str = field(default="along_rollout", metadata=_spec(
         "where the current is looked up: at_boat (once) or along_rollout (every point)"))
-    evade_reverse_speed_mps: float = field(default=0.3, metadata=_spec(
+    evade_reverse_speed_mps: float = field(default=0.0, metadata=_spec(
         "blocked (every sample meets a reef or a moving obstacle), the least-bad sample is also "
-        "sought among escape commands from this astern speed to full ahead over the whole yaw-rate "
-        "range (the ramp rollouts model the acceleration): backing away is often the only escape "
-        "from an obstacle coming at the boat; 0 = the window's samples only [m/s]", 0.0, 10.0))
+        "sought among escape commands beyond the window: from this astern speed (0 = none) to full "
+        "ahead over the whole yaw-rate range (the ramp rollouts model the acceleration). Keep 0 "
+        "behind ArduPilot Rover: GUIDED velocity control cannot go astern (the bridge clamps it to "
+        "0), and a boat that planned to back away would stop and drift instead [m/s]", 0.0, 10.0))
     normalization: str = field(default="none", metadata=_spec(
         "per-critic normalisation across the valid samples before weighting (the paper's "
         "smoothing sigma): none, max (divide by the max) or minmax"))
@@ -402,24 +404,23 @@ class DwaPlanner:
         evading = False
         if blocked:
             best, score = self._least_bad(ctx, static_valid)
-            if s.evade_reverse_speed_mps > 0.0:
-                # escape commands: astern to full ahead, the whole yaw-rate range
-                esc = Window(min(s.min_speed_mps, -s.evade_reverse_speed_mps), s.max_speed_mps,
-                             -s.max_yaw_rate_radps, s.max_yaw_rate_radps)
-                got = self._evaluate(state, problem, *sample_window(s, esc))
-                if bool(np.any(got[5])):
-                    # a collision-free escape exists: the best-scored of those
+            # escape commands: (astern to) full ahead, the whole yaw-rate range
+            esc = Window(min(s.min_speed_mps, -s.evade_reverse_speed_mps), s.max_speed_mps,
+                         -s.max_yaw_rate_radps, s.max_yaw_rate_radps)
+            got = self._evaluate(state, problem, *sample_window(s, esc))
+            if bool(np.any(got[5])):
+                # a collision-free escape exists: the best-scored of those
+                v, w, ro, ctx, costs, valid, static_valid = got
+                win = esc
+                norm = _normalise(costs, valid, s.normalization)
+                total = np.where(valid, norm @ weights if len(weights) else np.zeros(v.size), np.inf)
+                best = int(np.argmin(total))
+            else:
+                best2, score2 = self._least_bad(got[3], got[6])
+                if best2 >= 0 and score2 > score:
+                    best, win = best2, esc
                     v, w, ro, ctx, costs, valid, static_valid = got
-                    win = esc
-                    norm = _normalise(costs, valid, s.normalization)
-                    total = np.where(valid, norm @ weights if len(weights) else np.zeros(v.size), np.inf)
-                    best, score = int(np.argmin(total)), (2, 0.0)
-                else:
-                    best2, score2 = self._least_bad(got[3], got[6])
-                    if best2 >= 0 and score2 > score:
-                        best, win = best2, esc
-                        v, w, ro, ctx, costs, valid, static_valid = got
-                        total = np.full(v.size, np.inf)
+                    total = np.full(v.size, np.inf)
             vc, wc = (0.0, 0.0) if best < 0 else (float(v[best]), float(w[best]))
             evading = best >= 0
         else:
