@@ -53,7 +53,7 @@ dwa_controller:
     critics:
       heading: {weight: 0.3}      # paper alpha, eq. 8
       reef: {weight: 0.3, range_m: 1.0, contact_margin_m: 0.05}
-      obstacles: {weight: 0.3, range_m: 1.0, contact_margin_m: 0.05}
+      obstacles: {weight: 0.3, range_m: 1.0, contact_margin_m: 0.05, lookahead_s: 3.0}   # + 3 s beyond the horizon
       path: {weight: 0.4, scale_m: 1.0}                # eq. 9
       velocity: {weight: 0.4}     # paper gamma, eq. 10
       apf: {weight: 1.0, safety_distance_m: 0.75, eta: 0.5, homing_safety_distance_m: 0.3}   # eq. 4, gamma = 0.75, k_rep = 1/2; reefs within 0.3 m while homing

@@ -145,6 +145,28 @@ class CriticContext:
             self._reef = (c, c0)
         return self._reef
 
+    def obstacle_clearance_ahead(self, lookahead_s: float) -> np.ndarray | None:
+        """(S, T + E) hull-to-obstacle clearance of every rollout point and of E more points that
+        continue each rollout lookahead_s further at its final ground velocity (steps of step_s)
+        [m]; None without obstacles. A boat that sits in an obstacle's lane sees it coming before
+        the escape is too late."""
+        c, _ = self.obstacle_clearance()
+        if c is None or lookahead_s <= 0.0:
+            return c
+        r = self.rollouts
+        dt = float(r.t_s[0]) if r.n_steps else 0.1
+        e = max(1, int(round(lookahead_s / dt)))
+        te = r.t_s[-1] + dt * np.arange(1, e + 1)                       # (E,)
+        xy = r.xy[:, -1:, :] + (te - r.t_s[-1])[None, :, None] * r.ground_vel[:, -1:, :]   # (S, E, 2)
+        ob = self.obstacles
+        pos = ob.at(te)                                                # (E, M, 2)
+        reach = ob.radius_m + self.hull_radius_m
+        ext = None
+        for m in range(len(ob)):
+            gap = np.hypot(xy[..., 0] - pos[None, :, m, 0], xy[..., 1] - pos[None, :, m, 1]) - reach[m]
+            ext = gap if ext is None else np.minimum(ext, gap)
+        return np.concatenate([c, ext], axis=1)
+
     def obstacle_clearance(self) -> tuple[np.ndarray | None, float]:
         """(S, T) hull-to-obstacle clearance (min over obstacles, each at the step's time) and the
         current one [m]; (None, inf) without obstacles."""
@@ -262,11 +284,15 @@ class ClearanceSettings:
         "clearance beyond which the cost is 0 [m]", 0.01, 100.0))
     contact_margin_m: float = field(default=0.05, metadata=_spec(
         "a rollout closer than this (hull to obstacle) is a collision [m]", 0.0, 10.0))
+    lookahead_s: float = field(default=0.0, metadata=_spec(
+        "moving obstacles only: the check continues each rollout this much longer at its final "
+        "ground velocity (0 = the horizon only) [s]", 0.0, 60.0))
 
     def __post_init__(self) -> None:
         _finite_nonneg(self.weight, "weight")
         _positive(self.range_m, "range_m")
         _finite_nonneg(self.contact_margin_m, "contact_margin_m")
+        _finite_nonneg(self.lookahead_s, "lookahead_s")
 
 
 class _ClearanceCritic(_WeightedCritic):
@@ -291,9 +317,21 @@ class ReefClearanceCritic(_ClearanceCritic):
 
 
 class ObstacleClearanceCritic(_ClearanceCritic):
-    """Moving obstacles, each predicted at every rollout step (disc-disc)."""
+    """Moving obstacles, each predicted at every rollout step (disc-disc), and lookahead_s beyond
+    the horizon with the rollout continued at its final ground velocity."""
     name = "obstacles"
     _source = CriticContext.obstacle_clearance
+
+    def evaluate(self, ctx: CriticContext) -> CriticResult:
+        if self.settings.lookahead_s <= 0.0:
+            return super().evaluate(ctx)
+        clear = ctx.obstacle_clearance_ahead(self.settings.lookahead_s)
+        n = ctx.rollouts.n_samples
+        if clear is None:
+            return CriticResult(np.zeros(n), np.zeros(n, dtype=bool))
+        now = ctx.obstacle_clearance()[1]
+        invalid = _contact_mask(clear, now, self.settings.contact_margin_m)
+        return CriticResult(_clearance_cost(clear.min(axis=1), self.settings.range_m), invalid)
 
 
 @dataclass(frozen=True)
