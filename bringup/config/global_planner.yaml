@@ -27,7 +27,7 @@ global_planner:
     rewire_gamma_m: 0.0             # 0: from the free area
     rewire_radius_max_m: 1.5
     refine_iterations: 60            # replanning runs while the boat moves: keep a plan well under a second
-    time_budget_s: 1.0              # wall-time budget per leg (0: none); a leg that finds nothing in it falls back to the visibility graph
+    time_budget_s: 0.4              # wall-time budget per leg (0: none); a leg that finds nothing in it falls back to the visibility graph
     delta_s_m: 0.5                  # band offset step (eq. 2)
     band_extra_steps: 3
     band_sample_fraction: 1.0

@@ -23,7 +23,7 @@ def test_config_is_read_like_the_nodes_read_it(settings):
     assert settings.dwa.turn_speed_mps == pytest.approx(0.35)
     assert settings.segments.homing_radius_m == pytest.approx(1.5)
     assert settings.critic_overrides["apf"].safety_distance_m == pytest.approx(0.75)
-    assert settings.rrt.time_budget_s == pytest.approx(1.0)
+    assert settings.rrt.time_budget_s == pytest.approx(0.4)
 
 
 def test_truth_query_follows_the_simulated_drift():

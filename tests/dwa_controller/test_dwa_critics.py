@@ -295,3 +295,19 @@ def test_apf_relaxes_near_reefs_while_homing_only(reef_field):
     ob = ObstacleSet(np.array([[1.0, 0.9]]), np.zeros((1, 2)), np.array([0.3]))   # clearance 0.35
     near_obstacle = c.evaluate(ctx_for([0.5], [0.0], obstacles=ob, homing=True)).cost[0]
     assert near_obstacle > 0.0                # moving obstacles keep the full range
+
+
+@pytest.mark.parametrize("lookahead_s,stay_valid", [(0.0, True), (3.0, False)])
+def test_obstacle_lookahead_sees_an_obstacle_coming_down_the_lane(lookahead_s, stay_valid):
+    # an obstacle 1.3 m ahead (0.75 m hull to disc) coming at 0.2 m/s: over the 2 s horizon a
+    # boat staying put keeps 0.35 m; 3 s further it would be hit. Turning away stays valid.
+    ob = ObstacleSet(np.array([[1.3, 0.0]]), np.array([[-0.2, 0.0]]), np.array([0.3]))
+    c = ObstacleClearanceCritic(ClearanceSettings(lookahead_s=lookahead_s))
+    ctx = ctx_for([0.0, 0.5], [0.0, 1.0], obstacles=ob)
+    res = c.evaluate(ctx)
+    assert bool(~res.invalid[0]) == stay_valid
+    assert not res.invalid[1]
+    if lookahead_s > 0.0:
+        ahead = ctx.obstacle_clearance_ahead(lookahead_s)
+        assert ahead.shape == (2, ctx.rollouts.n_steps + 30)
+        assert ahead[0, -1] == pytest.approx(1.3 - 0.2 * 5.0 - 0.55, abs=1e-6)   # still boat, t = 5 s

@@ -167,6 +167,23 @@ class CollisionWorld:
                     "to the area boundary")
         return ""
 
+    def points_usable(self, pts, max_distance_m: float) -> np.ndarray:
+        """(N,) True where a free point lies within max_distance_m (a floater there can be
+        collected from the free water: the capture radius), vectorised; the region is built once
+        per distance. snap_to_free finds such a point by sampling rings, so it can miss a sliver
+        this test counts."""
+        pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+        ok = self.points_free(pts)
+        if max_distance_m <= 0.0 or self.free.is_empty:
+            return ok
+        cache = self.__dict__.setdefault("_usable_regions", {})
+        geom = cache.get(float(max_distance_m))
+        if geom is None:
+            geom = self.free.buffer(float(max_distance_m))
+            shapely.prepare(geom)
+            cache[float(max_distance_m)] = geom
+        return ok | shapely.contains_xy(geom, pts[:, 0], pts[:, 1])
+
     def snap_to_free(self, xy, max_distance_m: float) -> np.ndarray | None:
         """xy itself when free, else the nearest free point found within max_distance_m (rings of
         candidates, 1/8 of the distance apart), else None."""

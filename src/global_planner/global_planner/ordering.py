@@ -171,20 +171,26 @@ class RouteTimer:
             xy, _ = self.query.position(tid, t)
             return self._usable(xy) and float(np.hypot(*(np.asarray(xy) - from_xy))) <= speed * (t - t_s) + 1e-9
 
-        lo, t = float(ic.t_s), float(ic.t_s) + self.wait_step_s
-        while t <= limit:
-            if ok(t):
-                hi = t
-                for _ in range(20):           # wait_step_s / 2**20: microseconds
-                    mid = 0.5 * (lo + hi)
-                    lo, hi = (lo, mid) if ok(mid) else (mid, hi)
-                xy, cov = self.query.position(tid, hi)
-                return type(ic)(tid, float(hi), np.asarray(xy, dtype=float), np.asarray(cov, dtype=float))
-            lo, t = t, t + self.wait_step_s
-        return ic                      # still blocked: _feasible reports it
+        # the scan, vectorised: every wait step up to the limit at once
+        ts = float(ic.t_s) + self.wait_step_s * np.arange(1, int((limit - float(ic.t_s)) / self.wait_step_s) + 1)
+        if ts.size == 0:
+            return ic
+        pts = np.array([self.query.position(tid, float(t))[0] for t in ts], dtype=float).reshape(-1, 2)
+        good = self.world.points_usable(pts, self.reach_tolerance_m) & \
+            (np.hypot(pts[:, 0] - from_xy[0], pts[:, 1] - from_xy[1]) <= speed * (ts - t_s) + 1e-9)
+        hit = np.flatnonzero(good)
+        if hit.size == 0:
+            return ic                  # still blocked: _feasible reports it
+        k = int(hit[0])
+        lo, hi = (float(ts[k - 1]) if k > 0 else float(ic.t_s)), float(ts[k])
+        for _ in range(20):            # wait_step_s / 2**20: microseconds
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+        xy, cov = self.query.position(tid, hi)
+        return type(ic)(tid, float(hi), np.asarray(xy, dtype=float), np.asarray(cov, dtype=float))
 
     def _usable(self, xy) -> bool:
-        return self.world.point_free(xy) or self.world.snap_to_free(xy, self.reach_tolerance_m) is not None
+        return bool(self.world.points_usable(np.asarray(xy, dtype=float).reshape(1, 2), self.reach_tolerance_m)[0])
 
     def intercept(self, tid: int, from_xy, t_s: float, ratio: float):
         """Earliest usable meeting with the boat at speed / ratio, or None."""
