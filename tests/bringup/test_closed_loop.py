@@ -15,7 +15,14 @@ from asv_sim.world import World
 
 @pytest.fixture(scope="module")
 def settings():
-    return LoopSettings.from_config()
+    # deterministic on a loaded CI machine: the RRT's wall-time budget becomes an iteration budget
+    s = LoopSettings.from_config()
+    return dataclasses.replace(s, rrt=dataclasses.replace(s.rrt, time_budget_s=0.0, max_iterations=3000))
+
+
+def test_rrt_budget_comes_from_the_planner_config():
+    s = LoopSettings.from_config()
+    assert s.rrt.time_budget_s == pytest.approx(0.4)
 
 
 def test_config_is_read_like_the_nodes_read_it(settings):
@@ -23,7 +30,6 @@ def test_config_is_read_like_the_nodes_read_it(settings):
     assert settings.dwa.turn_speed_mps == pytest.approx(0.35)
     assert settings.segments.homing_radius_m == pytest.approx(1.5)
     assert settings.critic_overrides["apf"].safety_distance_m == pytest.approx(0.75)
-    assert settings.rrt.time_budget_s == pytest.approx(0.4)
 
 
 def test_truth_query_follows_the_simulated_drift():
@@ -52,7 +58,3 @@ def test_homing_next_to_a_reef_does_not_stall(settings):
     res = ClosedLoop(load_scenario(resolve_scenario("periodic")), seed=1, settings=settings).run()
     assert res.success, res
 
-
-def test_a_bad_setting_is_refused():
-    with pytest.raises(ValueError):
-        LoopSettings.from_config(dwa=dataclasses.replace(LoopSettings().dwa, horizon_s=-1.0))

@@ -301,8 +301,11 @@ class _ClearanceCritic(_WeightedCritic):
 
     settings_type = ClearanceSettings
 
+    def _clearance(self, ctx: CriticContext) -> tuple[np.ndarray | None, float]:
+        return type(self)._source(ctx)
+
     def evaluate(self, ctx: CriticContext) -> CriticResult:
-        clear, now = type(self)._source(ctx)
+        clear, now = self._clearance(ctx)
         n = ctx.rollouts.n_samples
         if clear is None:
             return CriticResult(np.zeros(n), np.zeros(n, dtype=bool))
@@ -322,16 +325,11 @@ class ObstacleClearanceCritic(_ClearanceCritic):
     name = "obstacles"
     _source = CriticContext.obstacle_clearance
 
-    def evaluate(self, ctx: CriticContext) -> CriticResult:
-        if self.settings.lookahead_s <= 0.0:
-            return super().evaluate(ctx)
-        clear = ctx.obstacle_clearance_ahead(self.settings.lookahead_s)
-        n = ctx.rollouts.n_samples
-        if clear is None:
-            return CriticResult(np.zeros(n), np.zeros(n, dtype=bool))
-        now = ctx.obstacle_clearance()[1]
-        invalid = _contact_mask(clear, now, self.settings.contact_margin_m)
-        return CriticResult(_clearance_cost(clear.min(axis=1), self.settings.range_m), invalid)
+    def _clearance(self, ctx: CriticContext) -> tuple[np.ndarray | None, float]:
+        clear, now = ctx.obstacle_clearance()
+        if self.settings.lookahead_s > 0.0:
+            clear = ctx.obstacle_clearance_ahead(self.settings.lookahead_s)
+        return clear, now
 
 
 @dataclass(frozen=True)
