@@ -91,14 +91,16 @@ def main() -> int:
     rows = []
     with ProcessPoolExecutor(max_workers=max(1, a.jobs)) as pool:
         for res, wall in pool.map(run_one, jobs):
+            m = res.mission
             rows.append({**dataclasses.asdict(res), "success": res.success, "wall_s": wall})
             print(f"{res.scenario:<14} {res.seed:>4} {'yes' if res.success else 'NO':>3} "
-                  f"{res.collected:>2}/{res.total:<2} {res.lost:>4} {res.collisions:>4} {res.t_s:7.1f} "
-                  f"{res.min_clearance_reef_m:6.2f} {res.min_clearance_obstacle_m:6.2f} {res.stuck_events:>5} "
+                  f"{m.collected:>2}/{m.total:<2} {m.lost:>4} {m.collisions:>4} {m.t_s:7.1f} "
+                  f"{m.min_clearance_reef_m:6.2f} {m.min_clearance_obstacle_m:6.2f} {res.stuck_events:>5} "
                   f"{res.plans:>5} {res.mean_speed_mps:5.2f} {wall:6.1f}", flush=True)
     ok = sum(r["success"] for r in rows)
-    print(f"success {ok}/{len(rows)}; collected {sum(r['collected'] for r in rows)}/{sum(r['total'] for r in rows)}; "
-          f"collisions {sum(r['collisions'] for r in rows)}")
+    ms = [r["mission"] for r in rows]
+    print(f"success {ok}/{len(rows)}; collected {sum(m['collected'] for m in ms)}/{sum(m['total'] for m in ms)}; "
+          f"collisions {sum(m['collisions'] for m in ms)}")
     if a.json:
         a.json.write_text(json.dumps(rows, indent=1, default=float))
     return 0

@@ -27,7 +27,7 @@ import numpy as np
 import yaml
 
 from asv_sim.scenario import Scenario
-from asv_sim.world import ACTIVE, RUNNING, STARTING, World
+from asv_sim.world import ACTIVE, RUNNING, STARTING, MissionSnapshot, World
 from drift_predictor.query import PredictionQuery, TrackPrediction
 from dwa_controller.costmap import build_distance_field
 from dwa_controller.critics import CRITIC_TYPES, ObstacleSet, default_critics
@@ -106,20 +106,10 @@ def _pick(settings_type, params: dict, prefix: str):
 
 @dataclass
 class LoopResult:
+    """The simulator's end-of-mission snapshot plus what the loop itself counted."""
     scenario: str
     seed: int
-    state: str
-    t_s: float
-    collected: int
-    lost: int
-    total: int
-    collisions: int
-    reef_collisions: int
-    obstacle_collisions: int
-    min_clearance_reef_m: float
-    min_clearance_obstacle_m: float
-    final_target_reached: bool
-    distance_m: float
+    mission: MissionSnapshot
     plans: int
     stuck_events: int
     blocked_cycles: int
@@ -127,7 +117,8 @@ class LoopResult:
 
     @property
     def success(self) -> bool:
-        return self.collected == self.total and self.final_target_reached and self.collisions == 0
+        m = self.mission
+        return m.collected == m.total and m.final_target_reached and m.collisions == 0
 
 
 def truth_query(world: World, t0_s: float, horizon_s: float, step_s: float) -> PredictionQuery:
@@ -150,11 +141,10 @@ class ClosedLoop:
         self.seed = seed
         self.s = settings
         self.world = World(scenario, seed=seed)
-        x0, y0, x1, y1 = scenario.area
-        boundary = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+        self.cworld = CollisionWorld.from_scenario(scenario, CollisionSettings(
+            hull_radius_m=scenario.hull_radius_m, safety_margin_m=settings.safety_margin_m))
+        boundary = list(scenario.area_shape.exterior.coords)[:-1]
         reefs = [list(r.polygon) for r in scenario.reefs]
-        self.cworld = CollisionWorld(boundary, reefs, CollisionSettings(hull_radius_m=scenario.hull_radius_m,
-                                                                         safety_margin_m=settings.safety_margin_m))
         self.vis = VisibilityGraph(self.cworld)
         self.field = build_distance_field(boundary, reefs, 0.05)
         dwa = dataclasses.replace(settings.dwa, max_speed_mps=scenario.max_speed_mps,
@@ -322,10 +312,8 @@ class ClosedLoop:
             speeds.append(math.hypot(*w.boat_ground_velocity()))
             if self._finished():
                 break
-        return LoopResult(self.scenario.name, self.seed, str(w.state), w.t_s, w.collected, w.lost, w.total,
-                          w.collisions, w.reef_collisions, w.obstacle_collisions, w.min_clearance_reef_m,
-                          w.min_clearance_obstacle_m, w.final_target_reached, w.distance_m, self.plan_id,
-                          self.stuck_events, self.blocked_cycles, float(np.mean(speeds)) if speeds else 0.0)
+        return LoopResult(self.scenario.name, self.seed, w.mission(), self.plan_id, self.stuck_events,
+                          self.blocked_cycles, float(np.mean(speeds)) if speeds else 0.0)
 
     def _finished(self) -> bool:
         w = self.world

@@ -52,6 +52,7 @@ DEFAULT_RTF = 2.0   # sim s per wall s. Planning takes 0.3-2 s of wall time on 2
 DEFAULT_MAVLINK_PORT = 5760
 PROGRESS_PERIOD_S = 2.0
 TIMEOUT_GRACE_WALL_S = 1.5     # after sim time passes --timeout, wait this long for the final status
+RECORD_GRACE_WALL_S = 1.0      # after the final status, before stopping: the recorder gets it into the bag too
 # While the stack starts (about 3 s wall per node on 2 cores), sim_node runs at this real-time factor
 # (its smallest) and gets the requested --rtf once every node is up: otherwise the mission clock
 # would run (and the uncontrolled boat drift with the current) for --rtf x the start-up time.
@@ -699,10 +700,13 @@ class Run:
             if failure:
                 return "failed", failure
             st = self.monitor.status
-            if st and st["state"] == summary_mod.STATE_COMPLETED:
-                return "completed", None
-            if st and st["state"] == summary_mod.STATE_TIMEOUT:
-                return "timeout", None
+            if st and st["state"] in (summary_mod.STATE_COMPLETED, summary_mod.STATE_TIMEOUT):
+                # the recorder receives the final status on its own subscription: stopping at once
+                # could leave it out of the bag while the summary has it
+                until = time.monotonic() + RECORD_GRACE_WALL_S
+                while time.monotonic() < until and not self.interrupted:
+                    self.monitor.spin_once(0.05)
+                return ("completed" if st["state"] == summary_mod.STATE_COMPLETED else "timeout"), None
             clock = self.monitor.clock_s
             if clock is not None and clock > self.opts.timeout_s:
                 if timeout_seen_at is None:

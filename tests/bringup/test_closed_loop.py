@@ -46,10 +46,11 @@ def test_truth_query_follows_the_simulated_drift():
 @pytest.mark.parametrize("name", ["uniform_0p10", "vortex"])
 def test_mission_collects_every_floater_without_contact(settings, name):
     res = ClosedLoop(load_scenario(resolve_scenario(name)), seed=0, settings=settings).run()
-    assert res.collected == res.total and res.lost == 0
-    assert res.collisions == 0 and res.min_clearance_reef_m > 0.0 and res.min_clearance_obstacle_m > 0.0
-    assert res.final_target_reached and res.success
-    assert res.t_s < 120.0
+    m = res.mission
+    assert m.collected == m.total and m.lost == 0
+    assert m.collisions == 0 and m.min_clearance_reef_m > 0.0 and m.min_clearance_obstacle_m > 0.0
+    assert m.final_target_reached and res.success
+    assert m.t_s < 120.0
 
 
 def test_homing_next_to_a_reef_does_not_stall(settings):
