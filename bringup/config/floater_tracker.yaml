@@ -14,7 +14,7 @@ floater_tracker:
     # Kalman filter (velocity: Ornstein-Uhlenbeck around the flow estimate)
     measurement_std_m: 0.1          # used only when a detection carries no std
     flow_time_constant_s: 10.0
-    flow_model_std_mps: 0.02
+    flow_model_std_mps: 0.12        # the flow estimate's std misses unresolved vortex cores (tracking.py)
     no_flow_velocity_std_mps: 0.3
     no_flow_velocity_walk_mps15: 0.01
     position_diffusion_mps05: 0.005

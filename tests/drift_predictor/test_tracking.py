@@ -90,7 +90,8 @@ def test_kf_with_the_flow_model_converges_to_the_flow_velocity(flow, seed):
             nees.append(e @ np.linalg.solve(st.P, e))
 
     tracker, _, _ = run_scene([flow], [(5.0, 3.5)], 61, seed=seed, on_frame=check,
-                              tracker=Tracker(TrackerSettings(), truth_flow_fn(flow)),
+                              # the true flow as the estimate: a small model spread is right here
+                              tracker=Tracker(TrackerSettings(flow_model_std_mps=0.02), truth_flow_fn(flow)),
                               camera=CameraSettings(miss_probability=0.0, false_positive_rate=0.0))
     errors = np.array(errors)
     assert np.hypot(*errors[:, 2:].mean(axis=0)) < 0.01      # the velocity estimate centres on the flow
@@ -101,7 +102,7 @@ def test_kf_with_the_flow_model_converges_to_the_flow_velocity(flow, seed):
 
 
 def test_prediction_relaxes_to_the_flow_mean_and_without_flow_keeps_a_large_velocity_variance():
-    s = TrackerSettings()
+    s = TrackerSettings(flow_model_std_mps=0.02)           # the true flow as the estimate
     still = Tracker(s)
     still.update(DetectionFrame(0.0, np.array([[2.0, 2.0]])))
     (st,) = still.tracks(t_s=5.0)
@@ -162,10 +163,32 @@ def test_keeps_ids_through_misses_on_the_paper_scene(seed):
     flows = [sc.flow] * len(sc.floaters)
     cam = CameraSettings(miss_probability=0.3, false_positive_rate=0.3)
     _, seen, _ = run_scene(flows, sc.floaters, 51, seed=seed, camera=cam,
-                           tracker=Tracker(TrackerSettings(), truth_flow_fn(sc.flow)), checkpoints=(10, 30, 50))
+                           tracker=Tracker(TrackerSettings(flow_model_std_mps=0.02), truth_flow_fn(sc.flow)),
+                           checkpoints=(10, 30, 50))
     ids = [[tid for tid, _ in seen[k]] for k in (10, 30, 50)]
     assert ids[0] == ids[1] == ids[2] and len(set(ids[0])) == len(sc.floaters)
     assert max(d for k in seen for _, d in seen[k]) < 0.3
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_keeps_ids_in_a_vortex_the_flow_estimate_does_not_resolve(seed):
+    # Floaters 0.7 m from a Lamb-Oseen core (0.2 m/s, turning), seen every 2 s with misses; the
+    # tracker's flow estimate is the smooth one a 2 m survey gives there (about the mean flow,
+    # with a small stated std). The default model spread keeps one track per floater; with
+    # 0.02 m/s the filter trusts the estimate, predicts the floaters off and loses them.
+    vortex = FlowModel((VortexFlow((5.0, 5.0), 1.0, 0.6),))
+    starts = [(5.7, 5.0), (5.0, 5.7), (4.3, 5.0), (5.0, 4.3)]
+    smooth = lambda xy: (np.zeros(2), np.full(2, 0.02))            # noqa: E731
+    cam = CameraSettings(miss_probability=0.2, false_positive_rate=0.0)
+
+    def confirmed(settings):       # tracks ever confirmed (CONFIRMED or LOST now), nearest at the end
+        tracker, seen, _ = run_scene([vortex] * 4, starts, 41, seed=seed, camera=cam, dt=1.0,
+                                     tracker=Tracker(settings, smooth), checkpoints=(40,))
+        return len(tracker.tracks(statuses={TrackStatus.CONFIRMED, TrackStatus.LOST})), seen[40]
+
+    n_default, seen = confirmed(TrackerSettings())
+    assert n_default == len(starts) and max(d for _, d in seen) < 0.3
+    assert confirmed(TrackerSettings(flow_model_std_mps=0.02))[0] > len(starts)
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -8,7 +8,11 @@ Ornstein-Uhlenbeck process
 
 with u the flow mean at the track's position, tau = ``flow_time_constant_s`` and
 q = 2 sigma^2 / tau so that the stationary spread of v around u is sigma, where
-sigma^2 = flow std^2 + ``flow_model_std_mps``^2. Without a flow estimate u = 0,
+sigma^2 = flow std^2 + ``flow_model_std_mps``^2 (0.12 m/s: the estimate's own std misses what the
+2 m survey cannot resolve; in the vortex case it was 0.2 m/s off inside the 0.6 m cores at a stated
+0.02 m/s, and with 0.02 m/s here the filter trusted it, its tracks drifted off their floaters between
+frames and were lost: 23-27 tracks for 5 floaters; with 0.12 m/s, 5, and 0.01-0.03 m more position
+error in the other cases). Without a flow estimate u = 0,
 sigma = ``no_flow_velocity_std_mps`` (large: the velocity is unknown) and
 q = ``no_flow_velocity_walk_mps15``^2 (the velocity still changes slowly, so
 tau = 2 sigma^2 / q is long and the model is nearly constant-velocity). The discretisation is
@@ -71,7 +75,9 @@ class TrackerSettings:
     tentative_timeout_s: float = field(default=10.0, metadata=spec("delete a tentative track unseen this long [s]", 0.1, 1e4))
     measurement_std_m: float = field(default=0.1, metadata=spec("detection 1-sigma used when a detection gives none [m]", 1e-4, 100.0))
     flow_time_constant_s: float = field(default=10.0, metadata=spec("tau: relaxation time of the velocity to the flow [s]", 0.01, 1e4))
-    flow_model_std_mps: float = field(default=0.02, metadata=spec("velocity spread around the flow estimate, added to its std [m/s]", 0.0, 10.0))
+    flow_model_std_mps: float = field(default=0.12, metadata=spec(
+        "velocity spread around the flow estimate, added to its std [m/s]; large because the estimate's own std "
+        "misses what the survey cannot resolve (0.6 m vortex cores: 0.2 m/s off at 0.02 m/s std)", 0.0, 10.0))
     no_flow_velocity_std_mps: float = field(default=0.3, metadata=spec("velocity spread without a flow estimate [m/s]", 1e-4, 10.0))
     no_flow_velocity_walk_mps15: float = field(default=0.01, metadata=spec(
         "velocity random walk without a flow estimate [m/s per sqrt(s)]; tau = 2 std^2 / walk^2", 1e-5, 10.0))
