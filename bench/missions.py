@@ -129,6 +129,10 @@ def format_markdown(table: dict, note: str) -> str:
     return "\n".join(out) + f"\n\n{note}\n"
 
 
+def run_dir(out_root: Path, scenario: str, predict: str, planner: str, seed: int) -> Path:
+    return out_root / Path(scenario).stem / f"{predict}_{planner}" / f"seed{seed}"
+
+
 def run_one(scenario: str, predict: str, planner: str, seed: int, rtf: float, out: Path,
             wall_budget_s: float) -> tuple[dict | None, int | None, float, str]:
     """One run_all.py run. Returns (summary or None, exit code or None, wall s, note)."""
@@ -196,13 +200,16 @@ def main(argv=None) -> int:
     timeouts = {s: load_scenario(SCENARIO_DIR / f"{s}.yaml" if not Path(s).is_file() else s).timeout_s
                 for s in scenarios}
     jobs = [(s, pr, pl, k) for s in scenarios for pr, pl in modes for k in seed_list]
+    used = [d for d in (run_dir(out_root, *j) for j in jobs) if (d / "summary.json").exists() or (d / "bag").exists()]
+    if used:        # run_all.py would refuse them and their old summary.json would count as this run's
+        p.error(f"{len(used)} run folder(s) under {out_root} already hold a run (e.g. {used[0]}): choose another --out")
     print(f"[missions] {len(jobs)} runs ({len(scenarios)} scenarios x {len(modes)} modes x {len(seed_list)} seeds) "
           f"at rtf {args.rtf:g} into {out_root}", flush=True)
     rows, t_start, interrupted = [], time.monotonic(), False
     for i, (scen, predict, planner, seed) in enumerate(jobs, 1):
         mode = f"{predict}/{planner}"
         budget = timeouts[scen] / args.rtf * 2.0 + WALL_SLACK_S
-        out = out_root / Path(scen).stem / f"{predict}_{planner}" / f"seed{seed}"
+        out = run_dir(out_root, scen, predict, planner, seed)
         try:
             summary, rc, wall, note = run_one(scen, predict, planner, seed, args.rtf, out, budget)
         except KeyboardInterrupt:

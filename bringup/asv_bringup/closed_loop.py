@@ -48,6 +48,7 @@ CONFIG_DIR = Path(__file__).resolve().parents[1] / "config"
 class LoopSettings:
     rate_hz: float = 10.0                  # controller rate [1/sim s]
     cruise_speed_fraction: float = 0.75    # planner: intercepts timed at this fraction of v_max
+    sprint: bool = True                    # planner: a plan that skips a target is tried at v_max too
     safety_margin_m: float = 0.5           # planner: clearance = hull + this [m]
     replan_intercept_shift_m: float = 1.0
     replan_min_interval_s: float = 2.0
@@ -72,6 +73,7 @@ class LoopSettings:
         base = dict(
             rate_hz=float(dwa.get("rate_hz", cls.rate_hz)),
             cruise_speed_fraction=float(gp.get("cruise_speed_fraction", cls.cruise_speed_fraction)),
+            sprint=bool(gp.get("sprint", cls.sprint)),
             safety_margin_m=float(gp.get("safety_margin_m", cls.safety_margin_m)),
             replan_intercept_shift_m=float(gp.get("replan_intercept_shift_m", cls.replan_intercept_shift_m)),
             replan_min_interval_s=float(gp.get("replan_min_interval_s", cls.replan_min_interval_s)),
@@ -181,7 +183,8 @@ class ClosedLoop:
                             self.scenario.max_speed_mps * self.s.cruise_speed_fraction, vis=self.vis,
                             track_ids=ids, order=self.s.order, allow_start_escape=True,
                             prefer_first=self._heading_for(ids),
-                            reach_tolerance_m=self.scenario.capture_radius_m)
+                            reach_tolerance_m=self.scenario.capture_radius_m,
+                            sprint_speed_mps=self.scenario.max_speed_mps if self.s.sprint else None)
         self._last_plan_t = t
         self._replan = False
         if not plan.success:

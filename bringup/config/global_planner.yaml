@@ -10,6 +10,7 @@ global_planner:
     safety_margin_m: 0.5            # hull 0.25 + 0.5 = the paper's safety distance 0.75 m
     capture_radius_m: 0.35          # an intercept inside the clearance is reached from a free point this close
     cruise_speed_fraction: 0.75     # intercepts are timed at this fraction of boat_speed_mps
+    sprint: true                    # a plan that skips a target is tried again with intercepts at boat_speed_mps
     rate_hz: 4.0
     replan_intercept_shift_m: 1.0
     replan_path_deviation_m: 1.0

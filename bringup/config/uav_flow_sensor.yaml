@@ -14,6 +14,7 @@ uav_flow_sensor:
       sample_spacing_m: 2.0
       dwell_s: 3.0
       resurvey_period_s: 0.0    # 0: re-survey only on the /uav/survey service
+      coarse_spacing_m: 3.5     # first pass over the whole area at this spacing, then the rest (0: one pass)
     radar:
       speed_noise_floor_mps: 0.01
       speed_noise_fraction: 0.05

@@ -142,3 +142,26 @@ def test_target_in_a_sealed_pocket_is_skipped_without_searching():
     (tg,) = plan.targets
     assert tg.status == STATUS_SKIPPED
     assert plan.iterations < 5000
+
+
+def test_a_floater_leaving_the_area_is_planned_at_sprint_speed_when_cruise_speed_misses_it(world, vis):
+    # 3 m ahead of the boat, drifting north at 0.15 m/s towards the edge (free water ends 0.75 m
+    # inside it): at the 0.45 m/s cruise speed the boat meets it only outside the area; at the
+    # 0.8 m/s top speed about 0.7 m inside the edge.
+    t = np.arange(0.0, 121.0, 1.0)
+    q = PredictionQuery([TrackPrediction(1, t, np.array([3.5, 8.6]) + np.outer(t, (0.0, 0.15)),
+                                         np.tile(np.eye(2) * 0.01, (len(t), 1, 1)))])
+    start, final = (3.5, 5.6), PAPER.final_target
+    cruise = plan_mission(world, start, 0.0, final, q, RRT, 0.45, vis=vis, reach_tolerance_m=0.35)
+    assert cruise.success and not cruise.sprinted
+    assert [t.status for t in cruise.targets] == [STATUS_SKIPPED] and "outside the area" in cruise.targets[0].reason
+    fast = plan_mission(world, start, 0.0, final, q, RRT, 0.45, vis=vis, reach_tolerance_m=0.35, sprint_speed_mps=0.8)
+    assert fast.success and fast.sprinted and fast.planned_count == 1
+    (tg,) = fast.targets
+    assert tg.status == STATUS_PLANNED and tg.xy[1] < 10.0 - 0.75 + 0.35
+    assert np.hypot(*(q.position(1, tg.eta_s)[0] - tg.xy)) <= 0.35 + 0.2 + 1e-6     # it is there when the boat is
+    # nothing skipped: one attempt only
+    near = PredictionQuery([TrackPrediction(1, t, np.array([3.5, 7.0]) + np.outer(t, (0.0, 0.05)),
+                                            np.tile(np.eye(2) * 0.01, (len(t), 1, 1)))])
+    one = plan_mission(world, start, 0.0, final, near, RRT, 0.45, vis=vis, reach_tolerance_m=0.35, sprint_speed_mps=0.8)
+    assert one.success and not one.sprinted and one.planned_count == 1

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from shapely.geometry import LineString, Point
 
-from uav_flow_sensor.survey import SurveyFlight, SurveySettings, lawnmower, sample_points
+from uav_flow_sensor.survey import SurveyFlight, SurveySettings, coarse_first, lawnmower, sample_points
 
 AREAS = [(0.0, 0.0, 10.0, 10.0), (-5.0, 2.0, 20.0, 7.0), (0.0, 0.0, 3.0, 40.0), (1.0, 1.0, 1.6, 1.4)]
 
@@ -96,7 +96,40 @@ def test_flight_from_a_start_position_transits_first():
 
 @pytest.mark.parametrize("field_name,value", [("altitude_m", 0.0), ("speed_mps", -1.0), ("line_spacing_m", math.nan),
                                               ("sample_spacing_m", 0.0), ("dwell_s", -0.1), ("margin_m", math.inf),
-                                              ("resurvey_period_s", -5.0)])
+                                              ("resurvey_period_s", -5.0), ("coarse_spacing_m", -1.0)])
 def test_settings_reject_bad_values_naming_the_field(field_name, value):
     with pytest.raises(ValueError, match=field_name):
         SurveySettings(**{field_name: value})
+
+
+@pytest.mark.parametrize("area", AREAS)
+@pytest.mark.parametrize("coarse", [0.0, 1.0, 3.5, 8.0])
+def test_coarse_first_reorders_the_same_points_into_a_covering_first_pass(area, coarse):
+    pts = sample_points(lawnmower(area, 2.5, 0.5), 2.0)
+    out = coarse_first(pts, coarse)
+    assert sorted(map(tuple, out)) == sorted(map(tuple, pts))                   # a permutation
+    if coarse == 0.0 or len(pts) < 3:
+        assert np.array_equal(out, pts)
+        return
+    d = np.linalg.norm(out[:, None] - out[None], axis=2)
+    n1 = next((k for k in range(1, len(out)) if d[k, :k].min() < coarse), len(out))  # first pass length
+    assert np.array_equal(out[0], pts[0])
+    first = out[:n1]
+    assert all(d[k, :k].min() >= coarse for k in range(1, n1))                   # spread out ...
+    assert np.linalg.norm(pts[:, None] - first[None], axis=2).min(axis=1).max() < coarse   # ... and covering
+    rest_idx = [int(np.flatnonzero((pts == p).all(axis=1))[0]) for p in out[n1:]]
+    assert rest_idx == sorted(rest_idx, reverse=True)                             # the rest flown back
+
+
+def test_coarse_first_measures_the_whole_paper_map_early():
+    coarse, _ = _flight(t0=0.0)
+    plain, _ = _flight(t0=0.0, coarse_spacing_m=0.0)
+    assert len(coarse.points) == len(plain.points)
+
+    def all_within(flight, radius):          # first time every cell of the map has a reading this close
+        grid = np.stack(np.meshgrid(np.linspace(0, 10, 21), np.linspace(0, 10, 21)), -1).reshape(-1, 2)
+        near = np.linalg.norm(grid[:, None] - flight.points[None], axis=2) < radius
+        return flight.sample_end_s[int(np.max(np.argmax(near, axis=1)))]
+
+    assert all_within(coarse, 4.0) < 45.0 < 90.0 < all_within(plain, 4.0)
+    assert coarse.end_s < 1.2 * plain.end_s

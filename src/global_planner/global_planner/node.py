@@ -66,6 +66,9 @@ class PlannerNodeSettings:
     boat_speed_mps: float = field(default=0.8, metadata=_spec("boat maximum speed [m/s]", 0.01, 20.0))
     capture_radius_m: float = field(default=0.35, metadata=_spec("an intercept inside the clearance is reached from a free point this close [m]", 0.0, 10.0))
     cruise_speed_fraction: float = field(default=0.75, metadata=_spec("fraction of boat_speed_mps used to time intercepts", 0.05, 1.0))
+    sprint: bool = field(default=True, metadata=_spec(
+        "a plan that skips a target is made again with intercepts timed at boat_speed_mps, taken when it "
+        "collects more (a floater about to leave the area may be catchable only at full speed)"))
     rate_hz: float = field(default=4.0, metadata=_spec("decision timer rate [1/sim s]", 0.1, 100.0))
     replan_intercept_shift_m: float = field(default=0.5, metadata=_spec("replan when a planned intercept moved more than this [m]", 0.0, 1000.0))
     replan_path_deviation_m: float = field(default=1.0, metadata=_spec("replan when the boat is this far off the path [m]", 0.0, 1000.0))
@@ -358,7 +361,8 @@ class GlobalPlannerNode(Node):
         args = (self._world, np.array(self._boat_xy), now, final, self._query if ids else None, rrt, speed)
         kwargs = dict(vis=self._vis, track_ids=list(ids), order=self._order_binding.settings,
                       allow_start_escape=s.allow_start_escape, reach_tolerance_m=s.capture_radius_m,
-                      prefer_first=self._heading_for(ids))
+                      prefer_first=self._heading_for(ids),
+                      sprint_speed_mps=s.boat_speed_mps if s.sprint else None)
 
         def work() -> None:
             try:
@@ -400,6 +404,7 @@ class GlobalPlannerNode(Node):
             f"global_planner: plan {self._plan_id} ({reason}): {n_planned} target(s), "
             f"{len(plan.targets) - n_planned} skipped, {plan.length_m:.1f} m, eta {plan.eta_final_s:.1f} s, "
             f"{plan.iterations} iterations, {plan.node_count} nodes, planned in {plan.planning_time_s:.3f} s"
+            + (" (intercepts timed at full speed: the cruise-speed plan skipped more)" if plan.sprinted else "")
             + "".join(f"; skipped track {t.track_id}: {t.reason}" for t in plan.targets if t.status != STATUS_PLANNED))
 
     def _publish(self, plan: MissionPlan, now: float, reason: str, variant: str) -> None:

@@ -18,6 +18,8 @@
    skipped with the RRT*'s reason; the mission goes on from the same point.
 4. The final leg ends at the final target; when it fails the mission fails (with the reason).
 The concatenated path is checked again with exact geometry. Never a path through a reef.
+5. Sprint (``sprint_speed_mps``): a plan that skips a target is made once more with intercepts
+   timed at the boat's top speed instead of the cruise speed, and taken when it collects more.
 """
 from __future__ import annotations
 
@@ -62,10 +64,15 @@ class MissionPlan:
     failure_reason: str = ""
     start_escaped: bool = False
     legs: tuple[RrtResult, ...] = ()
+    sprinted: bool = False           # intercepts timed at the sprint speed (plan_mission)
 
     @property
     def length_m(self) -> float:
         return polyline_length(self.path)
+
+    @property
+    def planned_count(self) -> int:
+        return sum(1 for t in self.targets if t.status == STATUS_PLANNED)
 
 
 def escape_point(world: CollisionWorld, xy, max_distance_m: float | None = None) -> np.ndarray | None:
@@ -115,7 +122,30 @@ def _plan_leg(world: CollisionWorld, a, b, rrt: RrtSettings, cleaning=None, vis=
 def plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query, rrt: RrtSettings,
                  speed_mps: float, *, vis=None, track_ids=None, order: OrderSettings = OrderSettings(),
                  allow_start_escape: bool = False, intercept_tolerance_m: float = 0.2,
-                 reach_tolerance_m: float = 0.0, prefer_first: int | None = None) -> MissionPlan:
+                 reach_tolerance_m: float = 0.0, prefer_first: int | None = None,
+                 sprint_speed_mps: float | None = None) -> MissionPlan:
+    """See the module docstring. sprint_speed_mps (> speed_mps, the boat's top speed): when the
+    plan at speed_mps skips a target, the mission is planned once more with intercepts timed at
+    the sprint speed, and that plan is taken when it collects more targets (``sprinted``). The
+    cruise speed keeps a margin on the timing; a floater about to drift out of the area (or
+    onto a bank) may be catchable only at full speed."""
+    kwargs = dict(vis=vis, track_ids=track_ids, order=order, allow_start_escape=allow_start_escape,
+                  intercept_tolerance_m=intercept_tolerance_m, reach_tolerance_m=reach_tolerance_m,
+                  prefer_first=prefer_first)
+    plan = _plan_mission(world, start_xy, t0_s, final_xy, query, rrt, speed_mps, **kwargs)
+    if (sprint_speed_mps is None or not math.isfinite(sprint_speed_mps) or sprint_speed_mps <= speed_mps
+            or not plan.success or plan.planned_count == len(plan.targets)):
+        return plan
+    fast = _plan_mission(world, start_xy, t0_s, final_xy, query, rrt, sprint_speed_mps, **kwargs)
+    spent = plan.planning_time_s + fast.planning_time_s
+    if fast.success and fast.planned_count > plan.planned_count:
+        return dataclasses.replace(fast, planning_time_s=spent, sprinted=True)
+    return dataclasses.replace(plan, planning_time_s=spent)
+
+
+def _plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query, rrt: RrtSettings,
+                  speed_mps: float, *, vis, track_ids, order: OrderSettings, allow_start_escape: bool,
+                  intercept_tolerance_m: float, reach_tolerance_m: float, prefer_first: int | None) -> MissionPlan:
     t_start = time.perf_counter()
     start = np.asarray(start_xy, dtype=float).reshape(2)
     final = np.asarray(final_xy, dtype=float).reshape(2)

@@ -5,6 +5,14 @@ points are spaced at most ``sample_spacing_m`` apart; the UAV flies straight fro
 to the next at ``speed_mps`` and hovers ``dwell_s`` over each while the radar integrates. A reading
 is complete at the end of its dwell. Everything is in the map frame (ENU, metres); z is the
 altitude above the water.
+
+Coarse first (``coarse_spacing_m`` > 0): the sample points are flown in two passes. The first
+takes, in pattern order, every point at least ``coarse_spacing_m`` from those already taken (on
+the paper's 10 m map: a 3 x 3 grid, about 40 s); the second flies the rest back in reverse
+order. A plain lawnmower reaches the far side of the area only at the end (120 s there), while
+missions take 60-130 s: until then the flow estimate there was an extrapolation (in the vortex
+case the wrong way round: floaters predicted to leave the area east drifted north). The first
+pass gives a whole-area estimate early, at about 10 % more flight time.
 """
 from __future__ import annotations
 
@@ -26,12 +34,15 @@ class SurveySettings:
     dwell_s: float = field(default=3.0, metadata=spec("hover (radar integration) time per sample point [s]", 0.0, 600.0))
     resurvey_period_s: float = field(default=0.0, metadata=spec(
         "start-to-start period of automatic re-surveys [s]; 0 = only on the /uav/survey service", 0.0, 1e6))
+    coarse_spacing_m: float = field(default=3.5, metadata=spec(
+        "first pass: sample points at least this far apart over the whole area, then the rest [m]; 0 = one pass",
+        0.0, 1000.0))
 
     def __post_init__(self) -> None:
         for name in ("altitude_m", "speed_mps", "line_spacing_m", "sample_spacing_m"):
             v = getattr(self, name)
             require(math.isfinite(v) and v > 0.0, name, f"must be finite and > 0, got {v}")
-        for name in ("margin_m", "dwell_s", "resurvey_period_s"):
+        for name in ("margin_m", "dwell_s", "resurvey_period_s", "coarse_spacing_m"):
             v = getattr(self, name)
             require(math.isfinite(v) and v >= 0.0, name, f"must be finite and >= 0, got {v}")
 
@@ -83,8 +94,24 @@ def sample_points(waypoints: np.ndarray, spacing_m: float) -> np.ndarray:
     return np.asarray(out, dtype=float)
 
 
+def coarse_first(points: np.ndarray, spacing_m: float) -> np.ndarray:
+    """The same points in two passes: first, in order, every point at least spacing_m from the
+    points already taken; then the others in reverse order (flying back). spacing_m <= 0: as given."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    if spacing_m <= 0.0 or len(pts) < 3:
+        return pts.copy()
+    first: list[int] = []
+    for i, p in enumerate(pts):
+        if not first or float(np.min(np.linalg.norm(pts[first] - p, axis=1))) >= spacing_m:
+            first.append(i)
+    taken = set(first)
+    rest = [i for i in range(len(pts) - 1, -1, -1) if i not in taken]
+    return pts[first + rest]
+
+
 class SurveyFlight:
-    """Stop-and-measure flight: fly to each sample point, hover dwell_s, move on.
+    """Stop-and-measure flight: fly to each sample point (coarse pass first, see the module
+    docstring), hover dwell_s, move on.
 
     The flight starts at t0_s at ``start_xy`` (default: the first sample point), so a re-survey
     can begin wherever the UAV hovers. After the last dwell the UAV hovers over the last point.
@@ -96,7 +123,7 @@ class SurveyFlight:
             raise ValueError(f"t0_s: must be finite, got {t0_s}")
         self.settings = settings
         self.t0_s = float(t0_s)
-        self.points = sample_points(waypoints, settings.sample_spacing_m)
+        self.points = coarse_first(sample_points(waypoints, settings.sample_spacing_m), settings.coarse_spacing_m)
         start = self.points[0] if start_xy is None else np.asarray(start_xy, dtype=float).reshape(2)
         # Knots of a piecewise-linear timeline: start, then (arrive, leave) per sample point.
         legs = np.diff(np.vstack([start[None, :], self.points]), axis=0)
