@@ -147,6 +147,8 @@ def run_one(scenario: str, predict: str, planner: str, seed: int, rtf: float, ou
             rc = proc.wait(timeout=wall_budget_s)
         except subprocess.TimeoutExpired:
             note = f"over the wall budget of {wall_budget_s:.0f} s: stopped"
+            proc.send_signal(signal.SIGUSR1)          # run_all.py dumps its threads' stacks into run_all.out
+            time.sleep(1.0)
             proc.send_signal(signal.SIGINT)           # run_all.py stops its nodes and writes the summary
             try:
                 rc = proc.wait(timeout=90)

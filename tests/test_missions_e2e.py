@@ -1,11 +1,11 @@
 """End to end: whole missions through ``python3 bringup/run_all.py`` (every node a real process).
 
-For each scenario: the boat collects floaters, the exit code matches the outcome (0 only for a
-successful mission, which must then have every floater and no collision), the summary's fields
-present and consistent with the bag (read with mcap_ros2, a decoder independent of the project's),
-OUT/recording.rrd readable by rerun's own reader with the expected entities and the final collected
-count, the PNGs written. The shortest scenarios, at a high real-time factor, on the test's own ROS
-domain and a free MAVLink port.
+For each scenario: the mission succeeds (every floater collected, the final target reached, no
+contact; exit code 0), the summary's fields present and consistent with the bag (read with
+mcap_ros2, a decoder independent of the project's), OUT/recording.rrd readable by rerun's own
+reader with the expected entities and the final collected count, the PNGs written. The two
+shortest scenarios at run_all's default real-time factor, on the test's own ROS domain and a free
+MAVLink port.
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 REPO = Path(__file__).resolve().parents[1]
-RTF = 3.0   # 2 shared cores: higher factors starve the controller loop (see README)
+RTF = 2.0   # the default of run_all.py: planning latency in sim time grows with it on 2 shared cores (README)
 SCENARIOS = ("static", "uniform_0p05")
 TIMEOUT_S = 150.0   # sim s: bounds the test's wall time (both missions take 55-80 s when they succeed)
 SUMMARY_KEYS = ("success", "collected", "total", "lost", "collisions", "mission_time_s", "path_length_m",
@@ -99,16 +99,12 @@ def test_mission_end_to_end(scenario, domain_id, tmp_path):
         png = out / name
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
 
-    # the mission itself. Every run must show the whole stack working: the boat collects floaters
-    # and the exit code matches the outcome. Full success and zero contact are not reliable yet on
-    # a loaded 2-core machine (a moving-obstacle contact in still water in 1 of 4 suite runs at rtf
-    # 3; README, "Missions"; issue 5 stays open), so they are reported, not required.
-    assert summary["outcome"] in ("completed", "timeout"), tail
-    assert proc.returncode == (0 if summary["success"] else 1), tail
-    assert summary["total"] == 5 and summary["collected"] >= 1, tail
+    # the mission itself: every floater collected, the final target reached, no contact
+    assert summary["outcome"] == "completed" and summary["success"], tail
+    assert proc.returncode == 0, tail
+    assert summary["collected"] == summary["total"] == 5 and summary["lost"] == 0, tail
+    assert summary["collisions"] == 0 and summary["min_clearance_m"] > 0.0, tail
+    assert st["state"] == 2 and st["final_target_reached"]                  # COMPLETED
     ids = [c["floater_id"] for c in summary["collections"]]
-    assert len(set(ids)) == len(ids) and set(ids) <= set(range(summary["total"]))
+    assert sorted(ids) == list(range(summary["total"]))
     assert 0 < summary["prediction_error_count"] <= summary["collected"]
-    if summary["success"]:
-        assert st["state"] == 2 and st["final_target_reached"]              # COMPLETED
-        assert summary["collected"] == summary["total"] and summary["collisions"] == 0

@@ -22,6 +22,7 @@ Exit codes: 0 mission success, 1 otherwise (failed, timed out, not successful), 
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import importlib
 import importlib.util
 import json
@@ -562,7 +563,7 @@ class Monitor:
 
     def close(self) -> None:
         try:
-            self.executor.shutdown()
+            self.executor.shutdown(timeout_sec=2.0)   # default None waits forever (a run hung here once)
             self.node.destroy_node()
         finally:
             self._rclpy.try_shutdown(context=self.context)
@@ -812,6 +813,9 @@ class Run:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # `kill -USR1 <pid>` prints every thread's stack to stderr: a hung run can be diagnosed
+    # (bench/missions.py does it before stopping a run that overran its wall budget)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     parser = build_parser()
     ns = parser.parse_args(argv)
     if ns.list_scenarios:

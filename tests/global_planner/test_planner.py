@@ -165,3 +165,16 @@ def test_a_floater_leaving_the_area_is_planned_at_sprint_speed_when_cruise_speed
                                             np.tile(np.eye(2) * 0.01, (len(t), 1, 1)))])
     one = plan_mission(world, start, 0.0, final, near, RRT, 0.45, vis=vis, reach_tolerance_m=0.35, sprint_speed_mps=0.8)
     assert one.success and not one.sprinted and one.planned_count == 1
+
+
+def test_visibility_graph_paths_pass_the_exact_check(world, vis):
+    # the fallback of a leg whose RRT found nothing: it must be usable (was: a third of the paths
+    # from the north of the paper map to the final target failed the exact check by 0.5 mm)
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(0.0, 10.0, (800, 2))
+    pts = pts[world.points_free(pts)][:300]
+    for p in pts:
+        length, path = vis.shortest_path(p, PAPER.final_target)
+        assert np.isfinite(length)
+        ok, why = world.path_is_free(path)
+        assert ok, (p, why)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 from gp_testmaps import CLEARANCE, assert_path_clear, random_free_point, random_world
-from shapely.geometry import LineString, Point, box
+from shapely.geometry import LineString, Point, Polygon, box
 
 from asv_sim.scenario import load_scenario
 from global_planner.collision import CollisionSettings, CollisionWorld, polyline_length
@@ -42,6 +42,18 @@ def test_segment_checks_agree_with_true_distance(seed):
             assert not ok
         if d > w.buffer_distance_m + 1e-9:
             assert ok
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_buffered_reef_boundary_keeps_the_clearance_at_any_corner_angle(seed):
+    # quadrilaterals with odd corner angles (GEOS splits such arcs into chords a little longer
+    # than a 16th of a circle: 1 / cos(pi / 16) alone left chords 0.7495 m from the reef)
+    rng = np.random.default_rng(seed)
+    ang = np.sort(rng.uniform(0.0, 2.0 * math.pi, 4))
+    reef = Polygon(np.column_stack([5.0 + 1.5 * np.cos(ang), 5.0 + rng.uniform(0.8, 1.5, 4) * np.sin(ang)]))
+    w = CollisionWorld(box(0, 0, 10, 10), [reef], CollisionSettings(0.25, 0.5))
+    assert reef.distance(w.buffered[0].exterior) >= CLEARANCE
+    assert w.buffer_distance_m >= CLEARANCE / math.cos(math.pi / 16) and w.buffer_distance_m < CLEARANCE * 1.05
 
 
 @pytest.mark.parametrize("xy,free", [((5.0, 6.74), False), ((5.0, 6.80), True), ((6.5, 6.5), False), ((6.57, 6.57), True),

@@ -7,7 +7,11 @@ same clearance. Frame: map ENU [m].
 
 The round buffer is a polygon; to make sure a segment that misses the polygon also keeps the full
 clearance from the true reef, the buffer distance is enlarged so the polygon circumscribes the
-exact offset curve (chords of the arcs stay outside the clearance circle). The area inset uses
+exact offset curve (chords of the arcs stay outside the clearance circle): first by
+1 / cos(pi / 4q) (a quarter circle in q chords), then, measured, until the polygon's boundary is
+at least the clearance from its reef everywhere (GEOS splits the arc of a corner that is not a
+right angle into chords of up to 23 degrees instead of 22.5 at q = 4: visibility-graph paths along
+such chords passed 0.7495 m from the reef and failed the exact check). The area inset uses
 mitre joins for the same reason (it is never smaller than the exact inset).
 
 Point and segment checks are vectorised against one prepared shapely geometry (``blocked``:
@@ -64,6 +68,22 @@ def _rings(geom: BaseGeometry) -> list[np.ndarray]:
     return out
 
 
+def circumscribing_distance(reefs: Sequence[Polygon], clearance_m: float, quad_segs: int) -> float:
+    """Buffer distance whose polygons (quad_segs chords per quarter circle) keep their whole
+    boundary at least clearance_m from their reef: chord midpoints at radius d cos(pi / 4q) for
+    quarter-circle chords, then raised while a measured boundary comes closer (GEOS's chords at
+    odd corner angles are a little longer)."""
+    d = clearance_m / math.cos(math.pi / (4.0 * quad_segs))
+    if clearance_m <= 0.0:
+        return d
+    for _ in range(8):
+        closest = min((r.distance(r.buffer(d, quad_segs=quad_segs).exterior) for r in reefs), default=math.inf)
+        if closest >= clearance_m:
+            return d
+        d *= clearance_m / closest * (1.0 + 1e-6)
+    return d
+
+
 class CollisionWorld:
     """Static obstacles (reefs) and the navigable area, buffered for the boat."""
 
@@ -80,8 +100,7 @@ class CollisionWorld:
                 raise ValueError(f"obstacles[{i}]: not a valid polygon with positive area")
         self.names = tuple(names) if names is not None else tuple(f"reef_{i}" for i in range(len(self.reefs)))
         q = settings.buffer_quad_segs
-        # circumscribe the exact offset curve: chord midpoints at radius d' cos(pi / 4q) = d
-        self.buffer_distance_m = self.clearance_m / math.cos(math.pi / (4.0 * q))
+        self.buffer_distance_m = circumscribing_distance(self.reefs, self.clearance_m, q)
         self.buffered: tuple[Polygon, ...] = tuple(r.buffer(self.buffer_distance_m, quad_segs=q) for r in self.reefs)
         self.inset = self.boundary.buffer(-self.clearance_m, join_style="mitre", mitre_limit=10.0)
         obstacles_union = shapely.union_all(self.buffered) if self.buffered else Polygon()
