@@ -16,6 +16,7 @@ dwa_controller:
     evaluation_every_n: 5         # /dwa/evaluation (all samples) every 5th cycle: serialising it costs ~10-25 ms
     require_map: true             # zero command until /uav/water_map arrived
     hold_evade_margin_m: 0.15     # holding at the final target: a predicted obstacle this close -> move away
+    surge_model_tolerance_mps: 0.3  # window from the modelled response to the last command while within this of the measured surge
     # dynamic window, sampling, rollouts (paper: 0.8 m/s, 0.8 m/s^2)
     max_yaw_rate_radps: 1.0
     max_yaw_accel_radps2: 2.0

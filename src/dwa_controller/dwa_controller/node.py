@@ -55,6 +55,7 @@ from .progress import (OscillationChecker, ProgressChecker, ProgressSettings, Re
                        stale_reason)
 from .segments import (CollectedEvent, PlanInput, SegmentManager, SegmentSettings, SegmentStatus,
                        TrackInfo)
+from .surge import SurgeEstimator
 
 
 @dataclass(frozen=True)
@@ -74,6 +75,10 @@ class NodeSettings:
         "hold (zero command) until a water map arrived: without it reefs and banks are unknown"))
     hold_evade_margin_m: float = field(default=0.15, metadata=spec(
         "holding at the final target, an obstacle predicted closer than this makes the DWA move away [m]", 0.0, 10.0))
+    surge_model_tolerance_mps: float = field(default=0.3, metadata=spec(
+        "the window starts from the modelled response to the last command while it is within this of the measured "
+        "surge (ground velocity minus the estimated current, off where the current estimate is) [m/s]; 0 = measured",
+        0.0, 10.0))
 
     def __post_init__(self) -> None:
         for name in ("rate_hz", "odom_timeout_s", "obstacles_timeout_s", "flow_timeout_s",
@@ -81,7 +86,7 @@ class NodeSettings:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"{name}: must be finite and > 0, got {v}")
-        for name in ("plan_timeout_s", "replan_min_interval_s", "hold_evade_margin_m"):
+        for name in ("plan_timeout_s", "replan_min_interval_s", "hold_evade_margin_m", "surge_model_tolerance_mps"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{name}: must be finite and >= 0, got {v}")
@@ -174,6 +179,7 @@ class DwaControllerNode(Node):
         # (the bindings call on_change only for later parameter changes, never while constructing)
         critics = [cls(self._critic_b[name].settings) for name, (cls, _s) in CRITIC_TYPES.items()]
         self._planner = DwaPlanner(self._dwa_b.settings, critics)
+        self._surge = SurgeEstimator(self._dwa_b.settings.max_accel_mps2, self._node_b.settings.surge_model_tolerance_mps)
 
     def _make_timer(self) -> None:
         if self._timer is not None:
@@ -182,6 +188,7 @@ class DwaControllerNode(Node):
 
     def _node_changed(self, s: NodeSettings) -> None:
         self._make_timer()
+        self._surge = SurgeEstimator(self._dwa_b.settings.max_accel_mps2, s.surge_model_tolerance_mps)
         self._map_dirty = self._map_msg is not None
 
     def _seg_changed(self, s: SegmentSettings) -> None:
@@ -375,7 +382,7 @@ class DwaControllerNode(Node):
             v, w = self._recovery.command(now, xy, odom.yaw, status.goal_xy)
             self._publish_cmd(now, v, w)
             return
-        state = self._boat_state(odom, current)
+        state = self._boat_state(odom, current, now)
         problem = LocalProblem(goal_xy=tuple(status.goal_xy), path_xy=status.path_xy,
                                distance_field=self._field, obstacles=obstacles, current=current,
                                speed_cap_mps=None if status.finished else status.speed_cap_mps,
@@ -429,15 +436,16 @@ class DwaControllerNode(Node):
         self.get_logger().info(f"distance field {self._field.shape[1]}x{self._field.shape[0]} for "
                                f"{len(obstacles)} obstacle(s) in {1e3 * (time.perf_counter() - t0):.0f} ms")
 
-    def _boat_state(self, odom: _Odom, current: GridCurrent | None) -> BoatState:
-        """Surge through the water: the ground velocity minus the current, along the bow."""
+    def _boat_state(self, odom: _Odom, current: GridCurrent | None, now: float) -> BoatState:
+        """Surge through the water: the ground velocity minus the current, along the bow, or the
+        modelled response to the last command while the two agree (surge.py)."""
         c, s = math.cos(odom.yaw), math.sin(odom.yaw)
         gx = c * odom.vx_body - s * odom.vy_body
         gy = s * odom.vx_body + c * odom.vy_body
         if current is not None:
             cu = current(np.array([odom.x, odom.y]))
             gx, gy = gx - float(cu[0]), gy - float(cu[1])
-        return BoatState(odom.x, odom.y, odom.yaw, c * gx + s * gy, odom.wz)
+        return BoatState(odom.x, odom.y, odom.yaw, self._surge.estimate(now, c * gx + s * gy), odom.wz)
 
     def _obstacles_now(self, now: float) -> ObstacleSet | None:
         if self._obstacles is None:
@@ -478,6 +486,7 @@ class DwaControllerNode(Node):
         m.twist.linear.x = float(v)
         m.twist.angular.z = float(w)
         self._pub_cmd.publish(m)
+        self._surge.commanded(v)
 
     def _publish_debug(self, now: float, res: DwaResult, status: SegmentStatus, cycle_s: float) -> None:
         ns = self._node_b.settings
