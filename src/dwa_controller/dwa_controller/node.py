@@ -179,6 +179,10 @@ class DwaControllerNode(Node):
         # (the bindings call on_change only for later parameter changes, never while constructing)
         critics = [cls(self._critic_b[name].settings) for name, (cls, _s) in CRITIC_TYPES.items()]
         self._planner = DwaPlanner(self._dwa_b.settings, critics)
+        self._rebuild_surge()
+
+    def _rebuild_surge(self) -> None:
+        # (a binding holds its new settings before it calls on_change)
         self._surge = SurgeEstimator(self._dwa_b.settings.max_accel_mps2, self._node_b.settings.surge_model_tolerance_mps)
 
     def _make_timer(self) -> None:
@@ -188,7 +192,7 @@ class DwaControllerNode(Node):
 
     def _node_changed(self, s: NodeSettings) -> None:
         self._make_timer()
-        self._surge = SurgeEstimator(self._dwa_b.settings.max_accel_mps2, s.surge_model_tolerance_mps)
+        self._rebuild_surge()
         self._map_dirty = self._map_msg is not None
 
     def _seg_changed(self, s: SegmentSettings) -> None:
