@@ -36,7 +36,7 @@ from dwa_controller.progress import OscillationChecker, ProgressChecker, Progres
 from dwa_controller.segments import (TRACK_CONFIRMED, CollectedEvent, PlanInput, SegmentManager,
                                      SegmentSettings, TrackInfo)
 from global_planner.collision import CollisionSettings, CollisionWorld
-from global_planner.planner import STATUS_PLANNED, plan_mission
+from global_planner.planner import STATUS_PLANNED, catch_reach_m, plan_mission
 from global_planner.ordering import OrderSettings
 from global_planner.rrt import RrtSettings
 from global_planner.visibility import VisibilityGraph
@@ -50,6 +50,7 @@ class LoopSettings:
     cruise_speed_fraction: float = 0.75    # planner: intercepts timed at this fraction of v_max
     sprint: bool = True                    # planner: a plan that skips a target is tried at v_max too
     safety_margin_m: float = 0.5           # planner: clearance = hull + this [m]
+    catch_margin_m: float = 0.3            # planner: hull clearance while homing (intercept reach) [m]
     replan_intercept_shift_m: float = 1.0
     replan_min_interval_s: float = 2.0
     retry_skipped_s: float = 5.0           # a plan that skipped an active floater is re-planned this often
@@ -75,6 +76,7 @@ class LoopSettings:
             cruise_speed_fraction=float(gp.get("cruise_speed_fraction", cls.cruise_speed_fraction)),
             sprint=bool(gp.get("sprint", cls.sprint)),
             safety_margin_m=float(gp.get("safety_margin_m", cls.safety_margin_m)),
+            catch_margin_m=float(gp.get("catch_margin_m", cls.catch_margin_m)),
             replan_intercept_shift_m=float(gp.get("replan_intercept_shift_m", cls.replan_intercept_shift_m)),
             replan_min_interval_s=float(gp.get("replan_min_interval_s", cls.replan_min_interval_s)),
             retry_skipped_s=float(gp.get("retry_skipped_s", cls.retry_skipped_s)),
@@ -150,7 +152,8 @@ class ClosedLoop:
         self.vis = VisibilityGraph(self.cworld)
         self.field = build_distance_field(boundary, reefs, 0.05)
         dwa = dataclasses.replace(settings.dwa, max_speed_mps=scenario.max_speed_mps,
-                                  max_accel_mps2=scenario.max_accel_mps2, hull_radius_m=scenario.hull_radius_m)
+                                  max_accel_mps2=scenario.max_accel_mps2, hull_radius_m=scenario.hull_radius_m,
+                                  capture_radius_m=scenario.capture_radius_m)
         self.dwa = DwaPlanner(dwa, default_critics(settings.critic_overrides))
         self.segments = SegmentManager(dataclasses.replace(settings.segments,
                                                            arrive_radius_m=scenario.arrive_radius_m))
@@ -183,7 +186,8 @@ class ClosedLoop:
                             self.scenario.max_speed_mps * self.s.cruise_speed_fraction, vis=self.vis,
                             track_ids=ids, order=self.s.order, allow_start_escape=True,
                             prefer_first=self._heading_for(ids),
-                            reach_tolerance_m=self.scenario.capture_radius_m,
+                            reach_tolerance_m=catch_reach_m(self.scenario.capture_radius_m,
+                                                            self.s.safety_margin_m, self.s.catch_margin_m),
                             sprint_speed_mps=self.scenario.max_speed_mps if self.s.sprint else None)
         self._last_plan_t = t
         self._replan = False

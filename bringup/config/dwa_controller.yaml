@@ -1,6 +1,6 @@
 # ROS parameters of the dwa_controller node (python -m dwa_controller.node).
-# The orchestrator adds use_sim_time, max_speed_mps, max_accel_mps2, hull_radius_m and
-# arrive_radius_m from the scenario. Every other parameter defaults to its settings dataclass
+# The orchestrator adds use_sim_time, max_speed_mps, max_accel_mps2, hull_radius_m,
+# capture_radius_m and arrive_radius_m from the scenario. Every other parameter defaults to its settings dataclass
 # (dwa_controller.dwa.DwaSettings, segments.SegmentSettings, progress.ProgressSettings,
 # node.NodeSettings, critics.*Settings); the values below are those defaults, listed to be tuned.
 # Floats must be written with a decimal point (ROS parameter types).
@@ -53,7 +53,7 @@ dwa_controller:
       recovery_duration_s: 2.0
     critics:
       heading: {weight: 0.3}      # paper alpha, eq. 8
-      reef: {weight: 0.3, range_m: 1.0, contact_margin_m: 0.05}
+      reef: {weight: 0.3, range_m: 1.0, contact_margin_m: 0.05, homing_range_m: 0.3}   # 0.3 m range while homing on a floater
       obstacles: {weight: 0.3, range_m: 1.0, contact_margin_m: 0.05, lookahead_s: 3.0}   # + 3 s beyond the horizon
       path: {weight: 0.4, scale_m: 1.0}                # eq. 9
       velocity: {weight: 0.4}     # paper gamma, eq. 10

@@ -8,7 +8,9 @@ global_planner:
   ros__parameters:
     # node (PlannerNodeSettings)
     safety_margin_m: 0.5            # hull 0.25 + 0.5 = the paper's safety distance 0.75 m
-    capture_radius_m: 0.35          # an intercept inside the clearance is reached from a free point this close
+    capture_radius_m: 0.35          # the boat collects a floater this close to its centre
+    catch_margin_m: 0.3             # hull clearance while homing (the DWA's homing clearance): intercepts within
+                                    # 0.35 + (0.5 - 0.3) = 0.55 m of the free space count as reachable
     cruise_speed_fraction: 0.75     # intercepts are timed at this fraction of boat_speed_mps
     sprint: true                    # a plan that skips a target is tried again with intercepts at boat_speed_mps
     rate_hz: 4.0
@@ -42,3 +44,4 @@ global_planner:
     # cleaning order (OrderSettings)
     exact_max_targets: 8
     improve_passes: 4
+    spare_time_s: 5.0               # an intercept counts only when the floater is still in reach 5 s later

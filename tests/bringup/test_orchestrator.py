@@ -111,7 +111,7 @@ def test_overrides_match_the_architecture_contract(tmp_path):
 def test_overrides_carry_the_scenario_and_flags(tmp_path):
     scen = tmp_path / "two_segments.yaml"
     data = yaml.safe_load(DEFAULT_SCENARIO.read_text())
-    data["boat"].update(max_speed_mps=0.6, max_accel_mps2=0.5, hull_radius_m=0.3)
+    data["boat"].update(max_speed_mps=0.6, max_accel_mps2=0.5, hull_radius_m=0.3, capture_radius_m=0.4)
     data["mission"].update(final_target=[9.0, 9.0], arrive_radius_m=0.5, timeout_s=123.0,
                            segments=[{"final_target": [9.0, 2.0]}, {"final_target": [9.0, 9.0], "resurvey": True}])
     scen.write_text(yaml.safe_dump(data))
@@ -124,7 +124,7 @@ def test_overrides_carry_the_scenario_and_flags(tmp_path):
     assert ov["global_planner"] == {"variant": "rrt_star", "seed": 7, "final_targets_xy": [9.0, 2.0, 9.0, 9.0],
                                     "arrive_radius_m": 0.5, "hull_radius_m": 0.3, "boat_speed_mps": 0.6}
     assert ov["dwa_controller"] == {"max_speed_mps": 0.6, "max_accel_mps2": 0.5, "hull_radius_m": 0.3,
-                                    "arrive_radius_m": 0.5}
+                                    "capture_radius_m": 0.4, "arrive_radius_m": 0.5}
     assert ov["drift_predictor"] == {"mode": "uniform"}
     assert ov["recorder"] == {"output_dir": str(tmp_path / "out" / "bag"), "metadata_json": '{"k": 1}'}
     # --timeout overrides the scenario's; the recorder starts first

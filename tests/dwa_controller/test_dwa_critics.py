@@ -13,6 +13,7 @@ from dwa_controller.critics import (ApfCritic, ApfSettings, ClearanceSettings, C
                                     GoalProgressCritic, GoalProgressSettings, HeadingCritic,
                                     HeadingSettings, ObstacleClearanceCritic, ObstacleSet,
                                     PathDistanceCritic, PathSettings, ReefClearanceCritic,
+                                    ReefClearanceSettings,
                                     TwirlingCritic, VelocityCritic, apf_repulsion,
                                     crop_polyline, point_polyline_distance)
 from dwa_controller.dwa import BoatState, DwaSettings, rollout
@@ -76,7 +77,7 @@ def reef_field():
 
 
 def test_reef_clearance_cost_and_contact(reef_field):
-    c = ReefClearanceCritic(ClearanceSettings(range_m=1.0, contact_margin_m=0.05))
+    c = ReefClearanceCritic(ReefClearanceSettings(range_m=1.0, contact_margin_m=0.05))
     state = BoatState(1.5, 0.0, 0.0)
     # east along y = 0: passes under the reef, clearance 0.5 - 0.25 = 0.25
     ctx = ctx_for([1.0], [0.0], state=state, distance_field=reef_field)
@@ -92,13 +93,53 @@ def test_reef_clearance_cost_and_contact(reef_field):
 
 
 def test_reef_contact_already_inside_margin_allows_backing_out(reef_field):
-    c = ReefClearanceCritic(ClearanceSettings(contact_margin_m=0.2))
+    c = ReefClearanceCritic(ReefClearanceSettings(contact_margin_m=0.2))
     state = BoatState(2.5, 0.35, -math.pi / 2)      # clearance 0.15 - 0.25 < 0: in contact, bow south
     ctx = ctx_for([0.5, 0.0, 0.5], [0.0, 0.0, 3.0], state=state, distance_field=reef_field,
                   s=DwaSettings(velocity_response="instant", horizon_s=2.0, max_yaw_rate_radps=3.0))
     res = c.evaluate(ctx)
     assert not res.invalid[0]          # moves away from the reef
     assert res.invalid[2]              # turns back into it (gets closer than now)
+
+
+@pytest.mark.parametrize("homing_range_m", [0.2, 0.3, 0.6])
+def test_reef_clearance_range_is_shorter_while_homing(reef_field, homing_range_m):
+    # east along y = 0 under the reef: the closest clearance is 0.25 m (ground truth above)
+    c = ReefClearanceCritic(ReefClearanceSettings(range_m=1.0, homing_range_m=homing_range_m))
+    state = BoatState(1.5, 0.0, 0.0)
+    cruising = c.evaluate(ctx_for([1.0], [0.0], state=state, distance_field=reef_field))
+    homing = c.evaluate(ctx_for([1.0], [0.0], state=state, distance_field=reef_field, homing=True))
+    assert cruising.cost[0] == pytest.approx(0.75, abs=0.01)
+    assert homing.cost[0] == pytest.approx(max(0.0, 1.0 - 0.25 / homing_range_m), abs=0.02)
+    # the contact check does not relax: turning into the reef stays invalid while homing
+    assert c.evaluate(ctx_for([1.0], [0.8], state=state, distance_field=reef_field, homing=True)).invalid[0]
+
+
+@pytest.mark.parametrize("homing, accel, valid", [(True, 2.0, True), (True, 0.5, False), (False, 2.0, False)])
+def test_homing_rollout_past_the_pickup_does_not_count_against_the_reef(reef_field, homing, accel, valid):
+    # north at 1 m/s towards a floater 1.1 m short of the reef's bottom edge (y = 0.5): the
+    # straight rollout runs into the reef at t ~ 1.75 s. It picks the floater up (0.35 m) at
+    # t = 0.55 s (the 0.6 s step); braking at 2 m/s^2 it stops within 0.5 s more, well clear; at 0.5 m/s^2 it
+    # would need 2 s and reach the reef. Cruising (not homing) every point counts.
+    c = ReefClearanceCritic(ReefClearanceSettings(contact_margin_m=0.05))
+    state = BoatState(2.5, -1.5, math.pi / 2)
+    ctx = ctx_for([1.0], [0.0], state=state, goal=(2.5, -0.6), distance_field=reef_field,
+                  homing=homing, capture_radius_m=0.35, max_accel_mps2=accel)
+    assert bool(c.evaluate(ctx).invalid[0]) is not valid
+    done = ctx.after_pickup()
+    if homing:
+        # ground truth: points later than the first step within 0.35 m (t = 0.6 s at 0.1 s steps)
+        # plus 1.0 / accel are dropped
+        t = ctx.rollouts.t_s
+        assert done[0].tolist() == (t > 0.6 + 1.0 / accel + 1e-9).tolist()
+    else:
+        assert done is None
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.1, math.inf, math.nan])
+def test_reef_clearance_settings_reject_bad_homing_range(bad):
+    with pytest.raises(ValueError, match="homing_range_m"):
+        ReefClearanceSettings(homing_range_m=bad)
 
 
 def test_reef_critic_without_map_is_neutral():

@@ -278,3 +278,43 @@ def test_progress_checker_drifting_with_the_current_is_no_progress():
     # a new phase (segment, homing) restarts the baseline
     c = ProgressChecker(P)
     assert not any(c.check((0.0, 0.0), 0.1 * k, progress_m=0.0, phase=(k // 40, False)) for k in range(160))
+
+
+@pytest.mark.parametrize("short_m", [0.0, 0.35])
+def test_homing_waits_for_sight_of_the_floater_behind_a_reef_corner(short_m):
+    # reef (2..4, 1..3); the plan goes round its east side to an intercept north of it. The boat at
+    # (4.3, 0.0) is 1.5 m from the floater at (3.0, 3.6) (within homing_radius_m) but the reef is
+    # in between: it follows the path round the corner; from (4.7, 3.7) it sees the floater and homes.
+    from dwa_controller.costmap import build_distance_field
+    field = build_distance_field([(-5, -5), (10, -5), (10, 10), (-5, 10)], [[(2.0, 1.0), (4.0, 1.0), (4.0, 3.0), (2.0, 3.0)]])
+    see = field.line_of_sight(0.5)
+    path = np.array([[4.3, 0.0], [4.7, 0.4], [4.7, 3.6], [3.4, 3.8], [8.0, 8.0]])
+    st = SegmentSettings(homing_radius_m=4.0, lookahead_m=1.0, sight_clearance_m=0.5, homing_sight_short_m=short_m)
+    tr = {5: TrackInfo(5, (3.0, 3.6), TRACK_CONFIRMED)}
+    m = SegmentManager(st)
+    m.set_plan(PlanInput(1, path, (3, 4), (5,)))
+    s = m.update((4.3, 0.0), 0.0, tr, line_free=see)
+    assert not s.homing and s.path_xy is not None
+    assert see(np.array([4.3, 0.0]), s.goal_xy)                # the path's visible goal, not the floater
+    s = m.update((4.7, 3.7), 5.0, tr, line_free=see)
+    assert s.homing and s.goal_xy.tolist() == [3.0, 3.6]
+    # without a line-of-sight test homing starts within the radius, reef or not
+    blind = SegmentManager(st)
+    blind.set_plan(PlanInput(1, path, (3, 4), (5,)))
+    assert blind.update((4.3, 0.0), 0.0, tr).homing
+
+
+def test_homing_sight_stops_short_of_a_floater_next_to_a_reef():
+    # the floater lies 0.15 m from the reef's top edge: the line to it cannot keep 0.5 m, the line
+    # to the point 0.35 m short of it (where the boat picks it up) does
+    from dwa_controller.costmap import build_distance_field
+    field = build_distance_field([(-5, -5), (10, -5), (10, 10), (-5, 10)], [[(2.0, 1.0), (4.0, 1.0), (4.0, 3.0), (2.0, 3.0)]])
+    see = field.line_of_sight(0.5)
+    floater, boat = np.array([3.0, 3.15]), np.array([3.0, 4.5])
+    assert not see(boat, floater)
+    tr = {5: TrackInfo(5, tuple(floater), TRACK_CONFIRMED)}
+    path = np.array([[3.0, 4.5], [3.0, 3.7], [8.0, 8.0]])
+    for short, homes in ((0.0, False), (0.35, True)):
+        m = SegmentManager(SegmentSettings(homing_radius_m=2.0, sight_clearance_m=0.5, homing_sight_short_m=short))
+        m.set_plan(PlanInput(1, path, (1, 2), (5,)))
+        assert m.update(boat, 0.0, tr, line_free=see).homing is homes

@@ -88,6 +88,50 @@ def test_skipped_targets_have_reasons(open_world):
     assert "area boundary" in why[4]
 
 
+def _leaving_and_still():
+    """Track 1 drifts north at 0.15 m/s towards the top edge (free water ends at y = 29.25, at
+    t = 18.3 s); track 2 lies still 4 m west of the boat; the final target is east, past track 1."""
+    t = np.linspace(0.0, 200.0, 401)
+    cov = np.tile(np.eye(2) * 0.01, (len(t), 1, 1))
+    return PredictionQuery([TrackPrediction(1, t, np.array([12.0, 26.5]) + np.outer(t, (0.0, 0.15)), cov),
+                            TrackPrediction(2, t, np.tile([6.0, 24.0], (len(t), 1)), cov)])
+
+
+@pytest.mark.parametrize("spare_s, first", [(0.0, 2), (5.0, 1)])
+def test_a_floater_about_to_leave_is_caught_first_when_time_to_spare_is_asked(open_world, spare_s, first):
+    # ground truth: the quickest order takes the still floater first and meets the leaving one at
+    # t = 14.5 s, 28.68 m north, 3.8 s before it is out of reach; asking for 5 s to spare
+    # puts the leaving floater first (caught at t = 4.7 s, 9 s early) at the price of a later finish
+    q = _leaving_and_still()
+    vis = VisibilityGraph(open_world)
+    res = order_targets(q, (10.0, 24.0), 0.0, SPEED, (25.0, 28.0), world=open_world, vis=vis,
+                        settings=OrderSettings(spare_time_s=spare_s))
+    assert [v.track_id for v in res.visits][0] == first and len(res.visits) == 2 and not res.skipped
+    leaving = next(v for v in res.visits if v.track_id == 1)
+    # the floater is still in the free water spare_s after the planned meeting
+    assert open_world.point_free(q.position(1, leaving.t_s + spare_s)[0])
+    # the DP is still exact with the check (it is a per-intercept feasibility test)
+    timer = RouteTimer(q, (10.0, 24.0), 0.0, SPEED, (25.0, 28.0), world=open_world, vis=vis, spare_time_s=spare_s)
+    assert timer.route(_exact(timer))[0] == pytest.approx(brute_force_order(timer)[1], abs=1e-9)
+
+
+def test_a_floater_with_no_time_to_spare_in_any_order_is_skipped_with_the_reason(open_world):
+    q = _leaving_and_still()
+    vis = VisibilityGraph(open_world)
+    # starting far off, the boat meets track 1 only in its last seconds of reach
+    res = order_targets(q, (12.0, 16.0), 0.0, SPEED, (25.0, 28.0), world=open_world, vis=vis,
+                        settings=OrderSettings(spare_time_s=5.0), track_ids=[1])
+    assert not res.visits and "no time to spare" in res.skipped[0].reason
+    assert order_targets(q, (12.0, 16.0), 0.0, SPEED, (25.0, 28.0), world=open_world, vis=vis,
+                         settings=OrderSettings(spare_time_s=0.0), track_ids=[1]).visits
+
+
+@pytest.mark.parametrize("bad", [-1.0, math.nan, math.inf])
+def test_order_settings_reject_a_bad_spare_time(bad):
+    with pytest.raises(ValueError, match="spare_time_s"):
+        OrderSettings(spare_time_s=bad)
+
+
 def test_capture_radius_lets_a_target_near_a_reef_count(open_world):
     q = PredictionQuery.static({1: (16.6, 15.0)}, 0.0)      # 0.6 m from the reef: inside the clearance
     vis = VisibilityGraph(open_world)

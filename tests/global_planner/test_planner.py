@@ -8,7 +8,8 @@ from gp_testmaps import assert_path_clear
 from asv_sim.scenario import load_scenario
 from drift_predictor.query import PredictionQuery, TrackPrediction
 from global_planner.collision import CollisionWorld
-from global_planner.planner import STATUS_PLANNED, STATUS_SKIPPED, escape_point, plan_mission
+from global_planner.planner import (STATUS_PLANNED, STATUS_SKIPPED, catch_reach_m, escape_point,
+                                   plan_mission)
 from global_planner.rrt import RrtSettings
 from global_planner.visibility import VisibilityGraph
 from rostest_helpers import REPO
@@ -165,6 +166,42 @@ def test_a_floater_leaving_the_area_is_planned_at_sprint_speed_when_cruise_speed
                                             np.tile(np.eye(2) * 0.01, (len(t), 1, 1)))])
     one = plan_mission(world, start, 0.0, final, near, RRT, 0.45, vis=vis, reach_tolerance_m=0.35, sprint_speed_mps=0.8)
     assert one.success and not one.sprinted and one.planned_count == 1
+
+
+@pytest.mark.parametrize("capture, margin, catch, reach", [
+    (0.35, 0.5, 0.3, 0.55), (0.35, 0.5, 0.5, 0.35), (0.35, 0.5, 0.8, 0.35), (0.0, 0.5, 0.0, 0.5), (0.35, 0.0, 0.3, 0.35)])
+def test_catch_reach_adds_the_margin_the_controller_gives_up_while_homing(capture, margin, catch, reach):
+    assert catch_reach_m(capture, margin, catch) == pytest.approx(reach)
+
+
+@pytest.mark.parametrize("bad", [-0.1, float("nan"), float("inf")])
+def test_catch_reach_rejects_bad_values(bad):
+    with pytest.raises(ValueError, match="catch_margin_m"):
+        catch_reach_m(0.35, 0.5, bad)
+
+
+def test_a_floater_drifting_along_the_bank_is_planned_at_the_homing_clearance(world, vis):
+    # a floater 0.45 m from the north bank, still (it stays there): outside the free water (0.75 m
+    # from the bank) by 0.3 m, just out of the capture radius's reach from it; at the homing
+    # clearance (0.3 m hull to bank) the boat can be 0.45 m from the bank and collects it there
+    t = np.arange(0.0, 121.0, 1.0)
+    q = PredictionQuery([TrackPrediction(1, t, np.tile([4.0, 9.55], (len(t), 1)),
+                                         np.tile(np.eye(2) * 0.01, (len(t), 1, 1)))])
+    start, final = (4.0, 7.8), PAPER.final_target
+    strict = plan_mission(world, start, 0.0, final, q, RRT, SPEED, vis=vis, reach_tolerance_m=0.2)
+    assert strict.success and [t.status for t in strict.targets] == [STATUS_SKIPPED]
+    assert "area boundary" in strict.targets[0].reason
+    reach = catch_reach_m(0.35, 0.5, 0.3)
+    plan = plan_mission(world, start, 0.0, final, q, RRT, SPEED, vis=vis, reach_tolerance_m=reach)
+    assert plan.success and plan.planned_count == 1
+    (tg,) = plan.targets
+    # the key node lies in the free water, within the reach of the floater
+    assert world.point_free(tg.xy) and np.hypot(*(tg.xy - np.array([4.0, 9.55]))) <= reach + 1e-9
+    # from the key node the boat reaches the capture radius at a hull clearance >= the catch margin
+    to_floater = np.array([4.0, 9.55]) - tg.xy
+    d = float(np.hypot(*to_floater))
+    catch_point = tg.xy + to_floater * max(0.0, d - 0.35) / d
+    assert 10.0 - catch_point[1] - 0.25 >= 0.3 - 1e-6
 
 
 def test_visibility_graph_paths_pass_the_exact_check(world, vis):

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from geometry_msgs.msg import Point32, Polygon
 from nav_msgs.msg import Odometry, Path
 from rosgraph_msgs.msg import Clock
@@ -177,3 +178,17 @@ def test_node_moves_to_the_next_segment_with_nothing_to_collect(ros):
     assert np.allclose(pts[0], FINAL) and np.allclose(pts[-1], second)
     assert all(r.distance(LineString(pts)) >= 0.75 - 1e-6 for r in (rf.shape for rf in SC.reefs))
     assert list(plan.key_node_indices) == [len(pts) - 1]
+
+
+@pytest.mark.parametrize("catch, reach", [(0.3, 0.55), (0.5, 0.35), (1.0, 0.35)])
+def test_node_settings_reach_intercepts_at_the_homing_clearance(catch, reach):
+    from global_planner.node import PlannerNodeSettings
+    s = PlannerNodeSettings(capture_radius_m=0.35, safety_margin_m=0.5, catch_margin_m=catch)
+    assert s.reach_tolerance_m == pytest.approx(reach)
+
+
+@pytest.mark.parametrize("bad", [-0.1, math.nan, math.inf])
+def test_node_settings_reject_a_bad_catch_margin(bad):
+    from global_planner.node import PlannerNodeSettings
+    with pytest.raises(ValueError, match="catch_margin_m"):
+        PlannerNodeSettings(catch_margin_m=bad)

@@ -13,7 +13,8 @@ Critics (paper section 3.4 / 3.3):
                      to the local goal, theta / pi (the paper scores 180 deg - theta); fades out
                      for rollouts that pass within fade_distance_m of the goal.
 - ``reef``           clearance of every rollout point to the reefs/banks (signed distance field
-                     minus the hull radius); contact => invalid; cost 1 - min(clearance, range)/range.
+                     minus the hull radius); contact => invalid; cost 1 - min(clearance, range)/range
+                     (a shorter range while homing on a floater).
 - ``obstacles``      moving obstacles predicted forward with their velocity at every rollout step,
                      disc-disc clearance; contact => invalid; same cost shape.
 - ``path``           eq. 9 in spirit: mean distance of rollout points to the current path segment.
@@ -102,12 +103,15 @@ class CriticContext:
     def __init__(self, rollouts: Rollouts, *, goal_xy, hull_radius_m: float, max_speed_mps: float,
                  max_yaw_rate_radps: float, path_xy: np.ndarray | None = None,
                  distance_field: DistanceField | None = None,
-                 obstacles: ObstacleSet | None = None, goal_velocity_mps=None, homing: bool = False) -> None:
+                 obstacles: ObstacleSet | None = None, goal_velocity_mps=None, homing: bool = False,
+                 capture_radius_m: float = 0.0, max_accel_mps2: float = 0.0) -> None:
         self.rollouts = rollouts
         self.goal_xy = np.asarray(goal_xy, dtype=float).reshape(2)
         gv = np.zeros(2) if goal_velocity_mps is None else np.asarray(goal_velocity_mps, dtype=float).reshape(2)
         self.goal_velocity = gv if np.all(np.isfinite(gv)) else np.zeros(2)
         self.homing = bool(homing)          # the goal is a floater to be picked up (final metres)
+        self.capture_radius_m = float(capture_radius_m)   # homing: picked up this close [m]
+        self.max_accel_mps2 = float(max_accel_mps2)       # ... and the boat stops at this rate [m/s^2]
         self.hull_radius_m = float(hull_radius_m)
         self.max_speed_mps = float(max_speed_mps)
         self.max_yaw_rate_radps = float(max_yaw_rate_radps)
@@ -133,14 +137,34 @@ class CriticContext:
             self._goal_d = np.sqrt(dx * dx + dy * dy)
         return self._goal_d
 
+    def after_pickup(self) -> np.ndarray | None:
+        """(S, T) True for the rollout points later than the pick-up of the floater being homed on
+        (the first point within capture_radius_m of the drifting goal) plus the time to stop from
+        the surge there at max_accel_mps2; None when not homing (or no capture radius / braking)."""
+        if not (self.homing and self.capture_radius_m > 0.0 and self.max_accel_mps2 > 0.0):
+            return None
+        r = self.rollouts
+        reached = self.goal_distance() <= self.capture_radius_m           # (S, T)
+        hit = reached.any(axis=1)
+        k = np.argmax(reached, axis=1)
+        rows = np.arange(r.n_samples)
+        stop_t = r.t_s[k] + np.abs(r.surge[rows, k]) / self.max_accel_mps2
+        stop_t = np.where(hit, stop_t, np.inf)
+        return r.t_s[None, :] > stop_t[:, None]
+
     def reef_clearance(self) -> tuple[np.ndarray | None, float]:
         """(S, T) hull-to-reef clearance of every rollout point and the current one [m]; (None, inf)
-        without a map."""
+        without a map. Homing, the points after the pick-up and a stop (after_pickup) are +inf:
+        a floater next to a bank is caught by a rollout whose straight continuation would reach the
+        bank; the boat does not go on, the next cycle plans from the catch."""
         if self.distance_field is None:
             return None, math.inf
         if self._reef is None:
             r = self.rollouts
             c = self.distance_field.lookup(r.xy) - self.hull_radius_m
+            done = self.after_pickup()
+            if done is not None:
+                c = np.where(done, np.inf, c)
             c0 = float(self.distance_field.lookup(r.start_xy)) - self.hull_radius_m
             self._reef = (c, c0)
         return self._reef
@@ -310,13 +334,34 @@ class _ClearanceCritic(_WeightedCritic):
         if clear is None:
             return CriticResult(np.zeros(n), np.zeros(n, dtype=bool))
         invalid = _contact_mask(clear, now, self.settings.contact_margin_m)
-        return CriticResult(_clearance_cost(clear.min(axis=1), self.settings.range_m), invalid)
+        return CriticResult(_clearance_cost(clear.min(axis=1), self._range_m(ctx)), invalid)
+
+    def _range_m(self, ctx: CriticContext) -> float:
+        return self.settings.range_m
+
+
+@dataclass(frozen=True)
+class ReefClearanceSettings(ClearanceSettings):
+    homing_range_m: float = field(default=0.3, metadata=_spec(
+        "while homing on a floater the cost is 0 beyond this clearance instead of range_m: floaters "
+        "drift along reefs and banks, and the full range turns the boat away from one it is about "
+        "to pick up (the contact check still applies) [m]", 0.01, 100.0))
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _positive(self.homing_range_m, "homing_range_m")
 
 
 class ReefClearanceCritic(_ClearanceCritic):
-    """Static reefs and banks through the signed distance field, hull radius subtracted."""
+    """Static reefs and banks through the signed distance field, hull radius subtracted; a shorter
+    range (homing_range_m) while homing on a floater."""
     name = "reef"
     _source = CriticContext.reef_clearance
+
+    settings_type = ReefClearanceSettings
+
+    def _range_m(self, ctx: CriticContext) -> float:
+        return self.settings.homing_range_m if ctx.homing else self.settings.range_m
 
 
 class ObstacleClearanceCritic(_ClearanceCritic):
@@ -529,7 +574,7 @@ class TwirlingCritic(_WeightedCritic):
 # name -> (critic class, settings class): the node binds each settings class to "critics.<name>."
 CRITIC_TYPES: dict[str, tuple[type, type]] = {
     HeadingCritic.name: (HeadingCritic, HeadingSettings),
-    ReefClearanceCritic.name: (ReefClearanceCritic, ClearanceSettings),
+    ReefClearanceCritic.name: (ReefClearanceCritic, ReefClearanceSettings),
     ObstacleClearanceCritic.name: (ObstacleClearanceCritic, ClearanceSettings),
     PathDistanceCritic.name: (PathDistanceCritic, PathSettings),
     VelocityCritic.name: (VelocityCritic, VelocitySettings),

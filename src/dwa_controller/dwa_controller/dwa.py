@@ -73,6 +73,10 @@ class DwaSettings:
         "rollouts; the evasive long turns stay available)"))
     step_s: float = field(default=0.1, metadata=_spec("rollout step [s]", 0.005, 5.0))
     hull_radius_m: float = field(default=0.25, metadata=_spec("hull radius (disc) [m]", 0.0, 10.0))
+    capture_radius_m: float = field(default=0.35, metadata=_spec(
+        "homing: the boat picks a floater up within this distance of its centre; a rollout's points "
+        "later than the pick-up plus a stop (surge / max_accel_mps2) do not count against reefs and "
+        "banks (the next cycle plans the way on). 0 = every point counts [m]", 0.0, 10.0))
     turn_slowdown_start_rad: float = field(default=0.6, metadata=_spec(
         "bow-to-goal angle above which the top speed is lowered (turn before going fast) [rad]", 0.0, 3.2))
     turn_slowdown_full_rad: float = field(default=1.4, metadata=_spec(
@@ -103,6 +107,8 @@ class DwaSettings:
                  f"got {self.min_speed_mps}")
         _require(math.isfinite(self.hull_radius_m) and self.hull_radius_m >= 0.0, "hull_radius_m",
                  f"must be finite and >= 0, got {self.hull_radius_m}")
+        _require(math.isfinite(self.capture_radius_m) and self.capture_radius_m >= 0.0, "capture_radius_m",
+                 f"must be finite and >= 0, got {self.capture_radius_m}")
         _require(math.isfinite(self.turn_slowdown_start_rad) and
                  0.0 <= self.turn_slowdown_start_rad < self.turn_slowdown_full_rad,
                  "turn_slowdown_start_rad", f"must be in [0, turn_slowdown_full_rad "
@@ -372,7 +378,8 @@ class DwaPlanner:
                             max_speed_mps=s.max_speed_mps, max_yaw_rate_radps=s.max_yaw_rate_radps,
                             path_xy=problem.path_xy, distance_field=problem.distance_field,
                             obstacles=problem.obstacles, goal_velocity_mps=problem.goal_velocity_mps,
-                            homing=problem.homing)
+                            homing=problem.homing, capture_radius_m=s.capture_radius_m,
+                            max_accel_mps2=s.max_accel_mps2)
         n = v.size
         costs = np.zeros((n, len(self.critics)))
         valid = np.ones(n, dtype=bool)

@@ -47,7 +47,7 @@ from asv_uav_msgs.msg import (CleaningPlan, CleaningTarget, DriftPredictionArray
 
 from .collision import CollisionSettings, CollisionWorld, check
 from .ordering import OrderSettings
-from .planner import STATUS_PLANNED, MissionPlan, plan_mission
+from .planner import STATUS_PLANNED, MissionPlan, catch_reach_m, plan_mission
 from .rrt import RrtSettings, VARIANTS
 from .visibility import VisibilityGraph
 
@@ -64,7 +64,11 @@ class PlannerNodeSettings:
     hull_radius_m: float = field(default=0.25, metadata=_spec("boat hull radius [m]", 0.01, 10.0))
     safety_margin_m: float = field(default=0.5, metadata=_spec("clearance kept beyond the hull [m] (hull + margin = paper's 0.75 m)", 0.0, 50.0))
     boat_speed_mps: float = field(default=0.8, metadata=_spec("boat maximum speed [m/s]", 0.01, 20.0))
-    capture_radius_m: float = field(default=0.35, metadata=_spec("an intercept inside the clearance is reached from a free point this close [m]", 0.0, 10.0))
+    capture_radius_m: float = field(default=0.35, metadata=_spec("the boat collects a floater this close to its centre [m]", 0.0, 10.0))
+    catch_margin_m: float = field(default=0.3, metadata=_spec(
+        "hull-to-reef/bank clearance the controller comes down to while homing on a floater (its "
+        "homing clearance): an intercept inside the safety margin counts as reachable when a point "
+        "within capture_radius_m of it keeps this clearance [m]", 0.0, 50.0))
     cruise_speed_fraction: float = field(default=0.75, metadata=_spec("fraction of boat_speed_mps used to time intercepts", 0.05, 1.0))
     sprint: bool = field(default=True, metadata=_spec(
         "a plan that skips a target is made again with intercepts timed at boat_speed_mps, taken when it "
@@ -89,8 +93,12 @@ class PlannerNodeSettings:
         for name in ("arrive_radius_m", "hull_radius_m", "boat_speed_mps", "cruise_speed_fraction", "rate_hz",
                      "odom_max_age_s", "predictions_max_age_s"):
             check(math.isfinite(getattr(self, name)) and getattr(self, name) > 0.0, name, "must be > 0")
-        for name in ("safety_margin_m", "capture_radius_m", "replan_intercept_shift_m", "replan_path_deviation_m", "replan_min_interval_s"):
+        for name in ("safety_margin_m", "capture_radius_m", "catch_margin_m", "replan_intercept_shift_m", "replan_path_deviation_m", "replan_min_interval_s"):
             check(math.isfinite(getattr(self, name)) and getattr(self, name) >= 0.0, name, "must be >= 0")
+
+    @property
+    def reach_tolerance_m(self) -> float:
+        return catch_reach_m(self.capture_radius_m, self.safety_margin_m, self.catch_margin_m)
 
     @property
     def final_targets(self) -> list[tuple[float, float]]:
@@ -360,7 +368,7 @@ class GlobalPlannerNode(Node):
         speed = s.boat_speed_mps * s.cruise_speed_fraction
         args = (self._world, np.array(self._boat_xy), now, final, self._query if ids else None, rrt, speed)
         kwargs = dict(vis=self._vis, track_ids=list(ids), order=self._order_binding.settings,
-                      allow_start_escape=s.allow_start_escape, reach_tolerance_m=s.capture_radius_m,
+                      allow_start_escape=s.allow_start_escape, reach_tolerance_m=s.reach_tolerance_m,
                       prefer_first=self._heading_for(ids),
                       sprint_speed_mps=s.boat_speed_mps if s.sprint else None)
 

@@ -17,7 +17,9 @@ order is then re-timed with ratios measured between the actual intercept points
   and swap-in moves with re-timing until no move helps (at most ``improve_passes`` passes).
 
 A target is skipped, with a reason, when it has no intercept before its prediction limit, when its
-intercept lies inside an obstacle or outside the area, or when no order reaches it.
+intercept lies inside an obstacle or outside the area, when ``spare_time_s`` after the intercept it
+is out of reach (about to leave the area or strand: an order that meets it that late leaves the boat
+no slack, so orders that catch it earlier win), or when no order reaches it.
 
 Hysteresis (``prefer_first``, exact orders only): re-planning while the boat is on its way, the
 target it is heading for stays first unless another order collects more targets or reaches the
@@ -43,12 +45,18 @@ class OrderSettings:
     switch_gain_s: float = field(default=5.0, metadata={
         "description": "re-planning, the current first target stays first unless another order finishes this "
                        "much earlier (or collects more) [s]", "lo": 0.0, "hi": 3600.0})
+    spare_time_s: float = field(default=5.0, metadata={
+        "description": "an intercept counts only when the floater is still collectable this long after it "
+                       "(the boat may arrive late): one about to leave the area or strand on a reef is "
+                       "caught earlier in the order, or skipped; 0 = off [s]", "lo": 0.0, "hi": 3600.0})
 
     def __post_init__(self) -> None:
         check(0 <= self.exact_max_targets <= 12, "exact_max_targets", "must be in [0, 12] (2^n states)")
         check(self.improve_passes >= 0, "improve_passes", "must be >= 0")
         check(math.isfinite(self.switch_gain_s) and self.switch_gain_s >= 0.0, "switch_gain_s",
               f"must be finite and >= 0, got {self.switch_gain_s}")
+        check(math.isfinite(self.spare_time_s) and self.spare_time_s >= 0.0, "spare_time_s",
+              f"must be finite and >= 0, got {self.spare_time_s}")
 
 
 @dataclass(frozen=True)
@@ -82,7 +90,8 @@ class RouteTimer:
 
     def __init__(self, query, boat_xy, t0_s: float, speed_mps: float, final_xy, *,
                  world: CollisionWorld | None = None, vis=None, track_ids: Sequence[int] | None = None,
-                 reach_tolerance_m: float = 0.0, wait_step_s: float = 0.5, max_wait_s: float = 120.0) -> None:
+                 reach_tolerance_m: float = 0.0, wait_step_s: float = 0.5, max_wait_s: float = 120.0,
+                 spare_time_s: float = 0.0) -> None:
         if not (math.isfinite(speed_mps) and speed_mps > 0.0):
             raise ValueError(f"speed_mps: must be > 0, got {speed_mps}")
         self.query = query
@@ -95,6 +104,7 @@ class RouteTimer:
         self.reach_tolerance_m = float(reach_tolerance_m)
         self.wait_step_s = float(wait_step_s)
         self.max_wait_s = float(max_wait_s)
+        self.spare_time_s = float(spare_time_s)
         ids = list(query.track_ids()) if track_ids is None else [int(i) for i in track_ids]
         self.skipped: list[Skipped] = []
         self.ids: list[int] = []
@@ -154,6 +164,12 @@ class RouteTimer:
         if self.world is not None and not self.world.point_free(ic.xy):
             if self.world.snap_to_free(ic.xy, self.reach_tolerance_m) is None:
                 self.last_reason[tid] = f"intercept {self.world.where_blocked(ic.xy)}"
+                return False
+        if self.world is not None and self.spare_time_s > 0.0:
+            later, _ = self.query.position(tid, float(ic.t_s) + self.spare_time_s)
+            if not self._usable(later):
+                self.last_reason[tid] = (f"no time to spare: {self.spare_time_s:g} s after the intercept "
+                                         f"the floater is out of reach ({self.world.where_blocked(later)})")
                 return False
         return True
 
@@ -378,7 +394,7 @@ def order_targets(query, boat_xy, t0_s: float, speed_mps: float, final_xy, *,
     radius: the boat collects the floater from there). prefer_first: the track the boat is
     heading for (hysteresis, see the module docstring)."""
     timer = RouteTimer(query, boat_xy, t0_s, speed_mps, final_xy, world=world, vis=vis, track_ids=track_ids,
-                       reach_tolerance_m=reach_tolerance_m)
+                       reach_tolerance_m=reach_tolerance_m, spare_time_s=settings.spare_time_s)
     n = len(timer.ids)
     if n == 0:
         tf, _, _ = timer.retime([])

@@ -8,7 +8,8 @@
    the free space that stays ``hull_radius_m`` clear of every reef.
 2. ``ordering.order_targets`` orders the targets (obstacle-aware earliest intercepts). An
    intercept inside the clearance is moved to the nearest free point within
-   ``reach_tolerance_m`` (the capture radius), else the target is skipped with the reason.
+   ``reach_tolerance_m`` (``catch_reach_m``: the capture radius plus the part of the safety margin
+   the controller gives up while homing), else the target is skipped with the reason.
 3. Every leg is planned with the chosen RRT* variant to the target's intercept, re-timed from the
    boat's actual arrival at the previous point (path length / speed; when it is early it waits for
    the floater, e.g. one that first has to drift clear of a reef). When the leg's real length
@@ -19,7 +20,8 @@
 4. The final leg ends at the final target; when it fails the mission fails (with the reason).
 The concatenated path is checked again with exact geometry. Never a path through a reef.
 5. Sprint (``sprint_speed_mps``): a plan that skips a target is made once more with intercepts
-   timed at the boat's top speed instead of the cruise speed, and taken when it collects more.
+   timed at the boat's top speed instead of the cruise speed and without the order's
+   ``spare_time_s``, and taken when it collects more (the last resort for a floater about to leave).
 """
 from __future__ import annotations
 
@@ -93,6 +95,18 @@ def escape_point(world: CollisionWorld, xy, max_distance_m: float | None = None)
     return None
 
 
+def catch_reach_m(capture_radius_m: float, safety_margin_m: float, catch_margin_m: float) -> float:
+    """How far outside the planning free space (hull + safety_margin_m from every reef and bank)
+    an intercept may lie and still be collected: the controller homes on a floater at a hull
+    clearance down to catch_margin_m (its homing clearance), and the boat picks up what is
+    within capture_radius_m of its centre. The reach_tolerance_m of plan_mission [m]."""
+    for name, v in (("capture_radius_m", capture_radius_m), ("safety_margin_m", safety_margin_m),
+                    ("catch_margin_m", catch_margin_m)):
+        if not (math.isfinite(v) and v >= 0.0):
+            raise ValueError(f"{name}: must be finite and >= 0, got {v}")
+    return float(capture_radius_m + max(0.0, safety_margin_m - catch_margin_m))
+
+
 def _fail(reason: str, t_start: float, final_xy, targets=()) -> MissionPlan:
     return MissionPlan(False, np.zeros((0, 2)), (), tuple(targets), np.asarray(final_xy, dtype=float),
                        math.nan, 0, 0, time.perf_counter() - t_start, reason)
@@ -136,6 +150,8 @@ def plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query, 
     if (sprint_speed_mps is None or not math.isfinite(sprint_speed_mps) or sprint_speed_mps <= speed_mps
             or not plan.success or plan.planned_count == len(plan.targets)):
         return plan
+    # the last resort: full speed, and no time to spare asked for
+    kwargs["order"] = dataclasses.replace(order, spare_time_s=0.0)
     fast = _plan_mission(world, start_xy, t0_s, final_xy, query, rrt, sprint_speed_mps, **kwargs)
     spent = plan.planning_time_s + fast.planning_time_s
     if fast.success and fast.planned_count > plan.planned_count:
@@ -182,7 +198,7 @@ def _plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query,
         for s in res.skipped:
             skipped.append(PlannedTarget(s.track_id, STATUS_SKIPPED, np.full(2, np.nan), math.nan, math.nan, s.reason))
         timer = RouteTimer(query, start, t0, speed_mps, final, world=world, vis=vis, track_ids=[],
-                           reach_tolerance_m=reach_tolerance_m)
+                           reach_tolerance_m=reach_tolerance_m, spare_time_s=order.spare_time_s)
 
     pieces: list[np.ndarray] = [np.asarray(prefix).reshape(-1, 2)] if prefix else []
     key_pos: list[int] = []           # index into the concatenated path
