@@ -11,7 +11,8 @@ from shapely.geometry import LineString
 from dwa_controller.costmap import build_distance_field
 from dwa_controller.critics import (ApfCritic, ApfSettings, ClearanceSettings, CriticContext,
                                     GoalProgressCritic, GoalProgressSettings, HeadingCritic,
-                                    HeadingSettings, ObstacleClearanceCritic, ObstacleSet,
+                                    HeadingSettings, ObstacleClearanceCritic,
+                                    ObstacleClearanceSettings, ObstacleSet,
                                     PathDistanceCritic, PathSettings, ReefClearanceCritic,
                                     ReefClearanceSettings,
                                     TwirlingCritic, VelocityCritic, apf_repulsion,
@@ -152,7 +153,7 @@ def test_reef_critic_without_map_is_neutral():
 def test_obstacle_prediction_makes_a_crossing_invalid():
     # the boat goes east at 1 m/s; an obstacle 1 m south of x = 1 moves north at 1 m/s: they meet
     # at (1, 0) at t = 1 s. Standing still it would be harmless (closest 1 m - 0.55 m).
-    c = ObstacleClearanceCritic(ClearanceSettings(contact_margin_m=0.0))
+    c = ObstacleClearanceCritic(ObstacleClearanceSettings(contact_margin_m=0.0))
     moving = ObstacleSet(np.array([[1.0, -1.0]]), np.array([[0.0, 1.0]]), np.array([0.3]))
     still = ObstacleSet(np.array([[1.0, -1.0]]), np.array([[0.0, 0.0]]), np.array([0.3]))
     assert c.evaluate(ctx_for([1.0], [0.0], obstacles=moving)).invalid[0]
@@ -165,7 +166,7 @@ def test_obstacle_observation_age_moves_the_prediction():
     # the boat goes east at 1 m/s. An obstacle seen 1 s ago at (1, -2) moving north at 1 m/s is now
     # at (1, -1) and meets the boat at (1, 0) at t = 1 s; taken as seen now it would pass behind
     # (closest 0.71 m between centres, clearance 0.16 m).
-    c = ObstacleClearanceCritic(ClearanceSettings(contact_margin_m=0.0))
+    c = ObstacleClearanceCritic(ObstacleClearanceSettings(contact_margin_m=0.0))
     seen_1s_ago = ObstacleSet(np.array([[1.0, -2.0]]), np.array([[0.0, 1.0]]), np.array([0.3]), age_s=1.0)
     seen_now = ObstacleSet(np.array([[1.0, -2.0]]), np.array([[0.0, 1.0]]), np.array([0.3]), age_s=0.0)
     assert c.evaluate(ctx_for([1.0], [0.0], obstacles=seen_1s_ago)).invalid[0]
@@ -174,8 +175,26 @@ def test_obstacle_observation_age_moves_the_prediction():
     assert 1.0 - res.cost[0] == pytest.approx(math.sqrt(0.5) - 0.55, abs=1e-6)
 
 
+@pytest.mark.parametrize("check", [True, False])
+def test_following_an_obstacle_keeps_the_room_for_it_to_turn_back(check):
+    # the boat follows an obstacle east at its 0.2 m/s, 0.5 m hull to disc. Should it turn back
+    # now (the end of its lane), the boat going on meets it within the 2 s horizon (closing
+    # 0.4 m/s); stopping keeps 0.5 - 0.2 * 2 = 0.1 m. With the check only stopping stays valid.
+    ob = ObstacleSet(np.array([[1.05, 0.0]]), np.array([[0.2, 0.0]]), np.array([0.3]))
+    c = ObstacleClearanceCritic(ObstacleClearanceSettings(contact_margin_m=0.05, turn_back_check=check))
+    ctx = ctx_for([0.2, 0.0], [0.0, 0.0], obstacles=ob)
+    res = c.evaluate(ctx)
+    assert bool(res.invalid[0]) is check
+    assert not res.invalid[1]
+    back, now = ctx.obstacle_clearance(True)
+    assert now == pytest.approx(0.5, abs=1e-9)
+    assert back[1, -1] == pytest.approx(0.5 - 0.2 * 2.0, abs=1e-6)       # stopped boat, t = 2 s
+    # the cost is the constant-velocity prediction's either way (gap stays 0.5 m going on)
+    assert 1.0 - res.cost[0] == pytest.approx(0.5, abs=1e-6)
+
+
 def test_obstacle_critic_min_over_several_obstacles():
-    c = ObstacleClearanceCritic(ClearanceSettings(range_m=2.0, contact_margin_m=0.0))
+    c = ObstacleClearanceCritic(ObstacleClearanceSettings(range_m=2.0, contact_margin_m=0.0))
     ob = ObstacleSet(np.array([[0.0, 2.0], [0.0, -1.5]]), np.zeros((2, 2)), np.array([0.5, 0.25]))
     res = c.evaluate(ctx_for([0.0], [0.0], obstacles=ob))
     # clearances 2 - 0.5 - 0.25 = 1.25 and 1.5 - 0.25 - 0.25 = 1.0: the smaller counts
@@ -343,7 +362,7 @@ def test_obstacle_lookahead_sees_an_obstacle_coming_down_the_lane(lookahead_s, s
     # an obstacle 1.3 m ahead (0.75 m hull to disc) coming at 0.2 m/s: over the 2 s horizon a
     # boat staying put keeps 0.35 m; 3 s further it would be hit. Turning away stays valid.
     ob = ObstacleSet(np.array([[1.3, 0.0]]), np.array([[-0.2, 0.0]]), np.array([0.3]))
-    c = ObstacleClearanceCritic(ClearanceSettings(lookahead_s=lookahead_s))
+    c = ObstacleClearanceCritic(ObstacleClearanceSettings(lookahead_s=lookahead_s))
     ctx = ctx_for([0.0, 0.5], [0.0, 1.0], obstacles=ob)
     res = c.evaluate(ctx)
     assert bool(~res.invalid[0]) == stay_valid

@@ -16,7 +16,8 @@ Critics (paper section 3.4 / 3.3):
                      minus the hull radius); contact => invalid; cost 1 - min(clearance, range)/range
                      (a shorter range while homing on a floater).
 - ``obstacles``      moving obstacles predicted forward with their velocity at every rollout step,
-                     disc-disc clearance; contact => invalid; same cost shape.
+                     disc-disc clearance; contact => invalid (also against every obstacle turning
+                     back now, a shuttle at its lane end); same cost shape.
 - ``path``           eq. 9 in spirit: mean distance of rollout points to the current path segment.
 - ``velocity``       eq. 10 made safe at v = 0: (v_max - v) / v_max.
 - ``apf``            eq. 4 repulsion 1/2 eta (1/rho - 1/rho0)^2 within the safety distance rho0
@@ -96,6 +97,11 @@ class ObstacleSet:
         t = np.asarray(dt_s, dtype=float)[:, None, None] + self.age_s
         return self.xy[None, :, :] + t * self.vel[None, :, :]
 
+    def turned_back(self) -> "ObstacleSet":
+        """Every obstacle turning back now: where it is now, the opposite velocity."""
+        now = self.at(np.zeros(1))[0]
+        return ObstacleSet(now, -self.vel, self.radius_m, 0.0)
+
 
 class CriticContext:
     """Everything critics read, with shared per-point quantities computed once per cycle."""
@@ -119,7 +125,7 @@ class CriticContext:
         self.distance_field = distance_field
         self.obstacles = obstacles if obstacles is not None else ObstacleSet.empty()
         self._reef: tuple[np.ndarray, float] | None = None
-        self._obst: tuple[np.ndarray, float] | None = None
+        self._obst_cache: dict[bool, tuple[np.ndarray, float]] = {}
         self._goal_d: np.ndarray | None = None
 
     def goal_at(self, t_s) -> np.ndarray:
@@ -191,14 +197,16 @@ class CriticContext:
             ext = gap if ext is None else np.minimum(ext, gap)
         return np.concatenate([c, ext], axis=1)
 
-    def obstacle_clearance(self) -> tuple[np.ndarray | None, float]:
+    def obstacle_clearance(self, turned_back: bool = False) -> tuple[np.ndarray | None, float]:
         """(S, T) hull-to-obstacle clearance (min over obstacles, each at the step's time) and the
-        current one [m]; (None, inf) without obstacles."""
+        current one [m]; (None, inf) without obstacles. turned_back: against every obstacle
+        turning back now."""
         if len(self.obstacles) == 0:
             return None, math.inf
-        if self._obst is None:
+        cache = self._obst_cache
+        if turned_back not in cache:
             r = self.rollouts
-            ob = self.obstacles
+            ob = self.obstacles.turned_back() if turned_back else self.obstacles
             pos = ob.at(r.t_s)                                    # (T, M, 2)
             reach = ob.radius_m + self.hull_radius_m
             c = None
@@ -209,8 +217,8 @@ class CriticContext:
                 c = gap if c is None else np.minimum(c, gap)
             p0 = ob.at(np.zeros(1))[0]
             c0 = float(np.min(np.hypot(*(r.start_xy - p0).T) - reach))
-            self._obst = (c, c0)
-        return self._obst
+            cache[turned_back] = (c, c0)
+        return cache[turned_back]
 
 
 @dataclass(frozen=True)
@@ -364,17 +372,36 @@ class ReefClearanceCritic(_ClearanceCritic):
         return self.settings.homing_range_m if ctx.homing else self.settings.range_m
 
 
+@dataclass(frozen=True)
+class ObstacleClearanceSettings(ClearanceSettings):
+    turn_back_check: bool = field(default=True, metadata=_spec(
+        "the contact check also assumes every obstacle may turn back now (a shuttle reversing at "
+        "the end of its lane, a boat changing course), over the horizon: the boat keeps the room to "
+        "stop or turn away behind an obstacle it follows; the cost is the constant-velocity "
+        "prediction's"))
+
+
 class ObstacleClearanceCritic(_ClearanceCritic):
     """Moving obstacles, each predicted at every rollout step (disc-disc), and lookahead_s beyond
-    the horizon with the rollout continued at its final ground velocity."""
+    the horizon with the rollout continued at its final ground velocity; with turn_back_check the
+    contact check is made against the obstacles turning back now as well."""
     name = "obstacles"
     _source = CriticContext.obstacle_clearance
+
+    settings_type = ObstacleClearanceSettings
 
     def _clearance(self, ctx: CriticContext) -> tuple[np.ndarray | None, float]:
         clear, now = ctx.obstacle_clearance()
         if self.settings.lookahead_s > 0.0:
             clear = ctx.obstacle_clearance_ahead(self.settings.lookahead_s)
         return clear, now
+
+    def evaluate(self, ctx: CriticContext) -> CriticResult:
+        res = super().evaluate(ctx)
+        if not self.settings.turn_back_check or len(ctx.obstacles) == 0:
+            return res
+        back, now = ctx.obstacle_clearance(True)       # over the horizon (the cycle re-plans)
+        return CriticResult(res.cost, res.invalid | _contact_mask(back, now, self.settings.contact_margin_m))
 
 
 @dataclass(frozen=True)
@@ -575,7 +602,7 @@ class TwirlingCritic(_WeightedCritic):
 CRITIC_TYPES: dict[str, tuple[type, type]] = {
     HeadingCritic.name: (HeadingCritic, HeadingSettings),
     ReefClearanceCritic.name: (ReefClearanceCritic, ReefClearanceSettings),
-    ObstacleClearanceCritic.name: (ObstacleClearanceCritic, ClearanceSettings),
+    ObstacleClearanceCritic.name: (ObstacleClearanceCritic, ObstacleClearanceSettings),
     PathDistanceCritic.name: (PathDistanceCritic, PathSettings),
     VelocityCritic.name: (VelocityCritic, VelocitySettings),
     ApfCritic.name: (ApfCritic, ApfSettings),

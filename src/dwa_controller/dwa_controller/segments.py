@@ -13,9 +13,7 @@ Segment k runs from key node k-1 (the path start for k = 0) to key node k.
   boat's rollouts into the reef while the reef critics push them back: the local minimum where a
   boat stalls next to a reef;
 - within ``homing_radius_m`` of a cleaning target the boat homes on the tracked floater's current
-  estimate (paper: approach at reduced speed, corrected by the camera) at ``homing_speed_mps`` --
-  with a line-of-sight test only once it sees the floater (the line to ``homing_sight_short_m``
-  short of it is free); behind a reef corner it follows the planned path round it first;
+  estimate (paper: approach at reduced speed, corrected by the camera) at ``homing_speed_mps``;
 - a cleaning segment is done when its floater is collected: a bin-sensor event (/asv/collected)
   during the segment within ``collect_match_radius_m`` of the target, or the track's status
   COLLECTED; it is also done (skipped) when its track is LOST / gone, when the intercept is reached
@@ -46,10 +44,6 @@ class SegmentSettings:
     arrive_radius_m: float = field(default=0.4, metadata=_spec("final target reached within this distance [m]", 0.01, 100.0))
     homing_radius_m: float = field(default=2.0, metadata=_spec("home on the tracked floater within this distance [m]", 0.0, 100.0))
     homing_speed_mps: float = field(default=0.5, metadata=_spec("top speed while homing on a floater [m/s]", 0.01, 10.0))
-    homing_sight_short_m: float = field(default=0.35, metadata=_spec(
-        "with a line-of-sight test, homing starts only when the straight line to the point this much "
-        "short of the floater keeps sight_clearance_m (the floater itself may lie by a reef: about the "
-        "capture radius); out of sight the boat follows the planned path round the reef [m]", 0.0, 100.0))
     lookahead_m: float = field(default=3.0, metadata=_spec("local goal distance ahead along the segment [m]", 0.0, 100.0))
     lookahead_step_m: float = field(default=0.25, metadata=_spec(
         "a local goal out of sight is pulled back along the path by this much at a time [m]", 0.01, 100.0))
@@ -76,7 +70,7 @@ class SegmentSettings:
             v = getattr(self, name)
             _require(math.isfinite(v) and v > 0.0, name, f"must be finite and > 0, got {v}")
         for name in ("homing_radius_m", "lookahead_m", "final_decel_mps2", "min_approach_speed_mps",
-                     "station_keep_radius_m", "sight_clearance_m", "homing_sight_short_m"):
+                     "station_keep_radius_m", "sight_clearance_m"):
             v = getattr(self, name)
             _require(math.isfinite(v) and v >= 0.0, name, f"must be finite and >= 0, got {v}")
 
@@ -334,18 +328,6 @@ class SegmentManager:
             s -= st.lookahead_step_m
         return point_at(seg, s_cum, s0)
 
-    def _in_sight(self, xy: np.ndarray, aim: np.ndarray) -> bool:
-        """The straight line to the point homing_sight_short_m short of aim is free (line_free);
-        True without a line-of-sight test or when the boat is that close already. Homing on a
-        floater behind a reef corner would pull the boat into the corner (a local minimum where
-        the current presses it on the reef)."""
-        free = self._line_free
-        d = float(np.hypot(*(aim - xy)))
-        short = self.settings.homing_sight_short_m
-        if free is None or d <= short:
-            return True
-        return bool(free(xy, xy + (aim - xy) * (d - short) / d))
-
     def _status(self, xy: np.ndarray, t_s: float, tracks, done) -> SegmentStatus:
         st = self.settings
         idx = self.index
@@ -370,8 +352,7 @@ class SegmentManager:
             tracked = track is not None and track.status in (TRACK_TENTATIVE, TRACK_CONFIRMED)
             if tracked:
                 aim = np.asarray(track.xy, dtype=float)
-            if min(np.hypot(*(xy - aim)), np.hypot(*(xy - key_xy))) <= st.homing_radius_m \
-                    and self._in_sight(xy, aim):
+            if min(np.hypot(*(xy - aim)), np.hypot(*(xy - key_xy))) <= st.homing_radius_m:
                 homing = True
                 goal = aim.copy()
                 path = None
