@@ -1,6 +1,6 @@
 # ROS parameters of the global_planner node (python -m global_planner.node).
 # The orchestrator adds use_sim_time, variant, seed, final_targets_xy, arrive_radius_m,
-# hull_radius_m and boat_speed_mps. Every other parameter defaults to its settings dataclass
+# hull_radius_m, capture_radius_m and boat_speed_mps. Every other parameter defaults to its settings dataclass
 # (global_planner.rrt.RrtSettings, global_planner.ordering.OrderSettings,
 # global_planner.node.PlannerNodeSettings); the values below are those defaults, listed to be tuned.
 # Floats must be written with a decimal point (ROS parameter types).
@@ -8,9 +8,8 @@ global_planner:
   ros__parameters:
     # node (PlannerNodeSettings)
     safety_margin_m: 0.5            # hull 0.25 + 0.5 = the paper's safety distance 0.75 m
-    capture_radius_m: 0.35          # the boat collects a floater this close to its centre
     catch_margin_m: 0.3             # hull clearance while homing (the DWA's homing clearance): intercepts within
-                                    # 0.35 + (0.5 - 0.3) = 0.55 m of the free space count as reachable
+                                    # capture radius + (0.5 - 0.3) m of the free space count as reachable
     cruise_speed_fraction: 0.75     # intercepts are timed at this fraction of boat_speed_mps
     sprint: true                    # a plan that skips a target is tried again with intercepts at boat_speed_mps
     rate_hz: 4.0

@@ -122,7 +122,8 @@ def test_overrides_carry_the_scenario_and_flags(tmp_path):
                               "mavlink_port": opts.mavlink_port, "timeout_s": 123.0}
     assert ov["mavlink_bridge"] == {"connection": f"tcp:127.0.0.1:{opts.mavlink_port}", "auto_arm": True}
     assert ov["global_planner"] == {"variant": "rrt_star", "seed": 7, "final_targets_xy": [9.0, 2.0, 9.0, 9.0],
-                                    "arrive_radius_m": 0.5, "hull_radius_m": 0.3, "boat_speed_mps": 0.6}
+                                    "arrive_radius_m": 0.5, "hull_radius_m": 0.3, "capture_radius_m": 0.4,
+                                    "boat_speed_mps": 0.6}
     assert ov["dwa_controller"] == {"max_speed_mps": 0.6, "max_accel_mps2": 0.5, "hull_radius_m": 0.3,
                                     "capture_radius_m": 0.4, "arrive_radius_m": 0.5}
     assert ov["drift_predictor"] == {"mode": "uniform"}
