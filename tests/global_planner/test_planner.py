@@ -181,14 +181,15 @@ def test_catch_reach_rejects_bad_values(bad):
 
 
 def test_a_floater_drifting_along_the_bank_is_planned_at_the_homing_clearance(world, vis):
-    # a floater 0.45 m from the north bank, still (it stays there): outside the free water (0.75 m
-    # from the bank) by 0.3 m, just out of the capture radius's reach from it; at the homing
-    # clearance (0.3 m hull to bank) the boat can be 0.45 m from the bank and collects it there
+    # a floater 0.3 m from the north bank, still (it stays there): outside the free water (0.75 m
+    # from the bank) by 0.45 m, beyond the capture radius (0.35 m) from it, so with the capture
+    # radius alone it is skipped; at the homing clearance (0.3 m hull to bank) the boat's centre
+    # may come 0.55 m from the bank and collects it from there
     t = np.arange(0.0, 121.0, 1.0)
-    q = PredictionQuery([TrackPrediction(1, t, np.tile([4.0, 9.55], (len(t), 1)),
+    q = PredictionQuery([TrackPrediction(1, t, np.tile([4.0, 9.7], (len(t), 1)),
                                          np.tile(np.eye(2) * 0.01, (len(t), 1, 1)))])
     start, final = (4.0, 7.8), PAPER.final_target
-    strict = plan_mission(world, start, 0.0, final, q, RRT, SPEED, vis=vis, reach_tolerance_m=0.2)
+    strict = plan_mission(world, start, 0.0, final, q, RRT, SPEED, vis=vis, reach_tolerance_m=0.35)
     assert strict.success and [t.status for t in strict.targets] == [STATUS_SKIPPED]
     assert "area boundary" in strict.targets[0].reason
     reach = catch_reach_m(0.35, 0.5, 0.3)
@@ -196,9 +197,9 @@ def test_a_floater_drifting_along_the_bank_is_planned_at_the_homing_clearance(wo
     assert plan.success and plan.planned_count == 1
     (tg,) = plan.targets
     # the key node lies in the free water, within the reach of the floater
-    assert world.point_free(tg.xy) and np.hypot(*(tg.xy - np.array([4.0, 9.55]))) <= reach + 1e-9
+    assert world.point_free(tg.xy) and np.hypot(*(tg.xy - np.array([4.0, 9.7]))) <= reach + 1e-9
     # from the key node the boat reaches the capture radius at a hull clearance >= the catch margin
-    to_floater = np.array([4.0, 9.55]) - tg.xy
+    to_floater = np.array([4.0, 9.7]) - tg.xy
     d = float(np.hypot(*to_floater))
     catch_point = tg.xy + to_floater * max(0.0, d - 0.35) / d
     assert 10.0 - catch_point[1] - 0.25 >= 0.3 - 1e-6
