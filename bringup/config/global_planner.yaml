@@ -20,6 +20,8 @@ global_planner:
     odom_max_age_s: 2.0
     predictions_max_age_s: 10.0
     allow_start_escape: true
+    start_lead_max_s: 3.0           # plans start where the boat will be when they land (last planning time, capped)
+    turn_rate_radps: 1.0            # the DWA's max_yaw_rate_radps: an escape is the quickest one, turn included
     request_resurvey: true
     # RRT* (RrtSettings); variant rrt_star|improved sets the four use_* switches
     step_size_m: 0.5

@@ -126,10 +126,32 @@ def test_a_floater_with_no_time_to_spare_in_any_order_is_skipped_with_the_reason
                          settings=OrderSettings(spare_time_s=0.0), track_ids=[1]).visits
 
 
+@pytest.mark.parametrize("name", ["spare_time_s", "keep_radius_m"])
 @pytest.mark.parametrize("bad", [-1.0, math.nan, math.inf])
-def test_order_settings_reject_a_bad_spare_time(bad):
-    with pytest.raises(ValueError, match="spare_time_s"):
-        OrderSettings(spare_time_s=bad)
+def test_order_settings_reject_a_bad_spare_time_or_keep_radius(name, bad):
+    with pytest.raises(ValueError, match=name):
+        OrderSettings(**{name: bad})
+
+
+@pytest.mark.parametrize("near, radius, expect_t", [
+    ((5.0, 6.0), 1.0, 40.0),        # on the floater's track: when it gets there (the boat waits)
+    ((5.6, 6.0), 1.0, 40.0),        # 0.6 m off it: its closest approach
+    ((5.6, 6.0), 0.5, None),        # ... but not within 0.5 m
+    ((5.0, 1.0), 1.0, None),        # behind the floater: it never comes back
+    ((5.0, 25.0), 1.0, None),       # beyond the prediction's reach (limit) and the wait
+])
+def test_near_intercept_keeps_the_meeting_place_where_the_floater_still_passes(open_world, near, radius, expect_t):
+    q = drifting({1: (5.0, 2.0)}, (0.0, 0.1), horizon=100.0)
+    timer = RouteTimer(q, (3.0, 5.0), 0.0, SPEED, (25.0, 28.0), world=open_world, track_ids=[1], max_wait_s=120.0)
+    ic = timer.near_intercept(1, (3.0, 5.0), 0.0, near, radius)
+    if expect_t is None:
+        assert ic is None
+    else:
+        assert ic is not None and ic.t_s == pytest.approx(expect_t, abs=0.5)
+        assert np.hypot(*(ic.xy - np.asarray(near))) <= radius
+        assert np.allclose(ic.xy, q.position(1, ic.t_s)[0])
+        # the boat can be there by then
+        assert np.hypot(*(ic.xy - (3.0, 5.0))) <= SPEED * ic.t_s
 
 
 def test_capture_radius_lets_a_target_near_a_reef_count(open_world):

@@ -3,13 +3,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from shapely.geometry import Point
 from gp_testmaps import assert_path_clear
 
 from asv_sim.scenario import load_scenario
 from drift_predictor.query import PredictionQuery, TrackPrediction
 from global_planner.collision import CollisionWorld
-from global_planner.planner import (STATUS_PLANNED, STATUS_SKIPPED, catch_reach_m, escape_point,
-                                   plan_mission)
+from global_planner.planner import (STATUS_PLANNED, STATUS_SKIPPED, BoatMotion, catch_reach_m, escape_point,
+                                   lead_start, plan_mission)
 from global_planner.rrt import RrtSettings
 from global_planner.visibility import VisibilityGraph
 from rostest_helpers import REPO
@@ -102,6 +103,100 @@ def test_start_inside_the_safety_margin_escapes_only_when_allowed(world, vis):
     # the escape move itself keeps the hull off the reef
     from shapely.geometry import LineString
     assert min(r.distance(LineString(plan.path[:2])) for r in world.reefs) >= world.settings.hull_radius_m - 1e-9
+
+
+GAP = (6.77, 6.5)       # between reef_c's north-east and reef_e's south-west corner (1.08 m apart)
+
+
+@pytest.mark.parametrize("heading_deg, north", [(128.0, True), (90.0, True), (-60.0, False), (0.0, False), (None, False)])
+def test_escape_from_a_narrow_gap_goes_the_way_the_boat_is_heading(world, heading_deg, north):
+    assert "from obstacle 'reef_c'" in world.where_blocked(GAP)
+    h = None if heading_deg is None else np.radians(heading_deg)
+    esc = escape_point(world, GAP, heading_rad=h, speed_mps=SPEED, turn_rate_radps=1.0)
+    assert esc is not None and not world.where_blocked(esc)
+    assert (esc[1] > GAP[1]) == north
+    if h is None:             # the shortest escape: no free point is nearer
+        assert np.hypot(*(esc - GAP)) == pytest.approx(np.hypot(*(escape_point(world, GAP) - GAP)))
+        assert np.hypot(*(esc - GAP)) < np.hypot(*(escape_point(world, GAP, heading_rad=np.radians(128.0)) - GAP))
+
+
+def test_plan_from_the_gap_heading_north_escapes_north_and_is_shorter(world, vis):
+    goal = (9.0, 8.6)                                   # north of reef_e: the boat is on its way there
+    q = PredictionQuery.static({1: goal}, 0.0)
+    heading = BoatMotion(np.radians(128.0))
+    plans = {name: plan_mission(world, GAP, 0.0, PAPER.final_target, q, RRT, SPEED, vis=vis,
+                                allow_start_escape=True, motion=m, track_ids=[1])
+             for name, m in (("heading", heading), ("nearest", None))}
+    for p in plans.values():
+        assert p.success and p.start_escaped and p.targets[0].status == STATUS_PLANNED
+        assert world.path_is_free(p.path[1:])[0]
+    assert plans["heading"].path[1][1] > GAP[1] > plans["nearest"].path[1][1]
+    # south of the gap the way north leads round reef_c or reef_e: later at the floater
+    assert plans["heading"].targets[0].eta_s < plans["nearest"].targets[0].eta_s
+
+
+@pytest.mark.parametrize("keep, kept", [((8.0, 2.6), True), ((8.0, 3.2), False), ((8.3, 2.6), True), (None, False)])
+def test_the_target_heading_for_keeps_its_meeting_place_unless_it_costs_more_than_the_switch_gain(world, vis, keep, kept):
+    # a floater drifting north at 0.1 m/s east of reef_b; the boat meets it first at about y 2.3
+    q = drifting_from({1: (8.0, 2.0)}, (0.0, 0.1))
+    plan = plan_mission(world, (9.0, 3.0), 0.0, PAPER.final_target, q, RRT, SPEED, vis=vis, track_ids=[1],
+                        prefer_first=1, prefer_first_xy=keep)
+    assert plan.success and plan.targets[0].status == STATUS_PLANNED
+    tg = plan.targets[0]
+    if kept:       # where the floater passes closest to the old place, it waits there (switch gain 5 s)
+        assert np.hypot(*(tg.xy - q.position(1, tg.eta_s)[0])) < 0.05 and abs(tg.xy[1] - 2.6) < 0.05
+    else:          # the earliest meeting
+        assert tg.xy[1] < 2.5
+
+
+def drifting_from(start: dict, vel) -> PredictionQuery:
+    t = np.arange(0.0, 121.0, 2.0)
+    return PredictionQuery(TrackPrediction(tid, t, np.asarray(xy) + np.outer(t, vel), np.tile(np.eye(2) * 0.01, (len(t), 1, 1)))
+                           for tid, xy in start.items())
+
+
+@pytest.mark.parametrize("v, w, t, expect", [
+    ((0.5, 0.0), 0.0, 2.0, (1.0, 0.0)),
+    ((0.0, 0.0), 1.0, 2.0, (0.0, 0.0)),
+    ((1.0, 0.0), np.pi / 2, 1.0, (2 / np.pi, 2 / np.pi)),      # a quarter circle of radius 2/pi
+    ((0.0, 1.0), -np.pi, 1.0, (2 / np.pi, 0.0)),                # half a circle, clockwise
+])
+def test_boat_motion_follows_the_constant_turn_arc(v, w, t, expect):
+    d, heading = BoatMotion(0.3, v, w).after(t)
+    assert d == pytest.approx(expect, abs=1e-9)
+    assert heading == pytest.approx(0.3 + w * t)
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    (dict(heading_rad=np.nan), "finite"), (dict(heading_rad=0.0, velocity_mps=(np.inf, 0.0)), "finite"),
+    (dict(heading_rad=0.0, lead_time_s=-1.0), "lead_time_s"), (dict(heading_rad=0.0, turn_rate_radps=0.0), "turn_rate"),
+])
+def test_boat_motion_rejects_bad_values(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        BoatMotion(**kwargs)
+
+
+def test_lead_start_moves_along_the_track_and_stops_short_of_a_reef(world):
+    free = lead_start(world, (1.0, 3.0), BoatMotion(0.0, (0.5, 0.0), lead_time_s=2.0))
+    assert free[0] == pytest.approx((2.0, 3.0)) and free[2] == 2.0
+    # towards reef_a (x 3..4, y 0.5..2) from 1.0 m west of it at 0.6 m/s for 2 s: 1.2 m would hit it
+    short = lead_start(world, (2.0, 1.2), BoatMotion(0.0, (0.6, 0.0), lead_time_s=2.0))
+    assert short[2] == pytest.approx(1.0) and short[0] == pytest.approx((2.6, 1.2))
+    assert world.reefs[0].distance(Point(short[0])) >= world.settings.hull_radius_m
+    # standing still: no lead
+    assert lead_start(world, (1.0, 3.0), BoatMotion(0.0, lead_time_s=2.0))[2] == 0.0
+
+
+def test_plan_starts_where_the_boat_will_be_when_it_lands(world, vis):
+    motion = BoatMotion(0.0, (0.5, 0.0), lead_time_s=2.0)
+    plan = plan_mission(world, (1.0, 3.0), 10.0, PAPER.final_target, None, RRT, SPEED, vis=vis, motion=motion)
+    assert plan.success and plan.lead_time_s == 2.0 and not plan.start_escaped
+    assert plan.path[0] == pytest.approx((1.0, 3.0)) and plan.path[1] == pytest.approx((2.0, 3.0))
+    assert world.path_is_free(plan.path[1:])[0]
+    # the timing starts at the lead point 2 s later
+    rest = float(np.sum(np.linalg.norm(np.diff(plan.path[1:], axis=0), axis=1)))
+    assert plan.eta_final_s == pytest.approx(12.0 + rest / SPEED)
+    assert plan_mission(world, (1.0, 3.0), 10.0, PAPER.final_target, None, RRT, SPEED, vis=vis).lead_time_s == 0.0
 
 
 def test_unreachable_target_is_skipped_not_fatal():

@@ -187,8 +187,16 @@ def test_node_settings_reach_intercepts_at_the_homing_clearance(catch, reach):
     assert s.reach_tolerance_m == pytest.approx(reach)
 
 
+@pytest.mark.parametrize("name", ["catch_margin_m", "start_lead_max_s", "turn_rate_radps"])
 @pytest.mark.parametrize("bad", [-0.1, math.nan, math.inf])
-def test_node_settings_reject_a_bad_catch_margin(bad):
+def test_node_settings_reject_a_bad_margin_lead_or_turn_rate(name, bad):
     from global_planner.node import PlannerNodeSettings
-    with pytest.raises(ValueError, match="catch_margin_m"):
-        PlannerNodeSettings(catch_margin_m=bad)
+    with pytest.raises(ValueError, match=name):
+        PlannerNodeSettings(**{name: bad})
+
+
+def test_node_settings_reject_a_zero_turn_rate():
+    from global_planner.node import PlannerNodeSettings
+    assert PlannerNodeSettings(start_lead_max_s=0.0).start_lead_max_s == 0.0     # 0 = no lead
+    with pytest.raises(ValueError, match="turn_rate_radps"):
+        PlannerNodeSettings(turn_rate_radps=0.0)

@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 
+from asv_common.frames import body_to_world, quaternion_to_yaw  # noqa: F401 - part of this module's API
+
 EARTH_RADIUS_M = 6378137.0
 
 
@@ -59,16 +61,6 @@ def global_to_local(lat_deg: float, lon_deg: float, lat0_deg: float, lon0_deg: f
 def yaw_to_quaternion(yaw: float) -> tuple[float, float, float, float]:
     """Rotation about z by yaw -> (x, y, z, w)."""
     return (0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0))
-
-
-def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
-def body_to_world(yaw: float, vx_body: float, vy_body: float) -> tuple[float, float]:
-    """Rotate a planar body vector (FLU) into the world (ENU) by the ENU yaw."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    return (c * vx_body - s * vy_body, s * vx_body + c * vy_body)
 
 
 def world_to_body(yaw: float, vx: float, vy: float) -> tuple[float, float]:

@@ -40,6 +40,7 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from asv_common import qos
+from asv_common.frames import yaw_from_quaternion
 from asv_common.node_main import run_node
 from asv_common.params import SettingsBinding, spec
 from asv_common.timeutil import from_sec, now_sec, to_sec
@@ -105,10 +106,6 @@ class _Odom:
     vx_body: float   # ground velocity in base_link FLU [m/s]
     vy_body: float
     wz: float
-
-
-def _yaw_from_quaternion(q) -> float:
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
 def _color(r: float, g: float, b: float, a: float = 1.0) -> ColorRGBA:
@@ -221,7 +218,7 @@ class DwaControllerNode(Node):
             self._rejects.reject("/asv/odom", reason)
             return
         self._odom_bad = None
-        self._odom = _Odom(to_sec(msg.header.stamp), float(p.x), float(p.y), _yaw_from_quaternion(q),
+        self._odom = _Odom(to_sec(msg.header.stamp), float(p.x), float(p.y), yaw_from_quaternion(q),
                            float(tw.linear.x), float(tw.linear.y), float(tw.angular.z))
 
     def _on_plan(self, msg: CleaningPlan) -> None:

@@ -36,6 +36,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from asv_common import qos
+from asv_common.frames import body_to_world, yaw_from_quaternion
 from asv_common.node_main import run_node
 from asv_common.params import SettingsBinding
 from asv_common.timeutil import from_sec, now_sec
@@ -47,7 +48,7 @@ from asv_uav_msgs.msg import (CleaningPlan, CleaningTarget, DriftPredictionArray
 
 from .collision import CollisionSettings, CollisionWorld, check
 from .ordering import OrderSettings
-from .planner import STATUS_PLANNED, MissionPlan, catch_reach_m, plan_mission
+from .planner import STATUS_PLANNED, BoatMotion, MissionPlan, catch_reach_m, heading_target, plan_mission
 from .rrt import RrtSettings, VARIANTS
 from .visibility import VisibilityGraph
 
@@ -80,6 +81,12 @@ class PlannerNodeSettings:
     odom_max_age_s: float = field(default=2.0, metadata=_spec("older odometry is rejected [sim s]", 0.01, 3600.0))
     predictions_max_age_s: float = field(default=10.0, metadata=_spec("older predictions are rejected [sim s]", 0.01, 3600.0))
     allow_start_escape: bool = field(default=True, metadata=_spec("a start inside the safety margin (not the reef) escapes to free space first"))
+    start_lead_max_s: float = field(default=3.0, metadata=_spec(
+        "the plan starts where the boat will be when the plan reaches it: the odometry's arc over the "
+        "last plan's planning time (sim s), at most this [s]; 0 = from where the boat is", 0.0, 60.0))
+    turn_rate_radps: float = field(default=1.0, metadata=_spec(
+        "the boat's top yaw rate (the controller's max_yaw_rate_radps): an escape from the safety "
+        "margin is the quickest one, its turn from the boat's heading included [rad/s]", 0.01, 100.0))
     request_resurvey: bool = field(default=True, metadata=_spec("call /uav/survey when the next segment starts"))
     retry_skipped_s: float = field(default=5.0, metadata=_spec(
         "a plan that skipped a confirmed target is re-planned this often: a floater out of reach now "
@@ -91,9 +98,10 @@ class PlannerNodeSettings:
         check(len(self.final_targets_xy) % 2 == 0, "final_targets_xy", "needs pairs [x0, y0, x1, y1, ...]")
         check(all(math.isfinite(v) for v in self.final_targets_xy), "final_targets_xy", "must be finite")
         for name in ("arrive_radius_m", "hull_radius_m", "boat_speed_mps", "cruise_speed_fraction", "rate_hz",
-                     "odom_max_age_s", "predictions_max_age_s"):
+                     "odom_max_age_s", "predictions_max_age_s", "turn_rate_radps"):
             check(math.isfinite(getattr(self, name)) and getattr(self, name) > 0.0, name, "must be > 0")
-        for name in ("safety_margin_m", "capture_radius_m", "catch_margin_m", "replan_intercept_shift_m", "replan_path_deviation_m", "replan_min_interval_s"):
+        for name in ("safety_margin_m", "capture_radius_m", "catch_margin_m", "replan_intercept_shift_m",
+                     "replan_path_deviation_m", "replan_min_interval_s", "start_lead_max_s"):
             check(math.isfinite(getattr(self, name)) and getattr(self, name) >= 0.0, name, "must be >= 0")
 
     @property
@@ -149,6 +157,8 @@ class GlobalPlannerNode(Node):
         self._segment = 0
         self._worker: threading.Thread | None = None
         self._worker_result: tuple = ()
+        self._boat_motion: tuple | None = None   # (yaw [rad], ground velocity map (2,) [m/s], yaw rate [rad/s])
+        self._plan_latency_s = 0.0                # sim time the last plan took, start to publication
         qos_latched = qos.LATCHED
         self._plan_pub = self.create_publisher(CleaningPlan, "/planner/plan", qos_latched)
         self._path_pub = self.create_publisher(Path, "/planner/path", qos_latched)
@@ -212,13 +222,20 @@ class GlobalPlannerNode(Node):
     def _on_odom(self, msg: Odometry) -> None:
         s = self._node_binding.settings
         reason = check_header(msg.header, now_sec(self), max_age_s=s.odom_max_age_s)
-        p = msg.pose.pose.position
+        p, q, tw = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
         if reason is None and not finite(p.x, p.y):
             reason = "non-finite position"
+        if reason is None and not (finite(q.x, q.y, q.z, q.w)
+                                   and 0.5 < math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w) < 1.5):
+            reason = "orientation is not a finite unit quaternion"
+        if reason is None and not finite(tw.linear.x, tw.linear.y, tw.angular.z):
+            reason = "non-finite twist"
         if reason:
             self._rejects.reject("/asv/odom", reason)
             return
         self._boat_xy = np.array([p.x, p.y], dtype=float)
+        yaw = yaw_from_quaternion(q)
+        self._boat_motion = (yaw, body_to_world(yaw, float(tw.linear.x), float(tw.linear.y)), float(tw.angular.z))
 
     def _on_collected(self, msg: FloaterCollected) -> None:
         reason = check_header(msg.header, now_sec(self), max_age_s=30.0)
@@ -276,6 +293,7 @@ class GlobalPlannerNode(Node):
             if self._worker.is_alive():
                 return                      # a plan is being computed off the executor thread
             self._worker = None
+            self._plan_latency_s = max(0.0, now_sec(self) - self._worker_result[1])
             self._finish_plan(*self._worker_result)
         now = now_sec(self)
         reasons = []
@@ -335,15 +353,15 @@ class GlobalPlannerNode(Node):
         self._last_attempt_s = now
         self._make_plan(now, final, ids, "; ".join(reasons))
 
-    def _heading_for(self, ids: list[int]) -> int | None:
-        """The track the boat is on its way to: the current plan's first planned target that is
-        still a target (the controller skips collected and lost ones)."""
-        if self._plan is None or not self._plan.success:
+    def _motion(self) -> BoatMotion | None:
+        """The boat's motion for the planner: heading, velocity, yaw rate from odometry and the
+        lead time (the last plan's latency, capped by start_lead_max_s)."""
+        if self._boat_motion is None:
             return None
-        for tg in self._plan.targets:
-            if tg.status == STATUS_PLANNED and tg.track_id in ids:
-                return int(tg.track_id)
-        return None
+        s = self._node_binding.settings
+        yaw, v, wz = self._boat_motion
+        return BoatMotion(yaw, v, wz, lead_time_s=min(self._plan_latency_s, s.start_lead_max_s),
+                          turn_rate_radps=s.turn_rate_radps)
 
     def _request_survey(self) -> None:
         if not self._node_binding.settings.request_resurvey:
@@ -367,10 +385,12 @@ class GlobalPlannerNode(Node):
         rrt = dataclasses.replace(rrt, seed=(base.seed + self._plan_id) % (2**31))
         speed = s.boat_speed_mps * s.cruise_speed_fraction
         args = (self._world, np.array(self._boat_xy), now, final, self._query if ids else None, rrt, speed)
+        heading = heading_target(self._plan, ids)     # keeps its place first in the order, and its meeting place
         kwargs = dict(vis=self._vis, track_ids=list(ids), order=self._order_binding.settings,
                       allow_start_escape=s.allow_start_escape, reach_tolerance_m=s.reach_tolerance_m,
-                      prefer_first=self._heading_for(ids),
-                      sprint_speed_mps=s.boat_speed_mps if s.sprint else None)
+                      prefer_first=heading.track_id if heading is not None else None,
+                      prefer_first_xy=heading.xy if heading is not None else None,
+                      sprint_speed_mps=s.boat_speed_mps if s.sprint else None, motion=self._motion())
 
         def work() -> None:
             try:
@@ -413,6 +433,7 @@ class GlobalPlannerNode(Node):
             f"{len(plan.targets) - n_planned} skipped, {plan.length_m:.1f} m, eta {plan.eta_final_s:.1f} s, "
             f"{plan.iterations} iterations, {plan.node_count} nodes, planned in {plan.planning_time_s:.3f} s"
             + (" (intercepts timed at full speed: the cruise-speed plan skipped more)" if plan.sprinted else "")
+            + (f"; starts {plan.lead_time_s:.1f} s ahead on the boat's track" if plan.lead_time_s > 0.0 else "")
             + "".join(f"; skipped track {t.track_id}: {t.reason}" for t in plan.targets if t.status != STATUS_PLANNED))
 
     def _publish(self, plan: MissionPlan, now: float, reason: str, variant: str) -> None:

@@ -34,6 +34,7 @@ from itertools import permutations
 from typing import Sequence
 
 import numpy as np
+from drift_predictor.query import Intercept
 
 from .collision import CollisionWorld, check
 
@@ -45,6 +46,12 @@ class OrderSettings:
     switch_gain_s: float = field(default=5.0, metadata={
         "description": "re-planning, the current first target stays first unless another order finishes this "
                        "much earlier (or collects more) [s]", "lo": 0.0, "hi": 3600.0})
+    keep_radius_m: float = field(default=1.0, metadata={
+        "description": "re-planning, the target the boat is heading for keeps its meeting place when the "
+                       "floater still passes within this of it and the meeting there is at most switch_gain_s "
+                       "later than the earliest one (a floater drifting through a gap: the boat waits at the "
+                       "gap's end instead of turning round the reef for the other end); 0 = off [m]",
+        "lo": 0.0, "hi": 1000.0})
     spare_time_s: float = field(default=5.0, metadata={
         "description": "an intercept counts only when the floater is still collectable this long after it "
                        "(the boat may arrive late): one about to leave the area or strand on a reef is "
@@ -55,6 +62,8 @@ class OrderSettings:
         check(self.improve_passes >= 0, "improve_passes", "must be >= 0")
         check(math.isfinite(self.switch_gain_s) and self.switch_gain_s >= 0.0, "switch_gain_s",
               f"must be finite and >= 0, got {self.switch_gain_s}")
+        check(math.isfinite(self.keep_radius_m) and self.keep_radius_m >= 0.0, "keep_radius_m",
+              f"must be finite and >= 0, got {self.keep_radius_m}")
         check(math.isfinite(self.spare_time_s) and self.spare_time_s >= 0.0, "spare_time_s",
               f"must be finite and >= 0, got {self.spare_time_s}")
 
@@ -254,6 +263,31 @@ class RouteTimer:
                 self.last_reason[tid] = "not reachable around the obstacles"
                 return None
         return self.intercept(tid, from_xy, t_s, r)
+
+    def near_intercept(self, tid: int, from_xy, t_s: float, near_xy, radius_m: float):
+        """The meeting nearest near_xy (the previous plan's intercept): the moment after the boat
+        can be there (detour-aware, it waits) that the floater comes closest to near_xy, when
+        that is within radius_m and the point usable; else None. Re-planning, the boat keeps its
+        meeting place instead of switching to the other side of a reef for a second or two."""
+        near_xy = np.asarray(near_xy, dtype=float).reshape(2)
+        from_xy = np.asarray(from_xy, dtype=float).reshape(2)
+        r = self.detour_ratio(from_xy, near_xy)
+        limit = min(self.query.limit_s(tid), t_s + self.max_wait_s)
+        if not (math.isfinite(r) and math.isfinite(limit)) or limit <= t_s:
+            return None
+        ts = t_s + self.wait_step_s * np.arange(0, int((limit - t_s) / self.wait_step_s) + 1)
+        pts = np.array([self.query.position(tid, float(t))[0] for t in ts], dtype=float).reshape(-1, 2)
+        reach = np.hypot(pts[:, 0] - from_xy[0], pts[:, 1] - from_xy[1]) * r <= self.speed * (ts - t_s) + 1e-9
+        gap = np.hypot(pts[:, 0] - near_xy[0], pts[:, 1] - near_xy[1])
+        good = reach & (gap <= radius_m)
+        if self.world is not None:
+            good &= self.world.points_usable(pts, self.reach_tolerance_m)
+        if not good.any():
+            return None
+        k = int(np.flatnonzero(good)[np.argmin(gap[good])])
+        xy, cov = self.query.position(tid, float(ts[k]))
+        ic = Intercept(tid, float(ts[k]), np.asarray(xy, dtype=float), np.asarray(cov, dtype=float))
+        return ic if self._feasible(tid, ic) else None
 
     def retime(self, order: Sequence[int]) -> tuple[float, list[Visit], list[Skipped]]:
         """Time the order again with detour ratios measured between the actual points (two fixed-

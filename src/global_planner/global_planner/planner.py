@@ -3,13 +3,22 @@
 ``plan_mission(world, start_xy, t0_s, final_xy, query, rrt, speed_mps, ...) -> MissionPlan``
 
 1. The start and the final target are checked first: inside an obstacle (or outside the area) is
-   an explicit error. A start that is only inside the safety margin (the boat drifted close to a
-   reef) may escape: with ``allow_start_escape`` the path begins with the shortest straight move to
-   the free space that stays ``hull_radius_m`` clear of every reef.
+   an explicit error. With ``motion`` (``BoatMotion``: heading, velocity, yaw rate, planning
+   latency) the plan starts where the boat will be when the plan reaches it: the boat's arc over
+   ``lead_time_s`` (shortened when it would come closer than the hull to a reef or the bank); the
+   path begins with the boat's position at planning time. A start that is only inside the
+   safety margin (the boat drifted close to a reef) may escape: with ``allow_start_escape`` the
+   path begins with a straight move to the free space that stays ``hull_radius_m`` clear of every
+   reef: the quickest one, counting the turn from the boat's heading when ``motion`` gives it
+   (without: the shortest). A boat going north through a gap narrower than the clearance
+   escapes north, not back south behind it.
 2. ``ordering.order_targets`` orders the targets (obstacle-aware earliest intercepts). An
    intercept inside the clearance is moved to the nearest free point within
    ``reach_tolerance_m`` (``catch_reach_m``: the capture radius plus the part of the safety margin
-   the controller gives up while homing), else the target is skipped with the reason.
+   the controller gives up while homing), else the target is skipped with the reason. The target
+   the boat is heading for (``prefer_first``, first in the order) keeps its previous meeting place
+   ``prefer_first_xy`` when the floater still passes within ``order.keep_radius_m`` of it, no more
+   than ``order.switch_gain_s`` later than the earliest meeting.
 3. Every leg is planned with the chosen RRT* variant to the target's intercept, re-timed from the
    boat's actual arrival at the previous point (path length / speed; when it is early it waits for
    the floater, e.g. one that first has to drift clear of a reef). When the leg's real length
@@ -67,6 +76,7 @@ class MissionPlan:
     start_escaped: bool = False
     legs: tuple[RrtResult, ...] = ()
     sprinted: bool = False           # intercepts timed at the sprint speed (plan_mission)
+    lead_time_s: float = 0.0         # the planned path starts where the boat is this much later [s]
 
     @property
     def length_m(self) -> float:
@@ -77,21 +87,84 @@ class MissionPlan:
         return sum(1 for t in self.targets if t.status == STATUS_PLANNED)
 
 
-def escape_point(world: CollisionWorld, xy, max_distance_m: float | None = None) -> np.ndarray | None:
-    """Nearest free point reachable in a straight line that keeps hull_radius_m from every reef,
-    for a start inside the safety margin; None when there is none within max_distance_m."""
-    xy = np.asarray(xy, dtype=float)
+@dataclass(frozen=True)
+class BoatMotion:
+    """How the boat moves when planning starts (map ENU)."""
+    heading_rad: float                               # bow direction, ENU yaw [rad]
+    velocity_mps: tuple[float, float] = (0.0, 0.0)   # over ground, map ENU [m/s]
+    yaw_rate_radps: float = 0.0                      # counter-clockwise [rad/s]
+    lead_time_s: float = 0.0                         # planning latency: the plan starts this much later [s]
+    turn_rate_radps: float = 1.0                     # the boat's top yaw rate, to time an escape's turn [rad/s]
+
+    def __post_init__(self) -> None:
+        vals = (self.heading_rad, *self.velocity_mps, self.yaw_rate_radps, self.lead_time_s, self.turn_rate_radps)
+        if len(self.velocity_mps) != 2 or not all(math.isfinite(v) for v in vals):
+            raise ValueError(f"BoatMotion: needs finite heading, 2-D velocity, yaw rate and times, got {self}")
+        if self.lead_time_s < 0.0:
+            raise ValueError(f"BoatMotion.lead_time_s: must be >= 0, got {self.lead_time_s}")
+        if self.turn_rate_radps <= 0.0:
+            raise ValueError(f"BoatMotion.turn_rate_radps: must be > 0, got {self.turn_rate_radps}")
+
+    def after(self, t_s: float) -> tuple[np.ndarray, float]:
+        """(displacement (2,) [m], heading [rad]) after t_s on the constant-turn arc: the ground
+        velocity turns with the yaw rate."""
+        v = np.asarray(self.velocity_mps, dtype=float)
+        a = self.yaw_rate_radps * t_s
+        if abs(a) < 1e-6:
+            return v * t_s, self.heading_rad
+        w = self.yaw_rate_radps
+        sa, ca = math.sin(a), math.cos(a)
+        rot = np.array([[sa, -(1.0 - ca)], [1.0 - ca, sa]]) / w
+        return rot @ v, self.heading_rad + a
+
+
+def _hull_clear(world: CollisionWorld, line: LineString, inner) -> bool:
     hull = world.settings.hull_radius_m
+    return inner.covers(line) and all(rf.distance(line) >= hull for rf in world.reefs)
+
+
+def lead_start(world: CollisionWorld, xy, motion: BoatMotion) -> tuple[np.ndarray, float, float]:
+    """(point, heading [rad], lead used [s]): where the boat will be after motion.lead_time_s,
+    the time halved (up to three times, then 0) while the arc there comes closer than the hull
+    to a reef or the bank."""
+    xy = np.asarray(xy, dtype=float)
+    inner = world.boundary.buffer(-world.settings.hull_radius_m)
+    t = motion.lead_time_s
+    for _ in range(4):
+        if t <= 0.0:
+            break
+        pts = [xy] + [xy + motion.after(t * f)[0] for f in (0.25, 0.5, 0.75, 1.0)]
+        if float(np.hypot(*(pts[-1] - xy))) < 1e-6:
+            break                                    # not moving: nothing to lead
+        if _hull_clear(world, LineString(pts), inner):
+            return pts[-1], motion.after(t)[1], t
+        t *= 0.5
+    return xy, motion.heading_rad, 0.0
+
+
+def escape_point(world: CollisionWorld, xy, max_distance_m: float | None = None, *,
+                 heading_rad: float | None = None, speed_mps: float = 1.0,
+                 turn_rate_radps: float = 1.0) -> np.ndarray | None:
+    """Free point reachable in a straight line that keeps hull_radius_m from every reef, for a
+    start inside the safety margin; None when there is none within max_distance_m. Without
+    heading_rad the nearest one; with it the quickest: distance / speed_mps plus the turn from
+    heading_rad to the move's direction at turn_rate_radps."""
+    xy = np.asarray(xy, dtype=float)
     max_d = max_distance_m if max_distance_m is not None else 2.0 * world.buffer_distance_m
     radii = np.linspace(max_d / 16.0, max_d, 16)
     ang = np.linspace(0.0, 2.0 * math.pi, 48, endpoint=False)
-    for r in radii:
-        cand = xy + r * np.column_stack([np.cos(ang), np.sin(ang)])
-        ok = world.points_free(cand)
-        for c in cand[ok]:
-            seg = LineString([xy, c])
-            if world.boundary.buffer(-hull).covers(seg) and all(rf.distance(seg) >= hull for rf in world.reefs):
-                return c
+    rr, aa = (g.ravel() for g in np.meshgrid(radii, ang, indexing="ij"))   # ring by ring, nearest first
+    cand = xy + rr[:, None] * np.column_stack([np.cos(aa), np.sin(aa)])
+    ok = world.points_free(cand)
+    if heading_rad is None:
+        cost = rr
+    else:
+        turn = np.abs(np.angle(np.exp(1j * (aa - heading_rad))))
+        cost = rr / speed_mps + turn / turn_rate_radps
+    inner = world.boundary.buffer(-world.settings.hull_radius_m)
+    for i in np.flatnonzero(ok)[np.argsort(cost[ok], kind="stable")]:
+        if _hull_clear(world, LineString([xy, cand[i]]), inner):
+            return cand[i]
     return None
 
 
@@ -105,6 +178,14 @@ def catch_reach_m(capture_radius_m: float, safety_margin_m: float, catch_margin_
         if not (math.isfinite(v) and v >= 0.0):
             raise ValueError(f"{name}: must be finite and >= 0, got {v}")
     return float(capture_radius_m + max(0.0, safety_margin_m - catch_margin_m))
+
+
+def heading_target(plan: MissionPlan | None, ids) -> PlannedTarget | None:
+    """The target the boat is on its way to: the plan's first planned target that is still one of
+    ids (collected and lost ones drop out); None without a successful plan."""
+    if plan is None or not plan.success:
+        return None
+    return next((tg for tg in plan.targets if tg.status == STATUS_PLANNED and tg.track_id in ids), None)
 
 
 def _fail(reason: str, t_start: float, final_xy, targets=()) -> MissionPlan:
@@ -137,7 +218,8 @@ def plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query, 
                  speed_mps: float, *, vis=None, track_ids=None, order: OrderSettings = OrderSettings(),
                  allow_start_escape: bool = False, intercept_tolerance_m: float = 0.2,
                  reach_tolerance_m: float = 0.0, prefer_first: int | None = None,
-                 sprint_speed_mps: float | None = None) -> MissionPlan:
+                 sprint_speed_mps: float | None = None, motion: BoatMotion | None = None,
+                 prefer_first_xy=None) -> MissionPlan:
     """See the module docstring. sprint_speed_mps (> speed_mps, the boat's top speed): when the
     plan at speed_mps skips a target, the mission is planned once more with intercepts timed at
     the sprint speed, and that plan is taken when it collects more targets (``sprinted``). The
@@ -145,7 +227,7 @@ def plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query, 
     onto a bank) may be catchable only at full speed."""
     kwargs = dict(vis=vis, track_ids=track_ids, order=order, allow_start_escape=allow_start_escape,
                   intercept_tolerance_m=intercept_tolerance_m, reach_tolerance_m=reach_tolerance_m,
-                  prefer_first=prefer_first)
+                  prefer_first=prefer_first, motion=motion, prefer_first_xy=prefer_first_xy)
     plan = _plan_mission(world, start_xy, t0_s, final_xy, query, rrt, speed_mps, **kwargs)
     if (sprint_speed_mps is None or not math.isfinite(sprint_speed_mps) or sprint_speed_mps <= speed_mps
             or not plan.success or plan.planned_count == len(plan.targets)):
@@ -161,7 +243,8 @@ def plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query, 
 
 def _plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query, rrt: RrtSettings,
                   speed_mps: float, *, vis, track_ids, order: OrderSettings, allow_start_escape: bool,
-                  intercept_tolerance_m: float, reach_tolerance_m: float, prefer_first: int | None) -> MissionPlan:
+                  intercept_tolerance_m: float, reach_tolerance_m: float, prefer_first: int | None,
+                  motion: BoatMotion | None, prefer_first_xy) -> MissionPlan:
     t_start = time.perf_counter()
     start = np.asarray(start_xy, dtype=float).reshape(2)
     final = np.asarray(final_xy, dtype=float).reshape(2)
@@ -169,15 +252,26 @@ def _plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query,
         return _fail("start, final target or time is not finite", t_start, final)
     if not (math.isfinite(speed_mps) and speed_mps > 0.0):
         return _fail(f"boat speed must be > 0, got {speed_mps}", t_start, final)
-    prefix: list[np.ndarray] = []
+    prefix: list[np.ndarray] = []          # moves before the planned path: lead, escape
     escaped = False
+    t_lead = 0.0
+    heading = None
+    if motion is not None:
+        lead_xy, heading, t_lead = lead_start(world, start, motion)
+        if t_lead > 0.0 and world.where_blocked(lead_xy) and not world.where_blocked(start):
+            lead_xy, heading, t_lead = start, motion.heading_rad, 0.0   # no escape where none is needed
+        if t_lead > 0.0:
+            prefix, start = [start], lead_xy
     why = world.where_blocked(start)
     if why:
         inside = any(r.covers(Point(start)) for r in world.reefs) or not world.boundary.contains(Point(start))
-        esc = escape_point(world, start) if (allow_start_escape and not inside) else None
+        esc = None
+        if allow_start_escape and not inside:
+            esc = escape_point(world, start, heading_rad=heading, speed_mps=speed_mps,
+                               turn_rate_radps=motion.turn_rate_radps if motion is not None else 1.0)
         if esc is None:
             return _fail(f"start {why}", t_start, final)
-        prefix = [start]
+        prefix.append(start)
         start = esc
         escaped = True
     why = world.where_blocked(final)
@@ -185,7 +279,7 @@ def _plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query,
         return _fail(f"final target {why}", t_start, final)
 
     t0 = float(t0_s)
-    t_escape = float(np.hypot(*(start - prefix[0]))) / speed_mps if prefix else 0.0
+    t_escape = t_lead + (float(np.hypot(*(start - prefix[-1]))) / speed_mps if escaped else 0.0)
     ids = list(query.track_ids()) if (query is not None and track_ids is None) else list(track_ids or [])
     targets_done: list[PlannedTarget] = []
     skipped: list[PlannedTarget] = []
@@ -222,6 +316,10 @@ def _plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query,
     while remaining:
         tid = remaining.pop(0)
         ic = timer.detour_intercept(tid, cur, t)   # detour-aware, from where the boat really is
+        if tid == visit_order[0] == prefer_first and prefer_first_xy is not None and order.keep_radius_m > 0.0:
+            kept = timer.near_intercept(tid, cur, t, prefer_first_xy, order.keep_radius_m)
+            if kept is not None and (ic is None or kept.t_s <= ic.t_s + order.switch_gain_s):
+                ic = kept                          # the boat keeps its meeting place (hysteresis)
         if ic is None:
             skipped.append(PlannedTarget(tid, STATUS_SKIPPED, np.full(2, np.nan), math.nan, math.nan,
                                          "no intercept from the boat's arrival at the previous point"))
@@ -297,7 +395,7 @@ def _plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query,
         return dataclasses.replace(plan, iterations=iters, node_count=nodes, legs=tuple(legs))
     last = append_leg(leg.path)
     path = np.vstack(pieces)
-    check_from = 1 if escaped else 0           # the escape move is checked against the hull instead
+    check_from = len(prefix)                   # the lead and escape moves are checked against the hull instead
     ok, why = world.path_is_free(path[check_from:])
     if not ok:
         return _fail(f"internal: mission path failed the exact collision check ({why})", t_start, final)
@@ -306,4 +404,4 @@ def _plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query,
     keys_sorted = [key_pos[i] for i in order_idx]
     return MissionPlan(True, path, (*keys_sorted, last), (*targets_sorted, *skipped), final,
                        float(t + leg.length_m / speed_mps), iters, nodes, time.perf_counter() - t_start,
-                       "", escaped, tuple(legs))
+                       "", escaped, tuple(legs), lead_time_s=t_lead)
