@@ -45,4 +45,5 @@ global_planner:
     # cleaning order (OrderSettings)
     exact_max_targets: 8
     improve_passes: 4
+    keep_radius_m: 1.0              # the target the boat heads for keeps its meeting place while the floater passes within this
     spare_time_s: 5.0               # an intercept counts only when the floater is still in reach 5 s later

@@ -199,6 +199,19 @@ def test_plan_starts_where_the_boat_will_be_when_it_lands(world, vis):
     assert plan_mission(world, (1.0, 3.0), 10.0, PAPER.final_target, None, RRT, SPEED, vis=vis).lead_time_s == 0.0
 
 
+def test_a_lead_into_a_channel_with_no_way_out_plans_from_where_the_boat_is():
+    from shapely.geometry import box
+    # a 0.8 m channel (hull fits, clearance does not), 10 m long; the boat at its west mouth heading in
+    w = CollisionWorld(box(0, 0, 20, 10), [box(5, 0, 15, 4.6), box(5, 5.4, 15, 10)])
+    start, motion = (4.5, 5.0), BoatMotion(0.0, (0.5, 0.0), lead_time_s=4.0)
+    assert lead_start(w, start, motion)[2] == 4.0 and escape_point(w, (6.5, 5.0)) is None
+    plan = plan_mission(w, start, 0.0, (1.0, 9.0), None, RRT, SPEED, vis=VisibilityGraph(w),
+                        allow_start_escape=True, motion=motion)
+    assert plan.success, plan.failure_reason
+    assert plan.lead_time_s == 0.0 and plan.start_escaped and np.array_equal(plan.path[0], start)
+    assert plan.path[1][0] < 4.5                                    # out of the mouth, westwards
+
+
 def test_unreachable_target_is_skipped_not_fatal():
     from shapely.geometry import box
     ring = box(3, 3, 7, 7).difference(box(4.0, 4.0, 6.0, 6.0))          # a lagoon with no way in

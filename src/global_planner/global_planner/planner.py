@@ -269,6 +269,13 @@ def _plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query,
         if allow_start_escape and not inside:
             esc = escape_point(world, start, heading_rad=heading, speed_mps=speed_mps,
                                turn_rate_radps=motion.turn_rate_radps if motion is not None else 1.0)
+        if esc is None and t_lead > 0.0:
+            # no way out from where the boat will be: plan from where it is
+            return _plan_mission(world, start_xy, t0_s, final_xy, query, rrt, speed_mps, vis=vis,
+                                 track_ids=track_ids, order=order, allow_start_escape=allow_start_escape,
+                                 intercept_tolerance_m=intercept_tolerance_m, reach_tolerance_m=reach_tolerance_m,
+                                 prefer_first=prefer_first, motion=dataclasses.replace(motion, lead_time_s=0.0),
+                                 prefer_first_xy=prefer_first_xy)
         if esc is None:
             return _fail(f"start {why}", t_start, final)
         prefix.append(start)
