@@ -407,7 +407,7 @@ def test_drive_through_the_bridge_then_ctrl_c(ros, orchestrator):
     pub = ros.node.create_publisher(TwistStamped, "/asv/cmd_vel", qos.COMMAND)
 
     def send():
-        if clock[0] is not None:
+        if clock[0] is not None and odom:          # from the first odometry on: it shows the start
             msg = TwistStamped()
             msg.header.stamp, msg.header.frame_id = clock[0], "base_link"
             msg.twist.linear.x = 0.5

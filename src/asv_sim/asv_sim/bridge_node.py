@@ -308,8 +308,13 @@ class MavlinkBridgeNode(Node):
         except ValueError as exc:
             self._rejects.reject("LOCAL_POSITION_NED/ATTITUDE", str(exc))
             return
+        now = self.get_clock().now()
+        if now.nanoseconds == 0:
+            # use_sim_time and no /clock yet: a zero stamp would read as stale (or as no time) downstream
+            self.get_logger().info("bridge: odometry held until the first /clock arrives", throttle_duration_sec=5.0)
+            return
         m = Odometry()
-        m.header.stamp = self.get_clock().now().to_msg()
+        m.header.stamp = now.to_msg()
         m.header.frame_id = "map"
         m.child_frame_id = "base_link"
         p = m.pose.pose
