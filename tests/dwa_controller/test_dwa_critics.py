@@ -137,6 +137,21 @@ def test_homing_rollout_past_the_pickup_does_not_count_against_the_reef(reef_fie
         assert done is None
 
 
+@pytest.mark.parametrize("goal_ahead_m, due", [(0.9, False), (0.4, False), (0.3, True), (0.0, True)])
+def test_no_stop_is_granted_once_the_pickup_is_due(reef_field, goal_ahead_m, due):
+    # as above (north at 1 m/s, the straight rollout meets the reef at t ~ 1.75 s, braking at
+    # 2 m/s^2): with the floater's estimate 0.3 m or less ahead the boat is within the capture
+    # radius (0.35 m) already -- the pick-up is due, the controller has not heard of it yet. No stop
+    # is assumed any more: every point counts and the straight rollout is invalid.
+    c = ReefClearanceCritic(ReefClearanceSettings(contact_margin_m=0.05))
+    state = BoatState(2.5, -1.5, math.pi / 2)
+    ctx = ctx_for([1.0], [0.0], state=state, goal=(2.5, -1.5 + goal_ahead_m), distance_field=reef_field,
+                  homing=True, capture_radius_m=0.35, max_accel_mps2=2.0)
+    assert ctx.pickup_due() is due
+    assert (ctx.after_pickup() is None) is due
+    assert bool(c.evaluate(ctx).invalid[0]) is due
+
+
 @pytest.mark.parametrize("bad", [0.0, -0.1, math.inf, math.nan])
 def test_reef_clearance_settings_reject_bad_homing_range(bad):
     with pytest.raises(ValueError, match="homing_range_m"):

@@ -10,7 +10,7 @@ from asv_sim.scenario import load_scenario
 from drift_predictor.query import PredictionQuery, TrackPrediction
 from global_planner.collision import CollisionWorld
 from global_planner.planner import (STATUS_PLANNED, STATUS_SKIPPED, BoatMotion, catch_reach_m, escape_point,
-                                   lead_start, plan_mission)
+                                   lead_start, onward_distance, plan_mission)
 from global_planner.rrt import RrtSettings
 from global_planner.visibility import VisibilityGraph
 from rostest_helpers import REPO
@@ -97,8 +97,12 @@ def test_start_inside_the_safety_margin_escapes_only_when_allowed(world, vis):
     assert not plan.success and "from obstacle 'reef_a'" in plan.failure_reason
     plan = plan_mission(world, start, 0.0, PAPER.final_target, None, RRT, SPEED, vis=vis, allow_start_escape=True)
     assert plan.success and plan.start_escaped
-    esc = escape_point(world, start)
+    # with nothing to collect the escape heads for the final target (9, 2): east of reef_a's
+    # west face the way on is round its north end, so north and not the nearest way out (west)
+    esc = escape_point(world, start, onward=onward_distance(vis, [PAPER.final_target]))
     assert np.array_equal(plan.path[0], start) and np.array_equal(plan.path[1], esc)
+    nearest = escape_point(world, start)
+    assert esc[1] > start[1] and nearest[0] < start[0]
     assert world.path_is_free(plan.path[1:])[0]
     # the escape move itself keeps the hull off the reef
     from shapely.geometry import LineString
@@ -130,9 +134,47 @@ def test_plan_from_the_gap_heading_north_escapes_north_and_is_shorter(world, vis
     for p in plans.values():
         assert p.success and p.start_escaped and p.targets[0].status == STATUS_PLANNED
         assert world.path_is_free(p.path[1:])[0]
-    assert plans["heading"].path[1][1] > GAP[1] > plans["nearest"].path[1][1]
-    # south of the gap the way north leads round reef_c or reef_e: later at the floater
-    assert plans["heading"].targets[0].eta_s < plans["nearest"].targets[0].eta_s
+    # the escape counts the way on (visibility graph): north either way -- south of the gap the
+    # way north leads round reef_c or reef_e
+    assert plans["heading"].path[1][1] > GAP[1] and plans["nearest"].path[1][1] > GAP[1]
+
+
+@pytest.mark.parametrize("goal, north", [((9.0, 8.6), True), ((4.0, 8.6), True), ((6.7, 3.6), False),
+                                         (None, False)])
+def test_escape_from_the_gap_facing_south_goes_where_the_way_on_is_shorter(world, vis, goal, north):
+    # the boat caught a floater in the gap heading south-east (-60 deg): the quickest way out is
+    # south; with the next target north of reef_e or reef_c the way on from there leads round a
+    # reef (ground truth: the visibility graph's distances), so it turns and escapes north
+    h = np.radians(-60.0)
+    onward = None if goal is None else onward_distance(vis, [goal])
+    esc = escape_point(world, GAP, heading_rad=h, speed_mps=SPEED, turn_rate_radps=1.0, onward=onward)
+    assert esc is not None and not world.where_blocked(esc)
+    assert (esc[1] > GAP[1]) == north
+    if goal is not None:
+        south = escape_point(world, GAP, heading_rad=h, speed_mps=SPEED, turn_rate_radps=1.0)
+        assert south[1] < GAP[1]
+        # the chosen one is no slower all told (escape + turn + the way on)
+        def total(p):
+            turn = abs(np.angle(np.exp(1j * (np.arctan2(p[1] - GAP[1], p[0] - GAP[0]) - h))))
+            return np.hypot(*(p - GAP)) / SPEED + turn + onward(p[None, :])[0] / SPEED
+        assert total(esc) <= total(south) + 1e-9
+
+
+def test_plan_after_a_catch_in_the_gap_facing_south_escapes_north(world, vis):
+    # whole-system run (uniform_0p10 seed 1): the boat caught a floater at the gap's north end
+    # heading south-east; the plan for the north-east floater escaped south and went round reef_c
+    # (15 m instead of about 4 m) and the floater was lost
+    start = (6.45, 7.17)                                # 0.75 m west of reef_e: in its margin
+    q = PredictionQuery.static({5: (9.0, 8.6)}, 0.0)
+    h = np.radians(-40.0)
+    m = BoatMotion(h, (0.43 * np.cos(h), 0.43 * np.sin(h)), lead_time_s=1.0)
+    plan = plan_mission(world, start, 0.0, PAPER.final_target, q, RRT, SPEED, vis=vis,
+                        allow_start_escape=True, motion=m, track_ids=[5])
+    assert plan.success and plan.start_escaped and plan.targets[0].status == STATUS_PLANNED
+    k = plan.key_node_indices[0]
+    leg = np.sum(np.hypot(*np.diff(plan.path[:k + 1], axis=0).T))
+    lead, esc = plan.path[1], plan.path[2]
+    assert esc[1] > lead[1] and leg < 6.0
 
 
 @pytest.mark.parametrize("keep, kept", [((8.0, 2.6), True), ((8.0, 3.2), False), ((8.3, 2.6), True), (None, False)])

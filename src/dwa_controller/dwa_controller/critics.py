@@ -143,11 +143,23 @@ class CriticContext:
             self._goal_d = np.sqrt(dx * dx + dy * dy)
         return self._goal_d
 
+    def pickup_due(self) -> bool:
+        """The boat is already within capture_radius_m of the floater it homes on: the pick-up is
+        due now (or the estimate is off and there is nothing here to pick up)."""
+        r = self.rollouts
+        return bool(np.hypot(*(np.asarray(r.start_xy, dtype=float) - self.goal_xy)) <= self.capture_radius_m)
+
     def after_pickup(self) -> np.ndarray | None:
         """(S, T) True for the rollout points later than the pick-up of the floater being homed on
         (the first point within capture_radius_m of the drifting goal) plus the time to stop from
-        the surge there at max_accel_mps2; None when not homing (or no capture radius / braking)."""
+        the surge there at max_accel_mps2; None when not homing (or no capture radius / braking),
+        and None once the pick-up is due (pickup_due): the word of a pick-up reaches the
+        controller a few cycles late, meanwhile it would home on the floater's ghost and every
+        cycle grant itself a stop that it never makes (a boat ran at 0.6 m/s into the reef behind
+        the floater it had caught). From here it brakes with every point counting."""
         if not (self.homing and self.capture_radius_m > 0.0 and self.max_accel_mps2 > 0.0):
+            return None
+        if self.pickup_due():
             return None
         r = self.rollouts
         reached = self.goal_distance() <= self.capture_radius_m           # (S, T)

@@ -144,28 +144,62 @@ def lead_start(world: CollisionWorld, xy, motion: BoatMotion) -> tuple[np.ndarra
 
 def escape_point(world: CollisionWorld, xy, max_distance_m: float | None = None, *,
                  heading_rad: float | None = None, speed_mps: float = 1.0,
-                 turn_rate_radps: float = 1.0) -> np.ndarray | None:
+                 turn_rate_radps: float = 1.0, onward=None, onward_slack_m: float = 0.5) -> np.ndarray | None:
     """Free point reachable in a straight line that keeps hull_radius_m from every reef, for a
     start inside the safety margin; None when there is none within max_distance_m. Without
     heading_rad the nearest one; with it the quickest: distance / speed_mps plus the turn from
-    heading_rad to the move's direction at turn_rate_radps."""
+    heading_rad to the move's direction at turn_rate_radps. With onward (a callable: (K, 2)
+    escape points -> (K,) the distance still to go from each [m], inf where there is no way on)
+    the escape that is quickest including the way on (onward / speed_mps) among those at most
+    onward_slack_m longer than the shortest: a boat that has caught a floater in a gap facing
+    south, its next target north, escapes north-west rather than through the gap and round a
+    reef -- but not by a long diagonal inside the safety margin (the move is checked against the
+    hull only), which the way on would favour. Each direction (48) offers its nearest free point;
+    a farther one in the same direction adds only distance (and crosses whatever blocks the
+    nearer one)."""
     xy = np.asarray(xy, dtype=float)
     max_d = max_distance_m if max_distance_m is not None else 2.0 * world.buffer_distance_m
     radii = np.linspace(max_d / 16.0, max_d, 16)
     ang = np.linspace(0.0, 2.0 * math.pi, 48, endpoint=False)
-    rr, aa = (g.ravel() for g in np.meshgrid(radii, ang, indexing="ij"))   # ring by ring, nearest first
-    cand = xy + rr[:, None] * np.column_stack([np.cos(aa), np.sin(aa)])
-    ok = world.points_free(cand)
+    rr, aa = np.meshgrid(radii, ang, indexing="ij")                          # (R, A)
+    cand = xy + np.stack([rr * np.cos(aa), rr * np.sin(aa)], axis=-1)         # (R, A, 2)
+    ok = world.points_free(cand.reshape(-1, 2)).reshape(rr.shape)
+    has = ok.any(axis=0)
+    first = np.argmax(ok, axis=0)                                            # nearest free ring per direction
+    cols = np.flatnonzero(has)
+    pts = cand[first[cols], cols]                                            # (K, 2)
+    r = radii[first[cols]]
     if heading_rad is None:
-        cost = rr
+        cost = r.copy()
     else:
-        turn = np.abs(np.angle(np.exp(1j * (aa - heading_rad))))
-        cost = rr / speed_mps + turn / turn_rate_radps
+        turn = np.abs(np.angle(np.exp(1j * (ang[cols] - heading_rad))))
+        cost = r / speed_mps + turn / turn_rate_radps
     inner = world.boundary.buffer(-world.settings.hull_radius_m)
-    for i in np.flatnonzero(ok)[np.argsort(cost[ok], kind="stable")]:
-        if _hull_clear(world, LineString([xy, cand[i]]), inner):
-            return cand[i]
-    return None
+    clear = np.array([_hull_clear(world, LineString([xy, p]), inner) for p in pts], dtype=bool)
+    if not clear.any():
+        return None
+    pts, cost, r = pts[clear], cost[clear], r[clear]
+    if onward is not None:
+        near = r <= r.min() + onward_slack_m + 1e-9
+        pts, cost = pts[near], cost[near]
+        more = np.asarray(onward(pts), dtype=float).reshape(len(pts))
+        if np.isfinite(more).any():
+            cost = np.where(np.isfinite(more), cost + more / speed_mps, np.inf)
+    return pts[int(np.argmin(cost))].copy()
+
+
+def onward_distance(vis, goals):
+    """For escape_point: the shortest collision-free distance (visibility graph) from each escape
+    point to the nearest of goals [m]; None without a graph or goals."""
+    g = np.asarray(goals, dtype=float).reshape(-1, 2)
+    if vis is None or len(g) == 0:
+        return None
+
+    def onward(points) -> np.ndarray:
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        d = vis.distances(np.vstack([p, g]))
+        return d[:len(p), len(p):].min(axis=1)
+    return onward
 
 
 def catch_reach_m(capture_radius_m: float, safety_margin_m: float, catch_margin_m: float) -> float:
@@ -186,6 +220,21 @@ def heading_target(plan: MissionPlan | None, ids) -> PlannedTarget | None:
     if plan is None or not plan.success:
         return None
     return next((tg for tg in plan.targets if tg.status == STATUS_PLANNED and tg.track_id in ids), None)
+
+
+def _escape_goals(world: CollisionWorld, query, track_ids, t_s: float, final_xy, reach_tolerance_m: float) -> list:
+    """Where a plan may go first after an escape: the targets where they are now (moved into free
+    water within reach_tolerance_m; dropped when that is not possible); the final target when
+    there are none (it comes last)."""
+    ids = list(query.track_ids()) if (query is not None and track_ids is None) else list(track_ids or [])
+    goals = []
+    for tid in ids:
+        g = world.snap_to_free(query.position(tid, t_s)[0], reach_tolerance_m)
+        if g is not None:
+            goals.append(np.asarray(g, dtype=float))
+    if not goals and not world.where_blocked(final_xy):
+        goals.append(np.asarray(final_xy, dtype=float))
+    return goals
 
 
 def _fail(reason: str, t_start: float, final_xy, targets=()) -> MissionPlan:
@@ -268,7 +317,9 @@ def _plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query,
         esc = None
         if allow_start_escape and not inside:
             esc = escape_point(world, start, heading_rad=heading, speed_mps=speed_mps,
-                               turn_rate_radps=motion.turn_rate_radps if motion is not None else 1.0)
+                               turn_rate_radps=motion.turn_rate_radps if motion is not None else 1.0,
+                               onward=onward_distance(vis, _escape_goals(world, query, track_ids, t0_s, final,
+                                                                         reach_tolerance_m)))
         if esc is None and t_lead > 0.0:
             # no way out from where the boat will be: plan from where it is
             return _plan_mission(world, start_xy, t0_s, final_xy, query, rrt, speed_mps, vis=vis,
