@@ -453,6 +453,12 @@ def test_killed_node_is_restarted_and_recording_finalised(ros, orchestrator):
     run = orchestrator("--nodes", "sim_node,mavlink_bridge", "--rtf", "4")
     _wait_graph(ros, {"recorder", "sim_node", "mavlink_bridge"}, run)
     ros.wait_for(lambda: "all 3 nodes up" in run.output(), 30, "run_all.py done starting")
+    # the recorder discovers topics on its own (under load, sim_node's a few seconds after the
+    # orchestrator saw the node): the bag can hold /clock only once it records it (the full suite
+    # once ended the run before that)
+    recorder_log = run.out / "logs" / "recorder.log"
+    ros.wait_for(lambda: "recording /clock" in recorder_log.read_text(errors="replace"), 30,
+                 "the recorder recording /clock")
     bridge = run.child("asv_sim.bridge_node")
     assert bridge is not None
     bridge.kill()
