@@ -160,6 +160,17 @@ def test_escape_from_the_gap_facing_south_goes_where_the_way_on_is_shorter(world
         assert total(esc) <= total(south) + 1e-9
 
 
+def test_escape_without_predictions_heads_for_the_final_target(world, vis):
+    # track ids but no prediction query (nothing to place them with): no crash, the escape heads
+    # for the final target, as with no targets at all
+    start = (2.75, 1.5)
+    plan = plan_mission(world, start, 0.0, PAPER.final_target, None, RRT, SPEED, vis=vis,
+                        allow_start_escape=True, track_ids=[1, 2])
+    bare = plan_mission(world, start, 0.0, PAPER.final_target, None, RRT, SPEED, vis=vis,
+                        allow_start_escape=True)
+    assert plan.success and plan.start_escaped and np.array_equal(plan.path[1], bare.path[1])
+
+
 def test_plan_after_a_catch_in_the_gap_facing_south_escapes_north(world, vis):
     # whole-system run (uniform_0p10 seed 1): the boat caught a floater at the gap's north end
     # heading south-east; the plan for the north-east floater escaped south and went round reef_c

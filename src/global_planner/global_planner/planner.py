@@ -226,7 +226,10 @@ def _escape_goals(world: CollisionWorld, query, track_ids, t_s: float, final_xy,
     """Where a plan may go first after an escape: the targets where they are now (moved into free
     water within reach_tolerance_m; dropped when that is not possible); the final target when
     there are none (it comes last)."""
-    ids = list(query.track_ids()) if (query is not None and track_ids is None) else list(track_ids or [])
+    if query is None:
+        ids = []
+    else:
+        ids = list(query.track_ids()) if track_ids is None else list(track_ids)
     goals = []
     for tid in ids:
         g = world.snap_to_free(query.position(tid, t_s)[0], reach_tolerance_m)
