@@ -16,6 +16,12 @@ One run:
 5. write OUT/summary.json (plus asv_bringup.evaluation.mission_metrics when that module exists)
    and print the summary table.
 
+With ``--lockstep`` every node runs in lockstep time (asv_common.lockstep): sim_node steps only
+when every due node is done, as fast as the computation allows (``--rtf`` caps the pace), and
+the orchestrator fails the run naming the node that holds a barrier for ``--lockstep-grace``
+wall seconds. Without it the simulator paces itself at ``--rtf`` in wall time (a live boat, the
+viewer, a ground station).
+
 Exit codes: 0 mission success, 1 otherwise (failed, timed out, not successful), 2 bad input,
 130 on Ctrl-C (SIGINT), 143 on SIGTERM.
 """
@@ -58,6 +64,11 @@ RECORD_GRACE_WALL_S = 1.0      # after the final status, before stopping: the re
 # (its smallest) and gets the requested --rtf once every node is up: otherwise the mission clock
 # would run (and the uncontrolled boat drift with the current) for --rtf x the start-up time.
 HOLD_RTF = 0.01
+DEFAULT_LOCKSTEP_GRACE_S = 60.0  # wall seconds a lockstep barrier may wait before the run fails
+LOCKSTEP_LATENCY_RULE = (
+    "lockstep: a plan lands planning_latency_s = {latency} s of sim time after its request (global_planner); "
+    "every other node cycle costs no sim time; a message reaches its readers at their next barrier "
+    "(one physics step later at the soonest)")
 
 
 @dataclass(frozen=True)
@@ -106,9 +117,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None,
                    help="output directory (default: runs/<YYYYmmdd-HHMMSS>-<scenario>)")
     p.add_argument("--seed", type=int, default=0, help="random seed of every node (default: %(default)s)")
-    p.add_argument("--rtf", type=float, default=DEFAULT_RTF,
-                   help="real-time factor of the simulator (default: %(default)s, i.e. sim time runs "
-                        "three times faster than wall time; use 1 to watch or fly a GCS in real time)")
+    p.add_argument("--rtf", type=float, default=None,
+                   help=f"real-time factor of the simulator (default: {DEFAULT_RTF}, i.e. sim time runs "
+                        "twice as fast as wall time; use 1 to watch or fly a GCS in real time); with "
+                        "--lockstep the most it may run at (default: as fast as the nodes allow)")
+    p.add_argument("--lockstep", action="store_true",
+                   help="lockstep time: the simulator steps only when every node with work due is done; "
+                        "the same seed gives the same mission on any machine load (asv_common.lockstep)")
+    p.add_argument("--lockstep-grace", type=float, default=DEFAULT_LOCKSTEP_GRACE_S,
+                   help="--lockstep: wall seconds a barrier may wait for a node before the run fails "
+                        "naming it (default: %(default)s)")
     p.add_argument("--timeout", type=float, default=None,
                    help="mission timeout in sim seconds (default: the scenario's mission.timeout_s)")
     p.add_argument("--nodes", default=None,
@@ -138,7 +156,7 @@ class RunOptions:
     scenario_name: str
     scenario_path: Path
     seed: int
-    rtf: float
+    rtf: float                           # real time: the pace; lockstep: the cap (0 = none)
     timeout_s: float
     nodes: tuple[NodeSpec, ...]          # in start order, recorder included when recording
     record: bool
@@ -151,6 +169,8 @@ class RunOptions:
     start_timeout_s: float
     max_restarts: int
     flags: dict                          # the parsed flags, for the recording's metadata
+    lockstep: bool = False
+    lockstep_grace_s: float = DEFAULT_LOCKSTEP_GRACE_S
 
 
 def select_nodes(nodes_arg: str | None) -> list[NodeSpec]:
@@ -192,8 +212,11 @@ def resolve_options(ns: argparse.Namespace, now: datetime | None = None):
         scenario = load_scenario(path)
     except ScenarioError as exc:
         raise UsageError(f"bad scenario: {exc}") from exc
-    if not (math.isfinite(ns.rtf) and ns.rtf > 0.0):
+    rtf = (0.0 if ns.lockstep else DEFAULT_RTF) if ns.rtf is None else ns.rtf
+    if ns.rtf is not None and not (math.isfinite(ns.rtf) and ns.rtf > 0.0):
         raise UsageError(f"--rtf must be > 0, got {ns.rtf}")
+    if not (math.isfinite(ns.lockstep_grace) and ns.lockstep_grace > 0.0):
+        raise UsageError(f"--lockstep-grace must be > 0 wall seconds, got {ns.lockstep_grace}")
     timeout_s = scenario.timeout_s if ns.timeout is None else ns.timeout
     if not (math.isfinite(timeout_s) and timeout_s > 0.0):
         raise UsageError(f"--timeout must be > 0 sim seconds, got {timeout_s}")
@@ -213,11 +236,12 @@ def resolve_options(ns: argparse.Namespace, now: datetime | None = None):
     if record and bag.exists() and any(bag.iterdir()):
         raise UsageError(f"--out {out_dir}: {bag} already holds a recording (choose another --out)")
     flags = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(ns).items()}
-    opts = RunOptions(scenario_name=scenario.name, scenario_path=path, seed=ns.seed, rtf=ns.rtf,
+    opts = RunOptions(scenario_name=scenario.name, scenario_path=path, seed=ns.seed, rtf=rtf,
                       timeout_s=float(timeout_s), nodes=tuple(([RECORDER] if record else []) + ([VIEWER] if ns.viewer else []) + nodes),
                       record=record, domain_id=ns.domain_id, mavlink_port=ns.mavlink_port,
                       predict=ns.predict, planner=ns.planner, viewer=ns.viewer, out_dir=out_dir,
-                      start_timeout_s=ns.start_timeout, max_restarts=ns.max_restarts, flags=flags)
+                      start_timeout_s=ns.start_timeout, max_restarts=ns.max_restarts, flags=flags,
+                      lockstep=ns.lockstep, lockstep_grace_s=ns.lockstep_grace)
     return opts, scenario
 
 
@@ -231,7 +255,7 @@ def node_overrides(scenario, opts: RunOptions, metadata_json: str) -> dict[str, 
     The single table of the contract in docs/ARCHITECTURE.md ("Parameters the orchestrator passes").
     """
     targets = [float(c) for seg in scenario.segments for c in seg.final_target]
-    return {
+    table = {
         "sim_node": {"scenario_path": str(opts.scenario_path), "seed": opts.seed, "rtf": float(opts.rtf),
                      "mavlink_port": opts.mavlink_port, "timeout_s": float(opts.timeout_s)},
         "mavlink_bridge": {"connection": f"tcp:127.0.0.1:{opts.mavlink_port}", "auto_arm": True},
@@ -251,6 +275,28 @@ def node_overrides(scenario, opts: RunOptions, metadata_json: str) -> dict[str, 
         "recorder": {"output_dir": str(opts.out_dir / "bag"), "metadata_json": metadata_json},
         **({"rerun_viewer": _viewer_parameters(opts)} if opts.viewer else {}),
     }
+    if opts.lockstep:
+        add_lockstep_overrides(table, opts)
+    return table
+
+
+def lockstep_participants(opts: RunOptions) -> list[str]:
+    """The nodes that take part in lockstep: every stack node but the simulator (it coordinates)."""
+    return [n.name for n in opts.nodes if n in STACK and n.name != "sim_node"]
+
+
+def add_lockstep_overrides(table: dict[str, dict[str, Any]], opts: RunOptions) -> None:
+    """``lockstep:=true`` for every participant; the simulator learns whom to wait for, is held
+    until the release, waits for the bridge's MAVLink link and paces at most at --rtf."""
+    names = lockstep_participants(opts)
+    for name in names:
+        table[name]["lockstep"] = True
+    table["sim_node"].pop("rtf", None)
+    table["sim_node"].update({
+        "lockstep": True, "lockstep_hold": True, "lockstep_max_rtf": float(opts.rtf),
+        "lockstep_mavlink_clients": 1 if "mavlink_bridge" in names else 0})
+    if names:
+        table["sim_node"]["lockstep_participants"] = ["/" + n for n in names]
 
 
 def _viewer_parameters(opts: RunOptions) -> dict:
@@ -288,7 +334,7 @@ def node_command(spec: NodeSpec, overrides: dict[str, Any], *, python: str = sys
     params_file = config_dir / f"{spec.name}.yaml"
     if params_file.is_file():
         cmd += ["--params-file", str(params_file)]
-    if spec.use_sim_time:
+    if spec.use_sim_time and not overrides.get("lockstep"):      # lockstep nodes take the barriers' time
         cmd += ["-p", "use_sim_time:=true"]
     for k, v in overrides.items():
         cmd += ["-p", f"{k}:={param_literal(v)}"]
@@ -364,6 +410,16 @@ class Child:
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
+
+    def cpu_s(self) -> float | None:
+        """CPU time (user + system) of the running process and its children so far [s]."""
+        if not self.alive():
+            return None
+        try:
+            t = psutil.Process(self.proc.pid).cpu_times()
+            return round(t.user + t.system + t.children_user + t.children_system, 2)
+        except psutil.Error:
+            return None
 
     @property
     def returncode(self) -> int | None:
@@ -487,7 +543,7 @@ def status_to_dict(msg) -> dict:
 class Monitor:
     """An rclpy node in a private context on the run's domain (no rclpy signal handlers)."""
 
-    def __init__(self, domain_id: int) -> None:
+    def __init__(self, domain_id: int, *, lockstep: bool = False) -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
@@ -509,6 +565,21 @@ class Monitor:
         self.clock_resets = 0
         self.node.create_subscription(Clock, "/clock", self._on_clock, qos.CLOCK)
         self.node.create_subscription(MissionStatus, "/sim/mission_status", self._on_status, qos.STATE)
+        self._stalled: tuple[int, float, list[str], float] | None = None   # (barrier, t [s], waiting, wall)
+        if lockstep:
+            from asv_common import lockstep as ls
+            from asv_uav_msgs.msg import LockstepTick
+            self.node.create_subscription(LockstepTick, ls.STALLED_TOPIC, self._on_stalled, ls.READER_QOS)
+
+    def _on_stalled(self, msg) -> None:
+        self._stalled = (int(msg.barrier), msg.stamp.sec + msg.stamp.nanosec * 1e-9, list(msg.due), time.monotonic())
+
+    def lockstep_waiting(self) -> tuple[int, float, list[str]] | None:
+        """(barrier, sim time, nodes it still waits for) of the simulator's last stall report, if
+        it is recent (None: sim_node itself reports nothing)."""
+        if self._stalled is None or time.monotonic() - self._stalled[3] > 5.0:
+            return None
+        return self._stalled[:3]
 
     def _on_clock(self, msg) -> None:
         t = msg.clock.sec + msg.clock.nanosec * 1e-9
@@ -557,6 +628,43 @@ class Monitor:
         finally:
             self.node.destroy_client(client)
 
+    def get_parameter(self, node_name: str, name: str, timeout_s: float,
+                      abort: Callable[[], bool] = lambda: False):
+        """A parameter's value from another node's get_parameters service (None if unavailable)."""
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+
+        client = self.node.create_client(GetParameters, f"/{node_name}/get_parameters")
+        try:
+            deadline = time.monotonic() + timeout_s
+            while not client.service_is_ready():
+                if time.monotonic() > deadline or abort():
+                    return None
+                self.spin_once(0.05)
+            future = client.call_async(GetParameters.Request(names=[name]))
+            while not future.done():
+                if time.monotonic() > deadline or abort():
+                    return None
+                self.spin_once(0.05)
+            values = future.result().values
+            return parameter_value_to_python(values[0]) if values else None
+        finally:
+            self.node.destroy_client(client)
+
+    def unrecorded_topics(self, recorder: str = "recorder") -> list[str]:
+        """Topics with a publisher (other than the recorder's) that the recorder does not subscribe to."""
+        try:
+            recorded = {t for t, _ in self.node.get_subscriber_names_and_types_by_node(recorder, "/")}
+        except Exception:  # noqa: BLE001 - the recorder is not (yet) in the graph
+            return ["(recorder not found)"]
+        out = []
+        for topic, _types in self.node.get_topic_names_and_types():
+            if topic in recorded or topic in ("/rosout", "/parameter_events"):
+                continue
+            if self.node.count_publishers(topic) > 0:
+                out.append(topic)
+        return out
+
     def node_up(self, name: str) -> bool:
         return any(n == name for n, _ns in self.node.get_node_names_and_namespaces())
 
@@ -590,6 +698,8 @@ class Run:
         self._last_progress = 0.0
         self._sim_run_cmd: list[str] | None = None
         self.startup_wall_s: float | None = None
+        self.latency_rule = ("real time: compute takes wall time, i.e. rtf x that in sim time"
+                             if not opts.lockstep else LOCKSTEP_LATENCY_RULE.format(latency="?"))
 
     # messages -------------------------------------------------------------------------------
     def say(self, msg: str) -> None:
@@ -635,7 +745,9 @@ class Run:
         env = child_env(self.domain_id)
         for spec in self.opts.nodes:
             cmd = node_command(spec, overrides.get(spec.name, {}))
-            if spec.name == "sim_node" and self.opts.rtf > HOLD_RTF:
+            if spec.name == "sim_node" and self.opts.lockstep:
+                self._sim_run_cmd = node_command(spec, {**overrides[spec.name], "lockstep_hold": False})
+            elif spec.name == "sim_node" and self.opts.rtf > HOLD_RTF:
                 self._sim_run_cmd = cmd                       # what a restart after the release uses
                 cmd = node_command(spec, {**overrides[spec.name], "rtf": HOLD_RTF})
             child = Child(spec, cmd, env, self.logs_dir / f"{spec.name}.log")
@@ -662,17 +774,47 @@ class Run:
             self._release_sim()
 
     def _release_sim(self) -> None:
-        """Give sim_node the requested real-time factor (it was held at HOLD_RTF during the start)."""
+        """Start the mission: real time, give sim_node the requested real-time factor (it was held at
+        HOLD_RTF during the start); lockstep, lift its hold (it was not stepping)."""
         sim = next(c for c in self.children if c.name == "sim_node")
-        reason = self.monitor.set_parameters("sim_node", {"rtf": float(self.opts.rtf)}, self.opts.start_timeout_s,
+        if self.opts.lockstep:
+            self._lockstep_latency()
+            self._wait_recorder()
+            values, what = {"lockstep_hold": False}, "lockstep hold lifted"
+        else:
+            values, what = {"rtf": float(self.opts.rtf)}, f"rtf {HOLD_RTF} -> {self.opts.rtf}"
+        reason = self.monitor.set_parameters("sim_node", values, self.opts.start_timeout_s,
                                              abort=lambda: self.interrupted)
         if reason is not None and not self.interrupted:
-            raise StartError(f"could not set sim_node's rtf to {self.opts.rtf}: {reason}")
+            raise StartError(f"could not release sim_node ({what}): {reason}")
         sim.cmd = self._sim_run_cmd
         self.monitor.clock_first = None          # the achieved rtf is measured from here
         t = self.monitor.clock_s
-        self.say(f"simulator released: rtf {HOLD_RTF} -> {self.opts.rtf} at sim t = "
-                 + (f"{t:.2f} s" if t is not None else "?"))
+        self.say(f"simulator released: {what} at sim t = " + (f"{t:.2f} s" if t is not None else "?"))
+
+    def _lockstep_latency(self) -> None:
+        """The planner's planning_latency_s, for the summary's statement of the latency rule."""
+        if not any(c.name == "global_planner" for c in self.children):
+            self.latency_rule = LOCKSTEP_LATENCY_RULE.format(latency="- (no planner)")
+            return
+        value = self.monitor.get_parameter("global_planner", "planning_latency_s", self.opts.start_timeout_s,
+                                           abort=lambda: self.interrupted)
+        self.latency_rule = LOCKSTEP_LATENCY_RULE.format(latency=value if value is not None else "?")
+
+    def _wait_recorder(self, timeout_s: float = 5.0) -> None:
+        """Before a lockstep mission (it runs many times faster than real time), let the recorder
+        subscribe to every topic the stack publishes."""
+        if not self.opts.record:
+            return
+        deadline = time.monotonic() + timeout_s
+        missing: list[str] = []
+        while time.monotonic() < deadline and not self.interrupted:
+            missing = self.monitor.unrecorded_topics()
+            if not missing:
+                return
+            self.monitor.spin_once(0.1)
+        if missing:
+            self.say(f"the recorder has not subscribed to {', '.join(missing[:5])} yet: starting anyway")
 
     def _progress(self, force: bool = False) -> None:
         now = time.monotonic()
@@ -710,6 +852,9 @@ class Run:
                 while time.monotonic() < until and not self.interrupted:
                     self.monitor.spin_once(0.05)
                 return ("completed" if st["state"] == summary_mod.STATE_COMPLETED else "timeout"), None
+            stall = self._lockstep_stall()
+            if stall:
+                return "failed", stall
             clock = self.monitor.clock_s
             if clock is not None and clock > self.opts.timeout_s:
                 if timeout_seen_at is None:
@@ -718,11 +863,27 @@ class Run:
                     return "timeout", None
             self._progress()
 
+    def _lockstep_stall(self) -> str | None:
+        """Lockstep: the failure when sim time has not advanced for --lockstep-grace wall seconds."""
+        m = self.monitor
+        if not self.opts.lockstep or m.clock_last is None or m.clock_first is None:
+            return None
+        stalled = time.monotonic() - m.clock_last[1]
+        if stalled < self.opts.lockstep_grace_s:
+            return None
+        waiting = m.lockstep_waiting()
+        who = (f"barrier {waiting[0]} at t = {waiting[1]:.2f} s waits for {', '.join(waiting[2])}"
+               if waiting and waiting[2] else "sim_node does not step (and reports nothing)")
+        logs = [c for c in self.children if waiting and c.spec.name in [n.lstrip("/") for n in waiting[2]]]
+        tail = "".join(f"; last lines of {c.log_path}:\n{c.log_tail(8)}" for c in logs)
+        return (f"lockstep: sim time stuck at {m.clock_s:.2f} s for {stalled:.0f} s wall: {who}{tail}")
+
     def execute(self) -> int:
         """The whole run; always stops every child and writes the summary."""
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
         try:
             outcome, failure, nodes_started = self._run()
+            self.node_cpu_s = {c.name: c.cpu_s() for c in self.children}
             idle = (lambda: self.monitor.spin_once(0.05)) if self.monitor is not None else (lambda: time.sleep(0.05))
             killed = stop_children(self.children, self.say, hurry=self._hurry, idle=idle)
             if self.monitor is not None:
@@ -736,10 +897,12 @@ class Run:
     def _run(self) -> tuple[str, str | None, list[str]]:
         outcome, failure = "failed", None
         try:
+            pace = (("lockstep, rtf cap " + (f"{self.opts.rtf}" if self.opts.rtf > 0 else "none"))
+                    if self.opts.lockstep else f"rtf {self.opts.rtf}")
             self.say(f"scenario {self.opts.scenario_name} ({self.opts.scenario_path}), seed {self.opts.seed}, "
-                     f"rtf {self.opts.rtf}, timeout {self.opts.timeout_s:.0f} sim s, domain {self.domain_id}, "
+                     f"{pace}, timeout {self.opts.timeout_s:.0f} sim s, domain {self.domain_id}, "
                      f"out {self.opts.out_dir}")
-            self.monitor = Monitor(self.domain_id)
+            self.monitor = Monitor(self.domain_id, lockstep=self.opts.lockstep)
             overrides = node_overrides(self.scenario, self.opts, self.metadata_json())
             if self.opts.viewer:
                 from .rerun_node import viewer_url
@@ -775,10 +938,12 @@ class Run:
             "scenario": self.opts.scenario_name, "scenario_path": str(self.opts.scenario_path),
             "seed": self.opts.seed, "predict": self.opts.predict, "planner": self.opts.planner,
             "rtf_requested": self.opts.rtf, "timeout_s": self.opts.timeout_s, "domain_id": self.domain_id,
+            "lockstep": self.opts.lockstep, "latency_rule": self.latency_rule,
             "mavlink_port": self.opts.mavlink_port, "out_dir": str(self.opts.out_dir),
             "logs_dir": str(self.logs_dir), "bag": str(self.opts.out_dir / "bag") if self.opts.record else None,
             "node_pids": {c.name: c.pids for c in self.children}, "orphans_killed": killed,
             "sim_clock_resets": m.clock_resets if m else 0, "startup_wall_s": self.startup_wall_s,
+            "node_cpu_s": getattr(self, "node_cpu_s", {}),
         }
         s = summary_mod.build_summary(
             run=run_info, outcome=outcome, status=m.status if m else None,

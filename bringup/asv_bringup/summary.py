@@ -150,7 +150,8 @@ def format_table(s: Mapping[str, Any]) -> str:
         ("min clearance", f"{_fmt(s.get('min_clearance_m'), ' m')}  (reef {_fmt(s.get('min_clearance_reef_m'), ' m')}, "
                           f"obstacle {_fmt(s.get('min_clearance_obstacle_m'), ' m')})"),
         ("sim / wall duration", f"{_fmt(s.get('sim_duration_s'), ' s', 1)} / {_fmt(s.get('wall_duration_s'), ' s', 1)}"),
-        ("real-time factor", _fmt(s.get("realtime_factor_achieved"), "x")),
+        ("real-time factor", _fmt(s.get("realtime_factor_achieved"), "x")
+         + ("  (lockstep)" if s.get("lockstep") else "  (real-time pacing)" if "lockstep" in s else "")),
         ("node restarts", restart_txt),
         ("nodes", ", ".join(s.get("nodes_started") or []) or "-"),
         ("domain id", _fmt(s.get("domain_id"))),

@@ -11,10 +11,13 @@ clients, reads and handles messages, runs the timeouts, sends due telemetry and 
 Sent: HEARTBEAT (MAV_TYPE_SURFACE_BOAT, MAV_AUTOPILOT_ARDUPILOTMEGA, custom_mode = Rover mode
 number), SYS_STATUS, GLOBAL_POSITION_INT, LOCAL_POSITION_NED (NED: x = north, y = east),
 ATTITUDE (yaw NED = pi/2 - yaw ENU, yawspeed = -r), VFR_HUD (airspeed = speed through the water),
-COMMAND_ACK, STATUSTEXT, PARAM_VALUE, AUTOPILOT_VERSION (on request). ``time_boot_ms`` is the sim
-time in ms since the sim started.
+COMMAND_ACK, STATUSTEXT, PARAM_VALUE, AUTOPILOT_VERSION (on request), TIMESYNC. ``time_boot_ms`` is
+the sim time in ms since the sim started. In lockstep (sim_node) each frame ends with a TIMESYNC
+request (tc1 = 0, ts1 = the frame's sim time in ns) and the bridge answers at the end of its
+barrier: :meth:`Autopilot.send` / :meth:`Autopilot.client_sync_ns`.
 
-Handled: HEARTBEAT (MAV_TYPE_GCS refreshes the GCS failsafe), COMMAND_LONG / COMMAND_INT
+Handled: HEARTBEAT (MAV_TYPE_GCS refreshes the GCS failsafe), TIMESYNC (a request is answered
+with the sim time; the ts1 an answer echoes is kept per client), COMMAND_LONG / COMMAND_INT
 (COMPONENT_ARM_DISARM, DO_SET_MODE (param2 = custom mode), SET_MESSAGE_INTERVAL,
 REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES; others -> UNSUPPORTED), SET_MODE (ACKed with
 command = 11 like ArduPilot), REQUEST_DATA_STREAM, PARAM_REQUEST_LIST / PARAM_REQUEST_READ /
@@ -159,6 +162,7 @@ class _Client:
         self.rx = self._parser()
         self.intervals: dict[int, float | None] = {}   # msg id -> interval [s] (None: disabled); absent: default
         self.next_due: dict[int, float] = {m: now_s for m in STREAMS}
+        self.sync_ns = -1                               # ts1 of its last TIMESYNC answer
 
     @staticmethod
     def _parser() -> mavlink.MAVLink:
@@ -232,18 +236,50 @@ class Autopilot:
     def poll(self, now_s: float, telemetry: AutopilotTelemetry) -> ControlOutput:
         """Accept, read and handle messages, run the timeouts, send due telemetry (all at sim time
         now_s); returns the control output for the vessel."""
+        self.read(now_s, telemetry)
+        out = self.control(now_s, telemetry)
+        self.send(now_s, telemetry)
+        return out
+
+    def read(self, now_s: float, telemetry: AutopilotTelemetry | None = None) -> None:
+        """Accept clients, read and handle what they sent (at sim time now_s)."""
         self._now = float(now_s)
-        self._telem = telemetry
+        if telemetry is not None:
+            self._telem = telemetry
         self._accept()
         for c in list(self.clients):
             self._read(c)
+
+    def control(self, now_s: float, telemetry: AutopilotTelemetry) -> ControlOutput:
+        """Run the timeouts; the control output for the vessel's inner loops."""
+        self._now = float(now_s)
+        self._telem = telemetry
         self._run_timeouts()
-        out = self._control(telemetry)
+        return self._control(telemetry)
+
+    def send(self, now_s: float, telemetry: AutopilotTelemetry, *, marker_ns: int | None = None) -> dict[int, int]:
+        """Send the telemetry due at now_s to every client. With ``marker_ns`` (lockstep) every client
+        then gets TIMESYNC(tc1=0, ts1=marker_ns) as the last message of the frame. Returns
+        {client port: marker_ns} for the clients that got one."""
+        self._now = float(now_s)
+        self._telem = telemetry
+        marked = {}
         for c in list(self.clients):
             self._send_streams(c)
+            if marker_ns is not None:
+                c.tx.send(c.tx.timesync_encode(0, int(marker_ns)))
+                marked[c.addr[1]] = int(marker_ns)
         for c in list(self.clients):
             self._flush(c)
-        return out
+        return {port: ns for port, ns in marked.items() if any(c.addr[1] == port for c in self.clients)}
+
+    def client_sync_ns(self, port: int) -> int | None:
+        """ts1 of the last TIMESYNC answer from the client on this port (None: no such client): in
+        lockstep the frame time up to which the client has flushed its output."""
+        for c in self.clients:
+            if c.addr[1] == port:
+                return c.sync_ns
+        return None
 
     def _info(self, text: str) -> None:
         if self._log is not None:
@@ -340,6 +376,11 @@ class Autopilot:
             result = self._set_mode(m.custom_mode)
             c.tx.send(c.tx.command_ack_encode(mavlink.MAVLINK_MSG_ID_SET_MODE, result, 0, 0,
                                               m.get_srcSystem(), m.get_srcComponent()))
+        elif t == "TIMESYNC":
+            if m.tc1 == 0:          # a request: answered with our clock, as ArduPilot does
+                c.tx.send(c.tx.timesync_encode(int(round(self._now * 1e9)), m.ts1))
+            else:                   # an answer echoes the ts1 of the request it answers
+                c.sync_ns = int(m.ts1)
         elif t == "SET_POSITION_TARGET_LOCAL_NED":
             if self._for_us(m.target_system, m.target_component):
                 self._position_target(m)

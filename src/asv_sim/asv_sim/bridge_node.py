@@ -11,6 +11,16 @@ Threads: one MAVLink reader thread (owns the connection: opens, reads, closes an
 back-off); timers on a steady (wall) clock for sending commands, the GCS heartbeat, the state and
 the supervisor (auto GUIDED+arm, stream re-requests). Stamps use the node clock (sim time with
 use_sim_time); link timeouts use wall time, so the link works with or without /clock.
+
+Odometry pairs a LOCAL_POSITION_NED with the first ATTITUDE of the same or a later time_boot_ms
+(the autopilot sends the position first): the heading is never a frame older than the position.
+
+Lockstep (``lockstep:=true``, asv_common.lockstep; TCP links only): the reader thread only queues
+what arrives; the bridge wakes on every MAVLink frame the simulator sends it (each ends in a
+TIMESYNC request marking its sim time) and at each barrier handles the queued messages up to that
+marker, then the due timers (now on sim time), then ends its MAVLink output for the barrier with a
+TIMESYNC answer (ts1 = the barrier's time) that the simulator waits for. Odometry is stamped with
+the frame's time_boot_ms, which is the simulator's clock; setpoints carry the barrier time.
 """
 from __future__ import annotations
 
@@ -18,6 +28,7 @@ import os
 import sys
 import threading
 import time
+from collections import deque
 
 import rclpy
 
@@ -26,13 +37,13 @@ from nav_msgs.msg import Odometry
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import MultiThreadedExecutor
-from rclpy.node import Node
 from std_srvs.srv import SetBool, Trigger
 
 from asv_common import qos
+from asv_common.lockstep import MAVLINK_KEY, MAVLINK_SYNC_KEY, LockstepNode
 from asv_common.node_main import run_node
 from asv_common.params import SettingsBinding
-from asv_common.timeutil import now_sec
+from asv_common.timeutil import from_sec, now_sec
 from asv_common.validate import RejectCounter, check_header, finite
 from asv_uav_msgs.msg import VehicleState
 
@@ -78,7 +89,7 @@ def open_connection(settings: bc.BridgeSettings):
     return conn
 
 
-class MavlinkBridgeNode(Node):
+class MavlinkBridgeNode(LockstepNode):
     def __init__(self, **node_kwargs) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
         self._binding = SettingsBinding(self, bc.BridgeSettings, on_change=self._on_settings)
@@ -97,6 +108,7 @@ class MavlinkBridgeNode(Node):
         self._session = 0                      # link sessions established so far
         self._auto_session = 0
         self._attitude = None
+        self._pending_local = None              # a LOCAL_POSITION_NED waiting for its ATTITUDE
         self._last_local_s = -1e9
         self._last_stream_request_s = -1e9
         self._cmd: bc.BodyVelocityTarget | None = None
@@ -114,15 +126,17 @@ class MavlinkBridgeNode(Node):
         self.create_service(SetBool, "/asv/arm", self._on_arm, callback_group=services)
         self.create_service(Trigger, "/asv/set_guided", self._on_set_guided, callback_group=services)
         self.create_service(Trigger, "/asv/hold", self._on_hold, callback_group=services)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        clock = None if self.lockstep else Clock(clock_type=ClockType.STEADY_TIME)   # lockstep: sim time
         self._rate_timers = {
-            "cmd_rate_hz": self.create_timer(1.0 / s.cmd_rate_hz, self._send_command, work, steady),
+            "cmd_rate_hz": self.create_timer(1.0 / s.cmd_rate_hz, self._send_command, work, clock),
             "gcs_heartbeat_hz": self.create_timer(1.0 / s.gcs_heartbeat_hz, self._send_gcs_heartbeat,
-                                                  work, steady),
+                                                  work, clock),
             "state_rate_hz": self.create_timer(1.0 / s.state_rate_hz, lambda: self._publish_state(True),
-                                               work, steady),
+                                               work, clock),
         }
-        self.create_timer(0.2, self._supervise, work, steady)
+        self.create_timer(0.2, self._supervise, work, clock)
+        if self.lockstep:
+            self._lockstep_init()
         self.context.on_shutdown(self._stop.set)    # Ctrl-C: the reader stops publishing first
         self._reader = threading.Thread(target=self._reader_loop, name="mavlink_reader", daemon=True)
         self._reader.start()
@@ -131,7 +145,68 @@ class MavlinkBridgeNode(Node):
 
     # --- helpers ---------------------------------------------------------------------------------
     def _mono(self) -> float:
+        """Link time: wall (monotonic) in real time, the barrier's sim time in lockstep."""
+        if self.lockstep:
+            t = self.lockstep_time()
+            return 0.0 if t is None else t
         return time.monotonic()
+
+    # --- lockstep --------------------------------------------------------------------------------
+    def _lockstep_init(self) -> None:
+        self._rx_queue: deque = deque()
+        self._marker_rx_ns = -1                 # ts1 of the last TIMESYNC request the reader queued
+        self._local_port: int | None = None
+        self._sync_ns = -1
+        self.lockstep_add_input(_MavlinkInput(self))
+        self.lockstep_on_barrier_end(self._end_barrier)
+        self.lockstep_add_outputs(lambda: {f"{MAVLINK_SYNC_KEY}{self._local_port}": self._sync_ns}
+                                  if self._local_port is not None and self._sync_ns >= 0 else {})
+        self.lockstep_hold_registration(lambda: self._local_port is not None)
+
+    def _on_connected(self, conn) -> None:
+        if not self.lockstep:
+            return
+        sock = getattr(conn, "port", None)
+        try:
+            port = sock.getsockname()[1]
+        except (AttributeError, OSError):
+            self.get_logger().error("lockstep needs a TCP MAVLink link (tcp:host:port)")
+            return
+        with self._lock:
+            self._rx_queue.clear()
+            self._marker_rx_ns = -1
+        self._local_port = int(port)
+        self.lockstep_set_wake_topics([f"{MAVLINK_KEY}{port}"])
+
+    def _queue(self, msg) -> None:
+        marker = msg.get_type() == "TIMESYNC" and msg.tc1 == 0
+        with self._lock:
+            self._rx_queue.append(msg)
+            if marker:
+                self._marker_rx_ns = max(self._marker_rx_ns, int(msg.ts1))
+        if marker:                  # only a frame's end can complete a barrier's input
+            self.lockstep_wake(only_if_waiting=True)
+
+    def _deliver_mavlink(self, marker_ns: int) -> None:
+        """Handle the queued messages up to and including the frame marker of marker_ns."""
+        now = self._mono()
+        while True:
+            with self._lock:
+                if not self._rx_queue:
+                    return
+                msg = self._rx_queue.popleft()
+            if msg.get_type() == "TIMESYNC" and msg.tc1 == 0:
+                if int(msg.ts1) >= marker_ns:
+                    return
+                continue
+            self._handle_safely(msg, now)
+
+    def _end_barrier(self, t_s: float) -> None:
+        """The barrier's MAVLink output ends with a TIMESYNC answer to its frame marker (tc1 = our
+        clock, ts1 = the marker's time): the simulator steps on once it has read it."""
+        ns = int(round(t_s * 1e9))
+        if self._write("TIMESYNC", lambda mav: mav.timesync_send(max(1, time.monotonic_ns()), ns)):
+            self._sync_ns = ns
 
     def _on_settings(self, new: bc.BridgeSettings) -> None:
         old, self._settings = self._settings, new
@@ -206,9 +281,10 @@ class MavlinkBridgeNode(Node):
                 with self._send_lock:
                     self._conn, self._conn_error = conn, None
                 self._reconnect_requested = False
-                opened_s = self._mono()
+                opened_s = time.monotonic()
                 log.info(f"opened {s.connection}")
                 self._write("HEARTBEAT", self._heartbeat)   # udpout/serial peers learn of us
+                self._on_connected(conn)
             reason = self._conn_error or ("parameters changed" if self._reconnect_requested else None)
             if reason is None:
                 try:
@@ -216,13 +292,18 @@ class MavlinkBridgeNode(Node):
                 except Exception as exc:  # noqa: BLE001 - EOF, reset, serial unplugged
                     reason = str(exc) or repr(exc)
                 else:
-                    now = self._mono()
-                    if msg is not None and self._handle_safely(msg, now):
-                        backoff.reset()
-                    with self._lock:
-                        last_rx = self._link.heartbeat_age_s(now)
-                    if min(last_rx, now - opened_s) > s.reconnect_silence_s:
-                        reason = f"no vehicle HEARTBEAT for {s.reconnect_silence_s} s"
+                    if self.lockstep:
+                        if msg is not None:         # handled at the barrier that announces it
+                            self._queue(msg)
+                            backoff.reset()
+                    else:
+                        now = self._mono()
+                        if msg is not None and self._handle_safely(msg, now):
+                            backoff.reset()
+                        with self._lock:
+                            last_rx = self._link.heartbeat_age_s(now)
+                        if min(last_rx, now - opened_s) > s.reconnect_silence_s:
+                            reason = f"no vehicle HEARTBEAT for {s.reconnect_silence_s} s"
             if reason is not None:
                 self._drop_connection(reason)
                 self._stop.wait(backoff.next_delay())
@@ -239,6 +320,9 @@ class MavlinkBridgeNode(Node):
         with self._lock:
             self._link.on_link_lost()
             self._attitude = None
+            self._pending_local = None
+        if self.lockstep:
+            self._local_port = None
         self._acks.clear()
         if reason is not None:
             self.get_logger().warning(f"MAVLink link lost ({reason}); reconnecting")
@@ -274,15 +358,19 @@ class MavlinkBridgeNode(Node):
         with self._lock:
             if not self._link.is_from_vehicle(sysid):
                 return False
-        if mtype == "ATTITUDE":
+        if mtype in ("ATTITUDE", "LOCAL_POSITION_NED"):
             with self._lock:
-                self._attitude = msg
-        elif mtype == "LOCAL_POSITION_NED":
-            with self._lock:
-                self._last_local_s = now
-                att = self._attitude
-            if att is not None:
-                self._publish_odom(msg, att)
+                if mtype == "ATTITUDE":
+                    self._attitude = msg
+                else:
+                    self._last_local_s = now
+                    self._pending_local = msg
+                local, att = self._pending_local, self._attitude
+                ready = local is not None and att is not None and att.time_boot_ms >= local.time_boot_ms
+                if ready:
+                    self._pending_local = None
+            if ready:
+                self._publish_odom(local, att)
         elif mtype == "COMMAND_ACK":
             addressee = getattr(msg, "target_system", 0)     # MAVLink 2 extension; 0 = everyone
             if addressee in (0, self._settings.source_system):
@@ -308,13 +396,17 @@ class MavlinkBridgeNode(Node):
         except ValueError as exc:
             self._rejects.reject("LOCAL_POSITION_NED/ATTITUDE", str(exc))
             return
-        now = self.get_clock().now()
-        if now.nanoseconds == 0:
-            # use_sim_time and no /clock yet: a zero stamp would read as stale (or as no time) downstream
-            self.get_logger().info("bridge: odometry held until the first /clock arrives", throttle_duration_sec=5.0)
-            return
+        if self.lockstep:
+            stamp = from_sec(local.time_boot_ms * 1e-3)      # the autopilot's clock is the sim clock
+        else:
+            now = self.get_clock().now()
+            if now.nanoseconds == 0:
+                # use_sim_time and no /clock yet: a zero stamp would read as stale (or as no time) downstream
+                self.get_logger().info("bridge: odometry held until the first /clock arrives", throttle_duration_sec=5.0)
+                return
+            stamp = now.to_msg()
         m = Odometry()
-        m.header.stamp = now.to_msg()
+        m.header.stamp = stamp
         m.header.frame_id = "map"
         m.child_frame_id = "base_link"
         p = m.pose.pose
@@ -341,7 +433,7 @@ class MavlinkBridgeNode(Node):
             if not (fresh and self._link.connected(now)):
                 return
             ts, tc = self._link.target_system, self._link.target_component
-        boot_ms = int((now - self._mono0) * 1000.0) & 0xFFFFFFFF
+        boot_ms = int(round((now if self.lockstep else now - self._mono0) * 1000.0)) & 0xFFFFFFFF
         sent = self._write("SET_POSITION_TARGET_LOCAL_NED", lambda mav: mav.set_position_target_local_ned_send(
             boot_ms, ts, tc, cmd.coordinate_frame, cmd.type_mask, 0.0, 0.0, 0.0,
             cmd.vx, cmd.vy, cmd.vz, 0.0, 0.0, 0.0, 0.0, cmd.yaw_rate))
@@ -360,7 +452,7 @@ class MavlinkBridgeNode(Node):
             self._last_state_key = st.key()
             sent = self._commands_sent
         m = VehicleState()
-        m.header.stamp = self.get_clock().now().to_msg()
+        m.header.stamp = from_sec(max(0.0, now_sec(self)))
         m.header.frame_id = "base_link"
         m.connected = st.connected
         m.armed = st.armed and st.connected
@@ -484,6 +576,23 @@ class MavlinkBridgeNode(Node):
         if self._reader.is_alive():
             self._reader.join(timeout=3.0)
         super().destroy_node()
+
+
+class _MavlinkInput:
+    """Lockstep: the MAVLink link as a gated input (asv_common.lockstep.ExternalInput)."""
+
+    def __init__(self, node: MavlinkBridgeNode) -> None:
+        self._node = node
+
+    def key(self) -> str | None:
+        port = self._node._local_port
+        return None if port is None else f"{MAVLINK_KEY}{port}"
+
+    def has(self, count: int) -> bool:
+        return self._node._marker_rx_ns >= count
+
+    def deliver(self, count: int) -> None:
+        self._node._deliver_mavlink(count)
 
 
 class _StartupError(RuntimeError):

@@ -13,6 +13,14 @@ state), ``/sim/flow_truth`` (the true field on a grid, 1 Hz sim), ``/asv/collect
 FloaterCollected per collection: the bin sensor), ``/asv/obstacles`` (the boat's lidar:
 obstacles whose disc is within ``obstacle_sensor_range_m`` of the boat centre, Gaussian noise).
 
+Lockstep (``lockstep:=true``, ``run_all.py --lockstep``): no wall pacing. The node coordinates
+barriers (asv_common.lockstep): it steps the physics one step at a time, publishes everything of
+the new time, sends each MAVLink client its frame ending in a TIMESYNC marker, and when some node
+in ``lockstep_participants`` is due there, publishes /lockstep/tick and waits for every due node's
+/lockstep/ready (and for the bridge's TIMESYNC answer) before the next step. It waits for every
+participant to register and, while ``lockstep_hold`` is true, for the orchestrator's release;
+``lockstep_max_rtf`` > 0 caps the pace (sim s per wall s). It stops stepping when the mission ends.
+
 A bad scenario (or bad parameters) logs a clear error and exits with status 2.
 """
 from __future__ import annotations
@@ -30,12 +38,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
-from asv_common import qos
+from asv_common import lockstep, qos
 from asv_common.node_main import run_node
 from asv_common.params import SettingsBinding, spec
-from asv_common.timeutil import from_sec
+from asv_common.timeutil import from_ns, from_sec
 from asv_uav_msgs.msg import (DynamicObstacle, DynamicObstacleArray, FloaterCollected, FloaterTrack,
-                              FloaterTrackArray, FlowField, MissionStatus)
+                              FloaterTrackArray, FlowField, LockstepReady, LockstepTick, MissionStatus)
 
 from .autopilot import Autopilot, AutopilotSettings, AutopilotTelemetry
 from .frames import world_to_body, yaw_to_quaternion
@@ -62,6 +70,14 @@ class SimSettings:
     obstacle_sensor_range_m: float = field(default=6.0, metadata=spec("lidar range from the boat centre to an obstacle's edge [m]", 0.0, 1000.0))
     obstacle_sensor_noise_m: float = field(default=0.02, metadata=spec("lidar position noise, 1 sigma [m]", 0.0, 10.0))
     obstacle_sensor_velocity_noise_mps: float = field(default=0.02, metadata=spec("lidar velocity noise, 1 sigma [m/s]", 0.0, 10.0))
+    lockstep: bool = field(default=False, metadata=spec("lockstep time: step only when every due node is done (asv_common.lockstep)", read_only=True))
+    lockstep_participants: tuple[str, ...] = field(default=(), metadata=spec(
+        "lockstep: fully qualified names of the nodes that must register before the first step", read_only=True))
+    lockstep_hold: bool = field(default=False, metadata=spec("lockstep: do not step yet (the orchestrator releases the mission)"))
+    lockstep_mavlink_clients: int = field(default=0, metadata=spec(
+        "lockstep: MAVLink clients that must be connected before the first step", 0, 64, read_only=True))
+    lockstep_max_rtf: float = field(default=0.0, metadata=spec(
+        "lockstep: at most this many sim seconds per wall second (0: as fast as the nodes allow)", 0.0, 1000.0))
 
     def __post_init__(self) -> None:
         if not self.scenario_path.strip():
@@ -75,11 +91,14 @@ class SimSettings:
                   ("obstacle_sensor_rate_hz", self.obstacle_sensor_rate_hz > 0.0),
                   ("obstacle_sensor_range_m", self.obstacle_sensor_range_m >= 0.0),
                   ("obstacle_sensor_noise_m", self.obstacle_sensor_noise_m >= 0.0),
-                  ("obstacle_sensor_velocity_noise_mps", self.obstacle_sensor_velocity_noise_mps >= 0.0))
+                  ("obstacle_sensor_velocity_noise_mps", self.obstacle_sensor_velocity_noise_mps >= 0.0),
+                  ("lockstep_max_rtf", self.lockstep_max_rtf >= 0.0))
         for name, ok in checks:
             v = getattr(self, name)
             if not (math.isfinite(v) and ok):
                 raise ValueError(f"{name}: out of range, got {v!r}")
+        if any(not n.startswith("/") for n in self.lockstep_participants):
+            raise ValueError(f"lockstep_participants: fully qualified node names (/name), got {self.lockstep_participants!r}")
 
 
 class _Every:
@@ -116,24 +135,29 @@ class SimNode(Node):
         port = self.autopilot.start()
 
         self._pub_clock = self.create_publisher(Clock, "/clock", qos.CLOCK)
-        self._pub_odom = self.create_publisher(Odometry, "/sim/odom", qos.STATE)
-        self._pub_floaters = self.create_publisher(FloaterTrackArray, "/sim/floaters", qos.STATE)
-        self._pub_obstacles = self.create_publisher(DynamicObstacleArray, "/sim/obstacles", qos.STATE)
-        self._pub_status = self.create_publisher(MissionStatus, "/sim/mission_status", qos.STATE)
-        self._pub_flow = self.create_publisher(FlowField, "/sim/flow_truth", qos.STATE)
-        self._pub_collected = self.create_publisher(FloaterCollected, "/asv/collected", qos.STATE)
-        self._pub_lidar = self.create_publisher(DynamicObstacleArray, "/asv/obstacles", qos.SENSOR)
+        self._barriers = lockstep.Barriers(s.lockstep_participants) if s.lockstep else None
+        self._pub_odom = self._data_publisher(Odometry, "/sim/odom", qos.STATE)
+        self._pub_floaters = self._data_publisher(FloaterTrackArray, "/sim/floaters", qos.STATE)
+        self._pub_obstacles = self._data_publisher(DynamicObstacleArray, "/sim/obstacles", qos.STATE)
+        self._pub_status = self._data_publisher(MissionStatus, "/sim/mission_status", qos.STATE)
+        self._pub_flow = self._data_publisher(FlowField, "/sim/flow_truth", qos.STATE)
+        self._pub_collected = self._data_publisher(FloaterCollected, "/asv/collected", qos.STATE)
+        self._pub_lidar = self._data_publisher(DynamicObstacleArray, "/asv/obstacles", qos.SENSOR)
         self._make_rates(s)
         self._flow_grid = self._make_flow_grid(s.flow_truth_resolution_m)
         self._last_state = -1
         self._debt_s = 0.0
         self._last_wall = time.monotonic()
         self._overruns = 0
-        self._timer = self.create_timer(1.0 / s.tick_hz, self._tick)
+        if s.lockstep:
+            self._lockstep_init()
+        else:
+            self._timer = self.create_timer(1.0 / s.tick_hz, self._tick)
         self.get_logger().info(
             f"scenario '{self.scenario.name}' ({path}): {self.world.total} floaters, {len(self.scenario.reefs)} reefs, "
             f"{len(self.scenario.obstacles)} obstacles, flow {self.scenario.flow.describe()}; dt {self.world.dt_s} s, "
-            f"rtf {s.rtf}, timeout {self.world.timeout_s} s; MAVLink on tcp:127.0.0.1:{port}")
+            + ("lockstep" if s.lockstep else f"rtf {s.rtf}") + f", timeout {self.world.timeout_s} s; "
+            f"MAVLink on tcp:127.0.0.1:{port}")
 
     # ------------------------------------------------------------------ parameters
     def _make_rates(self, s: SimSettings) -> None:
@@ -177,11 +201,190 @@ class SimNode(Node):
             for ev in self.world.step():
                 self._on_event(ev)
         w = self.world
+        self._apply(self.autopilot.poll(w.t_s, self._telemetry()))
+        self._publish(w.t_s)
+
+    def _telemetry(self) -> AutopilotTelemetry:
+        w = self.world
         b = w.boat.state
         vx, vy = w.boat_ground_velocity()
-        out = self.autopilot.poll(w.t_s, AutopilotTelemetry(b.x, b.y, b.yaw, b.r, vx, vy, b.u, w.boat.throttle))
-        w.set_command(out.u_ref_mps, out.r_ref_radps) if out.powered else w.set_command(None)
-        self._publish(w.t_s)
+        return AutopilotTelemetry(b.x, b.y, b.yaw, b.r, vx, vy, b.u, w.boat.throttle)
+
+    def _apply(self, out) -> None:
+        self.world.set_command(out.u_ref_mps, out.r_ref_radps) if out.powered else self.world.set_command(None)
+
+    # ------------------------------------------------------------------ lockstep
+    def _data_publisher(self, msg_type, topic: str, profile):
+        """A publisher of simulated data; in lockstep reliable + transient local and announced."""
+        if self._barriers is None:
+            return self.create_publisher(msg_type, topic, profile)
+        return _AnnouncingPublisher(self.create_publisher(msg_type, topic, lockstep.gated_qos(profile),
+                                                          event_callbacks=lockstep.no_event_callbacks("pub")),
+                                    self._barriers, self.get_fully_qualified_name())
+
+    def _lockstep_init(self) -> None:
+        self._pub_ticks: dict[str, object] = {}                # node -> its tick publisher
+        self.create_subscription(LockstepReady, lockstep.READY_TOPIC, self._on_ready, lockstep.READER_QOS)
+        self._ls_started = False
+        self._ls_finished = False
+        self._ls_pace: tuple[float, float] | None = None       # (sim s, wall s) at the release
+        self._ls_wait_wall = time.monotonic()
+        self._ls_logged = 0.0
+        self._pub_stalled = self.create_publisher(LockstepTick, lockstep.STALLED_TOPIC, lockstep.TICK_QOS)
+        # retries while the start is held, the bridge's MAVLink frame is on its way or the pace is capped
+        self._ls_retry = self.create_timer(0.002, self._lockstep_run)
+        self.create_timer(1.0, self._publish_stalled)
+        self._ls_opened_wall = 0.0
+        self._ls_answer_wall: dict[str, float] = {}       # node -> wall s spent answering barriers
+        self._ls_steps = 0
+
+    def _on_ready(self, msg: LockstepReady) -> None:
+        info = lockstep.ReadyInfo(
+            node=msg.node, registering=msg.registering, barrier=int(msg.barrier),
+            done_ns=lockstep.stamp_ns(msg.done),
+            next_due_ns=lockstep.stamp_ns(msg.next_due) if msg.has_next_due else None,
+            wake_topics=tuple(msg.wake_topics), outputs=dict(zip(msg.topics, (int(c) for c in msg.counts))))
+        if not msg.registering and self._barriers.current is not None \
+                and info.barrier == self._barriers.current.number:
+            self._ls_answer_wall[msg.node] = self._ls_answer_wall.get(msg.node, 0.0) + \
+                time.monotonic() - self._ls_opened_wall
+        self._barriers.on_ready(info)
+        if msg.registering:
+            self._tick_publisher(msg.node)          # matched before its first barrier
+            self.get_logger().info(f"lockstep: {msg.node} registered")
+        for c in self._barriers.conflicts:
+            self.get_logger().error(f"lockstep: two nodes publish {c}: their counts mix", once=True)
+        if self._barriers.complete():
+            self._lockstep_run()
+
+    def _mavlink_synced(self) -> bool:
+        """Every barrier output the bridge announced (MAVLINK_SYNC_KEY) has arrived over MAVLink."""
+        for key, ns in self._barriers.announced.items():
+            if key.startswith(lockstep.MAVLINK_SYNC_KEY):
+                got = self.autopilot.client_sync_ns(int(key[len(lockstep.MAVLINK_SYNC_KEY):]))
+                if got is not None and got < ns:
+                    return False
+        return True
+
+    def _retry(self, needed: bool) -> None:
+        """The 2 ms retry timer runs only while something other than an answer is awaited."""
+        if needed and self._ls_retry.is_canceled():
+            self._ls_retry.reset()
+        elif not needed and not self._ls_retry.is_canceled():
+            self._ls_retry.cancel()
+
+    def _lockstep_run(self) -> None:
+        waiting_answers = self._lockstep_advance()
+        self._retry(not waiting_answers and not self._ls_finished)
+
+    def _lockstep_advance(self) -> bool:
+        """Step as far as possible. True when a barrier now waits for answers (they resume it)."""
+        s, b, w = self._sim.settings, self._barriers, self.world
+        if self._ls_finished:
+            return False
+        if not self._ls_started:
+            self.autopilot.read(w.t_s)          # accept the clients (the bridge) before the start
+            self._clock_only(w.t_s)
+            if s.lockstep_hold or b.missing() or len(self.autopilot.clients) < s.lockstep_mavlink_clients:
+                self._log_wait("start: " + ("held by the orchestrator" if s.lockstep_hold else
+                                            f"waiting for {', '.join(b.missing()) or 'MAVLink clients'}"))
+                return False
+            self._ls_started = True
+            self._ls_pace = (w.t_s, time.monotonic())
+            self.get_logger().info(f"lockstep: {len(b.peers)} node(s) registered: starting at t = {w.t_s:.2f} s")
+            self._emit(w.t_s)
+            if self._open_barrier():
+                return True
+        for _ in range(200):                    # steps until a barrier (then the answers resume it)
+            if b.current is not None:
+                if not b.complete():
+                    self._log_wait(f"barrier {b.current.number} waits for {', '.join(b.waiting_for())}")
+                    return True
+                self.autopilot.read(w.t_s)
+                if not self._mavlink_synced():
+                    self._log_wait(f"barrier {b.current.number}: the bridge's MAVLink frame")
+                    return False
+                b.close()
+            if self._ahead_of_pace():
+                return False
+            self._step_lockstep()
+            if self._ls_finished:
+                return False
+            if self._open_barrier():
+                return True
+        return False
+
+    def _publish_stalled(self) -> None:
+        """/lockstep/stalled: while a barrier has waited over a second of wall time, whom it waits for."""
+        b = self._barriers
+        if b.current is None or time.monotonic() - self._ls_opened_wall < 1.0:
+            return
+        msg = LockstepTick()
+        msg.stamp = from_ns(b.current.t_ns)
+        msg.barrier = b.current.number
+        msg.due = b.waiting_for() if not b.complete() else [self.get_fully_qualified_name()]
+        self._pub_stalled.publish(msg)
+
+    def _step_lockstep(self) -> None:
+        w = self.world
+        self._apply(self.autopilot.control(w.t_s, self._telemetry()))
+        for ev in w.step():
+            self._on_event(ev)
+        self._emit(w.t_s)
+        self._ls_steps += 1
+        if w.state in (MissionStatus.STATE_COMPLETED, MissionStatus.STATE_TIMEOUT):
+            self._ls_finished = True
+            wall = time.monotonic() - self._ls_pace[1]
+            slow = ", ".join(f"{n} {1e3 * v / max(1, self._barriers.count):.1f}" for n, v in
+                             sorted(self._ls_answer_wall.items(), key=lambda kv: -kv[1]))
+            self.get_logger().info(
+                f"lockstep: mission ended at t = {w.t_s:.2f} s: {self._ls_steps} steps, {self._barriers.count} "
+                f"barriers in {wall:.1f} s wall ({w.t_s / max(wall, 1e-9):.1f}x); answer time per barrier "
+                f"[ms wall]: {slow}")
+
+    def _emit(self, t: float) -> None:
+        """Everything of sim time t: the MAVLink frames (ending in the marker), then the topics."""
+        for port, ns in self.autopilot.send(t, self._telemetry(), marker_ns=lockstep.to_ns(t)).items():
+            self._barriers.announce(f"{lockstep.MAVLINK_KEY}{port}", ns, self.get_fully_qualified_name())
+        self._publish(t)
+
+    def _open_barrier(self) -> bool:
+        bar = self._barriers.open(lockstep.to_ns(self.world.t_s))
+        if bar is None:
+            return False
+        tick = LockstepTick()
+        tick.stamp = from_ns(bar.t_ns)
+        tick.barrier = bar.number
+        tick.due = list(bar.due)
+        tick.topics = list(bar.announced)
+        tick.counts = list(bar.announced.values())
+        for name in bar.due:
+            self._tick_publisher(name).publish(tick)
+        self._ls_wait_wall = self._ls_opened_wall = time.monotonic()
+        return True
+
+    def _tick_publisher(self, node: str):
+        pub = self._pub_ticks.get(node)
+        if pub is None:
+            pub = self._pub_ticks[node] = self.create_publisher(
+                LockstepTick, lockstep.tick_topic(node), lockstep.TICK_QOS, event_callbacks=lockstep.no_event_callbacks("pub"))
+        return pub
+
+    def _ahead_of_pace(self) -> bool:
+        cap = self._sim.settings.lockstep_max_rtf
+        if cap <= 0.0 or self._ls_pace is None:
+            return False
+        sim0, wall0 = self._ls_pace
+        return self.world.t_s - sim0 > cap * (time.monotonic() - wall0)
+
+    def _clock_only(self, t: float) -> None:
+        self._pub_clock.publish(Clock(clock=from_sec(t)))
+
+    def _log_wait(self, what: str) -> None:
+        now = time.monotonic()
+        if now - self._ls_wait_wall > lockstep.STALL_LOG_WALL_S and now - self._ls_logged > lockstep.STALL_LOG_WALL_S:
+            self._ls_logged = now
+            self.get_logger().warning(f"lockstep: t = {self.world.t_s:.2f} s, {now - self._ls_wait_wall:.0f} s wall: {what}")
 
     def _on_event(self, ev) -> None:
         log = self.get_logger()
@@ -210,13 +413,16 @@ class SimNode(Node):
     def _publish(self, t: float) -> None:
         stamp = from_sec(t)
         self._pub_clock.publish(Clock(clock=stamp))
-        if self._r_truth.due(t):
-            self._pub_odom.publish(self._odom(stamp))
-            self._pub_floaters.publish(self._floaters(stamp))
-            self._pub_obstacles.publish(self._obstacles(stamp, lidar=False))
-        if self._r_lidar.due(t):
+        if self._r_truth.due(t):        # truth nobody reads is not built (the camera reads the floaters)
+            if _listened(self._pub_odom):
+                self._pub_odom.publish(self._odom(stamp))
+            if _listened(self._pub_floaters):
+                self._pub_floaters.publish(self._floaters(stamp))
+            if _listened(self._pub_obstacles):
+                self._pub_obstacles.publish(self._obstacles(stamp, lidar=False))
+        if self._r_lidar.due(t):        # always: its noise draws keep the RNG's sequence
             self._pub_lidar.publish(self._obstacles(stamp, lidar=True))
-        if self._r_flow.due(t):
+        if self._r_flow.due(t) and _listened(self._pub_flow):
             self._pub_flow.publish(self._flow(stamp, t))
         state = self.world.state
         if self._r_status.due(t) or state != self._last_state:
@@ -314,6 +520,29 @@ class SimNode(Node):
         if getattr(self, "autopilot", None) is not None:
             self.autopilot.close()
         return super().destroy_node()
+
+
+def _listened(publisher) -> bool:
+    return publisher.get_subscription_count() > 0
+
+
+class _AnnouncingPublisher:
+    """Lockstep: a publisher whose every message is announced to the barriers (by sequence number)."""
+
+    def __init__(self, publisher, barriers: "lockstep.Barriers", owner: str) -> None:
+        self._publisher = publisher
+        self._barriers = barriers
+        self._owner = owner
+        self.topic = publisher.topic_name
+        self.count = 0
+
+    def publish(self, msg) -> None:
+        self._publisher.publish(msg)
+        self.count += 1
+        self._barriers.announce(self.topic, self.count, self._owner)
+
+    def __getattr__(self, name):
+        return getattr(self._publisher, name)
 
 
 class _StartupError(RuntimeError):

@@ -30,11 +30,11 @@ import numpy as np  # noqa: E402
 import shapely  # noqa: E402
 from asv_uav_msgs.msg import (DriftPredictionArray, FloaterTrackArray, FlowField,  # noqa: E402
                               FlowSampleArray, WaterMap)
-from rclpy.node import Node  # noqa: E402
 from shapely.geometry import Polygon  # noqa: E402
 from shapely.validation import explain_validity  # noqa: E402
 
 from asv_common import qos  # noqa: E402
+from asv_common.lockstep import LockstepNode  # noqa: E402
 from asv_common.node_main import run_node  # noqa: E402
 from asv_common.params import SettingsBinding  # noqa: E402
 from asv_common.spec import require, spec  # noqa: E402
@@ -77,7 +77,7 @@ class PredictorNodeSettings:
             require(math.isfinite(v) and v >= 0.0, name, f"must be finite and >= 0, got {v}")
 
 
-class DriftPredictorNode(Node):
+class DriftPredictorNode(LockstepNode):
     def __init__(self) -> None:
         super().__init__("drift_predictor")
         log = self.get_logger()

@@ -18,9 +18,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
-from rclpy.node import Node
 from shapely.geometry import Polygon
 
+from asv_common.lockstep import LockstepNode
 from asv_common.node_main import run_node
 from asv_common.params import SettingsBinding
 from asv_common.qos import LATCHED, STATE
@@ -83,7 +83,7 @@ def track_to_msg(st: TrackState) -> FloaterTrack:
     return m
 
 
-class FloaterTrackerNode(Node):
+class FloaterTrackerNode(LockstepNode):
     def __init__(self) -> None:
         super().__init__("floater_tracker")
         self._binding = SettingsBinding(self, TrackerSettings, on_change=self._settings_changed)

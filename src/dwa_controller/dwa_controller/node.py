@@ -35,12 +35,12 @@ import numpy as np
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Point, TwistStamped
 from nav_msgs.msg import Odometry, Path
-from rclpy.node import Node
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from asv_common import qos
 from asv_common.frames import yaw_from_quaternion
+from asv_common.lockstep import LockstepNode
 from asv_common.node_main import run_node
 from asv_common.params import SettingsBinding, spec
 from asv_common.timeutil import from_sec, now_sec, to_sec
@@ -112,7 +112,7 @@ def _color(r: float, g: float, b: float, a: float = 1.0) -> ColorRGBA:
     return ColorRGBA(r=float(r), g=float(g), b=float(b), a=float(a))
 
 
-class DwaControllerNode(Node):
+class DwaControllerNode(LockstepNode):
     def __init__(self) -> None:
         super().__init__("dwa_controller")
         self._rejects = RejectCounter(self.get_logger(), "dwa_controller")
@@ -492,7 +492,9 @@ class DwaControllerNode(Node):
     def _publish_debug(self, now: float, res: DwaResult, status: SegmentStatus, cycle_s: float) -> None:
         ns = self._node_b.settings
         stamp = from_sec(max(now, 0.0))
-        if ns.evaluation_every_n and self._cycle % ns.evaluation_every_n == 0:
+        # debug output costs most of a cycle to build: only for someone listening (viewer, recorder)
+        if ns.evaluation_every_n and self._cycle % ns.evaluation_every_n == 0 \
+                and self._pub_eval.get_subscription_count() > 0:
             ev = DwaEvaluation()
             ev.header.stamp = stamp
             ev.header.frame_id = "map"
@@ -507,7 +509,8 @@ class DwaControllerNode(Node):
             ev.segment_index = int(status.index)
             ev.cycle_time_s = float(cycle_s)
             self._pub_eval.publish(ev)
-        self._pub_markers.publish(self._markers(stamp, res, status))
+        if self._pub_markers.get_subscription_count() > 0:
+            self._pub_markers.publish(self._markers(stamp, res, status))
 
     def _marker(self, stamp, mid: int, ns: str, mtype: int, color: ColorRGBA, scale: float) -> Marker:
         mk = Marker()

@@ -15,8 +15,12 @@ a new map and a new segment.
 
 ``final_targets_xy`` = [x0, y0, x1, y1, ...] are the mission's segment final targets in order. The
 node moves on to the next one when the boat is within ``arrive_radius_m`` of the current one and
-nothing is left to collect, and then calls ``/uav/survey`` (std_srvs/Trigger) for a re-survey
-when ``request_resurvey`` is set.
+nothing is left to collect, and then publishes ``/uav/survey_request`` (asv_uav_msgs/SurveyRequest)
+for a re-survey when ``request_resurvey`` is set.
+
+Plans are computed on a worker thread. In real time a plan is published when it is done; in
+lockstep (asv_common.lockstep) it lands ``planning_latency_s`` of sim time after its request: the
+barrier there waits for the worker, so how late a plan arrives does not depend on the machine.
 
 ``variant`` (rrt_star | improved | custom) sets the four improvement switches of RrtSettings;
 with ``custom`` the use_band / use_apf / use_key_nodes / use_shortcut parameters are used as given.
@@ -31,12 +35,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Odometry, Path
-from rclpy.node import Node
 from std_msgs.msg import String
-from std_srvs.srv import Trigger
 
 from asv_common import qos
 from asv_common.frames import body_to_world, yaw_from_quaternion
+from asv_common.lockstep import LockstepNode
 from asv_common.node_main import run_node
 from asv_common.params import SettingsBinding
 from asv_common.timeutil import from_sec, now_sec
@@ -44,7 +47,7 @@ from asv_common.validate import RejectCounter, check_header, finite
 from drift_predictor.conversions import from_msg as predictions_from_msg
 from drift_predictor.query import PredictionQuery
 from asv_uav_msgs.msg import (CleaningPlan, CleaningTarget, DriftPredictionArray, FloaterCollected,
-                              FloaterTrack, FloaterTrackArray, ReplanRequest, WaterMap)
+                              FloaterTrack, FloaterTrackArray, ReplanRequest, SurveyRequest, WaterMap)
 
 from .collision import CollisionSettings, CollisionWorld, check
 from .ordering import OrderSettings
@@ -92,6 +95,9 @@ class PlannerNodeSettings:
         "a plan that skipped a confirmed target is re-planned this often: a floater out of reach now "
         "(behind a reef, in a sliver along a bank) may come within reach [sim s]; 0 = never", 0.0, 3600.0))
     first_plan_wait_s: float = field(default=5.0, metadata=_spec("before the first confirmed track, wait this long (sim time) before planning straight to the final target [s]", 0.0, 3600.0))
+    planning_latency_s: float = field(default=0.3, metadata=_spec(
+        "lockstep: a plan lands (is published) this long after its request in sim time, however long "
+        "it took to compute; the sim waits for it there [s]", 0.0, 60.0))
 
     def __post_init__(self) -> None:
         check(self.variant in (*VARIANTS, "custom"), "variant", f"must be rrt_star, improved or custom, got {self.variant!r}")
@@ -101,7 +107,7 @@ class PlannerNodeSettings:
                      "odom_max_age_s", "predictions_max_age_s", "turn_rate_radps"):
             check(math.isfinite(getattr(self, name)) and getattr(self, name) > 0.0, name, "must be > 0")
         for name in ("safety_margin_m", "capture_radius_m", "catch_margin_m", "replan_intercept_shift_m",
-                     "replan_path_deviation_m", "replan_min_interval_s", "start_lead_max_s"):
+                     "replan_path_deviation_m", "replan_min_interval_s", "start_lead_max_s", "planning_latency_s"):
             check(math.isfinite(getattr(self, name)) and getattr(self, name) >= 0.0, name, "must be >= 0")
 
     @property
@@ -129,7 +135,7 @@ def _time_msg(t: float):
     return from_sec(max(0.0, t)) if math.isfinite(t) else from_sec(0.0)
 
 
-class GlobalPlannerNode(Node):
+class GlobalPlannerNode(LockstepNode):
     def __init__(self) -> None:
         super().__init__("global_planner")
         self._rejects = RejectCounter(self.get_logger(), "global_planner")
@@ -169,7 +175,7 @@ class GlobalPlannerNode(Node):
         self.create_subscription(FloaterCollected, "/asv/collected", self._on_collected, qos.STATE)
         self.create_subscription(ReplanRequest, "/dwa/replan_request", self._on_replan_request, qos.COMMAND)
         self.create_subscription(String, "/uav/survey_status", self._on_survey_status, qos.LATCHED)
-        self._survey = self.create_client(Trigger, "/uav/survey")
+        self._survey_pub = self.create_publisher(SurveyRequest, "/uav/survey_request", qos.COMMAND)
         self._timer = self.create_timer(1.0 / s.rate_hz, self._tick)
         self.get_logger().info(f"global_planner: variant {s.variant}, {len(s.final_targets)} final target(s), "
                                f"clearance {s.hull_radius_m + s.safety_margin_m:.2f} m")
@@ -290,11 +296,8 @@ class GlobalPlannerNode(Node):
     def _tick(self) -> None:
         s = self._node_binding.settings
         if self._worker is not None:
-            if self._worker.is_alive():
+            if self.lockstep or not self._land():
                 return                      # a plan is being computed off the executor thread
-            self._worker = None
-            self._plan_latency_s = max(0.0, now_sec(self) - self._worker_result[1])
-            self._finish_plan(*self._worker_result)
         now = now_sec(self)
         reasons = []
         if self._map_dirty:
@@ -366,12 +369,24 @@ class GlobalPlannerNode(Node):
     def _request_survey(self) -> None:
         if not self._node_binding.settings.request_resurvey:
             return
-        if not self._survey.service_is_ready():
-            self.get_logger().warning("global_planner: /uav/survey is not available; no re-survey requested")
-            return
-        fut = self._survey.call_async(Trigger.Request())
-        fut.add_done_callback(lambda f: self.get_logger().info(
-            f"global_planner: re-survey requested: {f.result().message if f.result() else 'no answer'}"))
+        msg = SurveyRequest(reason=f"segment {self._segment} started")
+        msg.header.stamp = from_sec(max(0.0, now_sec(self)))
+        msg.header.frame_id = "map"
+        self._survey_pub.publish(msg)
+        self.get_logger().info(f"global_planner: re-survey requested ({msg.reason})")
+
+    def _land(self) -> bool:
+        """Publish the worker's plan once it is done (False: still computing). In lockstep this is
+        called at the barrier planning_latency_s after the request, so plans land at a time that
+        does not depend on the machine."""
+        if self._worker is None:
+            return True
+        if self._worker.is_alive():
+            return False
+        self._worker = None
+        self._plan_latency_s = max(0.0, now_sec(self) - self._worker_result[1])
+        self._finish_plan(*self._worker_result)
+        return True
 
     def _make_plan(self, now: float, final: np.ndarray, ids: list[int], reason: str) -> None:
         """Start planning on a worker thread from a snapshot of the inputs.
@@ -383,6 +398,8 @@ class GlobalPlannerNode(Node):
         base = self._rrt_binding.settings
         rrt = base if s.variant == "custom" else RrtSettings.for_variant(s.variant, base=base)
         rrt = dataclasses.replace(rrt, seed=(base.seed + self._plan_id) % (2**31))
+        if self.lockstep and rrt.time_budget_s > 0.0:
+            rrt = dataclasses.replace(rrt, time_budget_s=0.0)   # a wall-clock budget would make plans machine-dependent
         speed = s.boat_speed_mps * s.cruise_speed_fraction
         args = (self._world, np.array(self._boat_xy), now, final, self._query if ids else None, rrt, speed)
         heading = heading_target(self._plan, ids)     # keeps its place first in the order, and its meeting place
@@ -398,9 +415,12 @@ class GlobalPlannerNode(Node):
             except Exception as exc:  # noqa: BLE001 - reported and retried by the timer, never lost
                 plan = exc
             self._worker_result = (plan, now, list(ids), reason)
+            self.lockstep_wake()
 
         self._worker = threading.Thread(target=work, name="planner", daemon=True)
         self._worker.start()
+        if self.lockstep:
+            self.call_at(now + s.planning_latency_s, self._land)
 
     def _finish_plan(self, plan: MissionPlan | Exception, now: float, ids: list[int], reason: str) -> None:
         s = self._node_binding.settings

@@ -2,7 +2,8 @@
 
 Publishes (see docs/ARCHITECTURE.md): /uav/pose (SENSOR), /uav/flow_samples (STATE),
 /uav/detections (STATE), /uav/water_map and /map (LATCHED), /uav/survey_status (LATCHED).
-Service /uav/survey (std_srvs/Trigger) requests a re-survey. Reads /sim/floaters (truth) for the
+Service /uav/survey (std_srvs/Trigger, for operators) and topic /uav/survey_request
+(asv_uav_msgs/SurveyRequest, from the planner) request a re-survey. Reads /sim/floaters (truth) for the
 camera; the radar reads the scenario's true flow model. Sim time throughout.
 
 Behaviour:
@@ -31,21 +32,21 @@ import shapely
 from geometry_msgs.msg import Point, Point32, Polygon, PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from asv_common.lockstep import LockstepNode
 from asv_common.node_main import run_node
 from asv_common.params import SettingsBinding
-from asv_common.qos import LATCHED, SENSOR, STATE
+from asv_common.qos import COMMAND, LATCHED, SENSOR, STATE
 from asv_common.spec import require, spec
 from asv_common.timeutil import from_sec, now_sec, to_sec
 from asv_common.validate import RejectCounter, check_header, finite
 from asv_sim.frames import yaw_to_quaternion
 from asv_sim.scenario import DEFAULT_SCENARIO, load_scenario, resolve_scenario
 from asv_uav_msgs.msg import (FloaterDetection, FloaterDetectionArray, FloaterTrack,
-                              FloaterTrackArray, FlowSample, FlowSampleArray, WaterMap)
+                              FloaterTrackArray, FlowSample, FlowSampleArray, SurveyRequest, WaterMap)
 
 from .camera import CameraSettings, capture
 from .mapping import MappingSettings, occupancy_grid, water_map_from_scenario, water_region
@@ -94,7 +95,7 @@ def _polygon(xy: np.ndarray) -> Polygon:
     return Polygon(points=[Point32(x=float(x), y=float(y), z=0.0) for x, y in np.asarray(xy)])
 
 
-class UavFlowSensorNode(Node):
+class UavFlowSensorNode(LockstepNode):
     def __init__(self) -> None:
         super().__init__("uav_flow_sensor")
         self.declare_parameter("scenario_path", "", ParameterDescriptor(
@@ -127,6 +128,7 @@ class UavFlowSensorNode(Node):
         self._pub_status = self.create_publisher(String, "/uav/survey_status", LATCHED)
         self.create_subscription(FloaterTrackArray, "/sim/floaters", self._on_floaters, STATE)
         self.create_service(Trigger, "/uav/survey", self._on_survey_request)
+        self.create_subscription(SurveyRequest, "/uav/survey_request", self._on_survey_topic, COMMAND)
 
         self._truth: tuple[float, np.ndarray, np.ndarray] | None = None   # (t, xy, velocity)
         self._flight: SurveyFlight | None = None
@@ -178,16 +180,24 @@ class UavFlowSensorNode(Node):
         self._truth = (to_sec(msg.header.stamp), np.asarray(xy, dtype=float).reshape(-1, 2),
                        np.asarray(vel, dtype=float).reshape(-1, 2))
 
-    def _on_survey_request(self, request, response):
+    def _request_survey(self) -> tuple[bool, str]:
         if self._surveying or self._survey_requested:
-            response.success = False
-            response.message = (f"survey {self._survey_id} in progress" if self._surveying
-                                else f"survey {self._survey_id + 1} already requested")
-        else:
-            self._survey_requested = True
-            response.success = True
-            response.message = f"survey {self._survey_id + 1} requested"
+            return False, (f"survey {self._survey_id} in progress" if self._surveying
+                           else f"survey {self._survey_id + 1} already requested")
+        self._survey_requested = True
+        return True, f"survey {self._survey_id + 1} requested"
+
+    def _on_survey_request(self, request, response):
+        response.success, response.message = self._request_survey()
         return response
+
+    def _on_survey_topic(self, msg: SurveyRequest) -> None:
+        reason = check_header(msg.header, now_sec(self), max_age_s=30.0)
+        if reason:
+            self._rejects.reject("/uav/survey_request", reason)
+            return
+        ok, text = self._request_survey()
+        self.get_logger().info(f"/uav/survey_request ({msg.reason or 'no reason'}): {text}")
 
     # ---- periodic work ------------------------------------------------------------------------
     def _tick(self) -> None:
