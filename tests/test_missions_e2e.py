@@ -4,8 +4,10 @@ For each scenario: the mission succeeds (every floater collected, the final targ
 contact; exit code 0), the summary's fields present and consistent with the bag (read with
 mcap_ros2, a decoder independent of the project's), OUT/recording.rrd readable by rerun's own
 reader with the expected entities and the final collected count, the PNGs written. The two
-shortest scenarios at run_all's default real-time factor, on the test's own ROS domain and a free
-MAVLink port.
+shortest scenarios in lockstep time, on the test's own ROS domain and a free MAVLink port.
+
+And lockstep's promise: the default scenario twice with the same seed, the second time with a
+CPU hog on one core beside it, gives the same mission.
 """
 from __future__ import annotations
 
@@ -21,9 +23,9 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 REPO = Path(__file__).resolve().parents[1]
-RTF = 2.0   # the default of run_all.py: planning latency in sim time grows with it on 2 shared cores (README)
 SCENARIOS = ("static", "uniform_0p05")
 TIMEOUT_S = 150.0   # sim s: bounds the test's wall time (both missions take 55-80 s when they succeed)
+MIN_RTF = 0.3       # wall budget of a run: its sim time at this pace (lockstep runs at 1-5x here) plus start-up
 SUMMARY_KEYS = ("success", "collected", "total", "lost", "collisions", "mission_time_s", "path_length_m",
                 "min_clearance_m", "realtime_factor_achieved", "cross_track_error_m_mean", "plan_count",
                 "planning_time_s_median", "dwa_cycle_time_ms_median", "prediction_error_m_median", "collections",
@@ -58,10 +60,10 @@ def test_mission_end_to_end(scenario, domain_id, tmp_path):
     from asv_sim.scenario import load_scenario, resolve_scenario
     timeout_s = load_scenario(resolve_scenario(scenario)).timeout_s
     out = tmp_path / scenario
-    cmd = [sys.executable, str(REPO / "bringup" / "run_all.py"), "--scenario", scenario, "--rtf", str(RTF),
+    cmd = [sys.executable, str(REPO / "bringup" / "run_all.py"), "--scenario", scenario, "--lockstep",
            "--domain-id", str(domain_id), "--mavlink-port", str(free_port()), "--out", str(out),
            "--timeout", str(min(timeout_s, TIMEOUT_S))]
-    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=min(timeout_s, TIMEOUT_S) / RTF + 180)
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=min(timeout_s, TIMEOUT_S) / MIN_RTF + 180)
     tail = (proc.stdout[-2500:] + "\n" + proc.stderr[-2500:])
     summary = json.loads((out / "summary.json").read_text())
     assert "evaluation_error" not in summary, summary["evaluation_error"]
@@ -108,3 +110,35 @@ def test_mission_end_to_end(scenario, domain_id, tmp_path):
     ids = [c["floater_id"] for c in summary["collections"]]
     assert sorted(ids) == list(range(summary["total"]))
     assert 0 < summary["prediction_error_count"] <= summary["collected"]
+
+
+OUTCOME_KEYS = ("collected", "lost", "collisions", "reef_collisions", "obstacle_collisions", "success",
+                "final_target_reached")
+
+
+@pytest.mark.integration
+def test_lockstep_same_seed_same_mission_on_a_loaded_machine(domain_id, tmp_path):
+    """The default scenario, seed 3, twice in lockstep: idle, then with a process burning one core.
+    The same collected, lost, collisions and success; mission time within 1 %, path length within
+    2 % (lockstep makes them equal: every input a node sees is a function of sim time alone)."""
+    summaries = []
+    for label in ("idle", "loaded"):
+        out = tmp_path / label
+        hog = (subprocess.Popen([sys.executable, "-c", "while True: pass"]) if label == "loaded" else None)
+        try:
+            cmd = [sys.executable, str(REPO / "bringup" / "run_all.py"), "--lockstep", "--seed", "3",
+                   "--no-record", "--domain-id", str(domain_id), "--mavlink-port", str(free_port()),
+                   "--out", str(out), "--timeout", str(TIMEOUT_S)]
+            proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=TIMEOUT_S / MIN_RTF + 180)
+        finally:
+            if hog is not None:
+                hog.kill()
+                hog.wait(timeout=10)
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["lockstep"] is True and summary["outcome"] in ("completed", "timeout"), \
+            proc.stdout[-2000:] + proc.stderr[-2000:]
+        summaries.append(summary)
+    idle, loaded = summaries
+    assert {k: loaded[k] for k in OUTCOME_KEYS} == {k: idle[k] for k in OUTCOME_KEYS}
+    assert loaded["mission_time_s"] == pytest.approx(idle["mission_time_s"], rel=0.01)
+    assert loaded["path_length_m"] == pytest.approx(idle["path_length_m"], rel=0.02)

@@ -82,7 +82,7 @@ RECORDER = NodeSpec("recorder", "asv_bringup.recorder")
 VIEWER = NodeSpec("rerun_viewer", "asv_bringup.rerun_node")       # --viewer: live rerun web viewer
 STACK = (
     NodeSpec("sim_node", "asv_sim.sim_node", use_sim_time=False),
-    NodeSpec("mavlink_bridge", "asv_sim.bridge_node"),
+    NodeSpec("mavlink_bridge", "asv_mavlink.bridge_node"),
     NodeSpec("uav_flow_sensor", "uav_flow_sensor.node"),
     NodeSpec("floater_tracker", "drift_predictor.tracker_node"),
     NodeSpec("drift_predictor", "drift_predictor.predictor_node"),
@@ -589,8 +589,8 @@ class Monitor:
         if self.clock_last is not None and t < self.clock_last[0] - 1e-6:
             self.clock_resets += 1              # the simulator restarted
             self.clock_first = None
-        if self.clock_first is None:
-            self.clock_first = (t, now)
+        if self.clock_first is None or t == self.clock_first[0]:
+            self.clock_first = (t, now)         # from when sim time starts moving (start-up excluded)
         self.clock_last = (t, now)
         self.clock_s = t
 

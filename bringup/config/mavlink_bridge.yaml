@@ -1,6 +1,6 @@
-# ROS parameters of the MAVLink bridge (python -m asv_sim.bridge_node), the MAVROS role.
+# ROS parameters of the MAVLink bridge (python -m asv_mavlink.bridge_node), the MAVROS role.
 # The orchestrator adds connection (tcp:127.0.0.1:<mavlink_port>), auto_arm (true) and
-# use_sim_time. Every field of asv_sim.bridge_core.BridgeSettings can be set here; see
+# use_sim_time. Every field of asv_mavlink.bridge_core.BridgeSettings can be set here; see
 # docs/mavlink.md for a real ArduPilot Rover boat. Floats need a decimal point.
 mavlink_bridge:
   ros__parameters:

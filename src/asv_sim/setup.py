@@ -11,12 +11,11 @@ setup(
     zip_safe=True,
     maintainer="ASV-UAV cleanup maintainers",
     maintainer_email="maintainers@asv-uav-cleanup.org",
-    description="Simulated ASV: scenario files, 3-DOF vessel and world truth, MAVLink 2 autopilot (ArduPilot Rover boat style) and the ROS-side MAVLink bridge.",
+    description="Simulated ASV: scenario files, 3-DOF vessel and world truth, MAVLink 2 autopilot (ArduPilot Rover boat style).",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
             "sim_node = asv_sim.sim_node:main",
-            "mavlink_bridge = asv_sim.bridge_node:main",
         ],
     },
 )

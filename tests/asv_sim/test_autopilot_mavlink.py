@@ -14,7 +14,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from asv_sim.autopilot import Autopilot, AutopilotSettings, AutopilotTelemetry, Mode
-from asv_sim.frames import local_to_global
+from asv_common.frames import local_to_global
 
 HOME = (29.7495, 107.2625)
 GCS = mav.MAV_TYPE_GCS

@@ -33,9 +33,9 @@ def _have(*modules: str) -> bool:
     return not orch.missing_modules([orch.NodeSpec(m, m) for m in modules])
 
 
-needs_sim = pytest.mark.skipif(not _have("asv_sim.sim_node", "asv_sim.bridge_node"),
-                               reason="asv_sim.sim_node / asv_sim.bridge_node not written yet")
-needs_recorder = pytest.mark.skipif(not _have("asv_sim.sim_node", "asv_sim.bridge_node", "asv_bringup.recorder"),
+needs_sim = pytest.mark.skipif(not _have("asv_sim.sim_node", "asv_mavlink.bridge_node"),
+                               reason="asv_sim.sim_node / asv_mavlink.bridge_node not written yet")
+needs_recorder = pytest.mark.skipif(not _have("asv_sim.sim_node", "asv_mavlink.bridge_node", "asv_bringup.recorder"),
                                     reason="sim_node, bridge or recorder not written yet")
 
 
@@ -136,12 +136,46 @@ def test_overrides_carry_the_scenario_and_flags(tmp_path):
     assert [n.name for n in opts3.nodes] == ["sim_node"]
 
 
+def test_lockstep_overrides(tmp_path):
+    """--lockstep: every stack node but the simulator takes part; the simulator learns whom to wait
+    for, is held until the release, waits for the bridge's link and runs uncapped unless --rtf."""
+    opts, scenario = _opts(tmp_path, DEFAULT_SCENARIO, "--lockstep")
+    assert opts.lockstep and opts.rtf == 0.0
+    ov = orch.node_overrides(scenario, opts, "{}")
+    participants = [n.name for n in orch.STACK if n.name != "sim_node"]
+    for name in participants:
+        assert ov[name]["lockstep"] is True, name
+    sim = ov["sim_node"]
+    assert "rtf" not in sim
+    assert sim["lockstep"] is True and sim["lockstep_hold"] is True and sim["lockstep_max_rtf"] == 0.0
+    assert sim["lockstep_participants"] == ["/" + n for n in participants]
+    assert sim["lockstep_mavlink_clients"] == 1
+    assert "lockstep" not in ov["recorder"]                  # the recorder only listens
+    # lockstep nodes take the barriers' time, not /clock
+    cmd = orch.node_command(orch.STACK[-1], ov["dwa_controller"], python="PY", config_dir=tmp_path)
+    assert "use_sim_time:=true" not in cmd and "lockstep:=true" in cmd
+    # --rtf caps the pace; the boat alone has no participant and no MAVLink client to wait for
+    opts2, _ = _opts(tmp_path, DEFAULT_SCENARIO, "--lockstep", "--rtf", "3", "--nodes", "asv_sim")
+    sim2 = orch.node_overrides(scenario, opts2, "{}")["sim_node"]
+    assert sim2["lockstep_max_rtf"] == 3.0 and sim2["lockstep_mavlink_clients"] == 0
+    assert "lockstep_participants" not in sim2
+    # without the flag: real-time pacing at the default rtf
+    opts3, _ = _opts(tmp_path)
+    assert not opts3.lockstep and opts3.rtf == orch.DEFAULT_RTF
+
+
+@pytest.mark.parametrize("flag, value", [("--lockstep-grace", "0"), ("--lockstep-grace", "nan"), ("--rtf", "-1")])
+def test_lockstep_flags_are_checked(tmp_path, flag, value):
+    with pytest.raises(orch.UsageError, match=flag):
+        _opts(tmp_path, DEFAULT_SCENARIO, "--lockstep", flag, value)
+
+
 def test_node_command_shape(tmp_path):
     (tmp_path / "mavlink_bridge.yaml").write_text("mavlink_bridge:\n  ros__parameters: {}\n")
     sim, bridge = orch.STACK[0], orch.STACK[1]
     cmd = orch.node_command(bridge, {"connection": "tcp:127.0.0.1:5760", "auto_arm": True},
                             python="PY", config_dir=tmp_path)
-    assert cmd == ["PY", "-m", "asv_sim.bridge_node", "--ros-args", "-r", "__node:=mavlink_bridge",
+    assert cmd == ["PY", "-m", "asv_mavlink.bridge_node", "--ros-args", "-r", "__node:=mavlink_bridge",
                    "--params-file", str(tmp_path / "mavlink_bridge.yaml"), "-p", "use_sim_time:=true",
                    "-p", "connection:='tcp:127.0.0.1:5760'", "-p", "auto_arm:=true"]
     cmd = orch.node_command(sim, {"rtf": 4.0}, python="PY", config_dir=tmp_path)
@@ -430,7 +464,7 @@ def test_drive_through_the_bridge_then_ctrl_c(ros, orchestrator):
     assert dt > 0 and dx > 4 * abs(dy), (dx, dy, dt)       # through the water: east = heading (yaw 0)
 
     kids = run.children()
-    assert {"asv_sim.sim_node", "asv_sim.bridge_node"} <= {a for k in kids for a in k.cmdline()}
+    assert {"asv_sim.sim_node", "asv_mavlink.bridge_node"} <= {a for k in kids for a in k.cmdline()}
     os.kill(run.proc.pid, signal.SIGINT)
     assert run.wait(40) == 130
     assert not [p.pid for p in run.seen.values() if _alive(p)], "orphaned child processes"
@@ -459,12 +493,12 @@ def test_killed_node_is_restarted_and_recording_finalised(ros, orchestrator):
     recorder_log = run.out / "logs" / "recorder.log"
     ros.wait_for(lambda: "recording /clock" in recorder_log.read_text(errors="replace"), 30,
                  "the recorder recording /clock")
-    bridge = run.child("asv_sim.bridge_node")
+    bridge = run.child("asv_mavlink.bridge_node")
     assert bridge is not None
     bridge.kill()
 
     def restarted():
-        b = run.child("asv_sim.bridge_node")
+        b = run.child("asv_mavlink.bridge_node")
         return b is not None and b.pid != bridge.pid
     ros.wait_for(restarted, 20, "a new bridge process")
     bridge_log = run.out / "logs" / "mavlink_bridge.log"
@@ -520,3 +554,34 @@ def test_node_that_does_not_come_up_fails_the_start(orchestrator):
     assert s["nodes_started"] == ["sim_node"]                   # the bridge was never started
     pids = s["node_pids"]["sim_node"]
     assert len(pids) == 1 and not psutil.pid_exists(pids[0])     # stopped (and reaped)
+
+
+@needs_sim
+def test_lockstep_run_names_the_node_that_holds_a_barrier(orchestrator):
+    """--lockstep with a bridge that stops answering (SIGSTOP): after --lockstep-grace wall seconds
+    the run fails naming mavlink_bridge, and stops cleanly (no process left)."""
+    run = orchestrator("--nodes", "sim_node,mavlink_bridge", "--no-record", "--lockstep",
+                       "--lockstep-grace", "6", "--timeout", "120")
+    deadline = time.monotonic() + 90
+
+    def sim_time() -> float:       # from the progress lines: the mission is under way once it moves
+        times = re.findall(r"\[run_all\] sim\s+([\d.]+) s", run.output())
+        return float(times[-1]) if times else 0.0
+    while sim_time() < 1.0:
+        assert time.monotonic() < deadline and run.proc.poll() is None, run.output()[-3000:]
+        time.sleep(0.2)
+    bridge = None
+    while bridge is None and time.monotonic() < deadline:
+        bridge = run.child("asv_mavlink.bridge_node")
+    bridge.send_signal(signal.SIGSTOP)
+    try:
+        rc = run.wait(90)
+    finally:
+        if _alive(bridge):
+            bridge.send_signal(signal.SIGCONT)
+    s = run.summary()
+    assert rc == 1 and s["outcome"] == "failed", run.output()[-3000:]
+    assert "lockstep: sim time stuck" in s["failure"] and "/mavlink_bridge" in s["failure"], s["failure"]
+    assert s["lockstep"] is True and "planning_latency_s" in s["latency_rule"]
+    assert s["sim_duration_s"] > 0.0                       # it did run until the bridge stopped
+    assert not [p.pid for p in run.seen.values() if _alive(p)], "orphaned child processes"

@@ -46,7 +46,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from asv_common.spec import spec
 
-from .frames import local_to_global, wrap_pi
+from asv_common.frames import local_to_global, wrap_pi
 
 BIND_ADDRESS = "127.0.0.1"   # loopback only, by project rule
 

@@ -46,7 +46,7 @@ from asv_uav_msgs.msg import (DynamicObstacle, DynamicObstacleArray, FloaterColl
                               FloaterTrackArray, FlowField, LockstepReady, LockstepTick, MissionStatus)
 
 from .autopilot import Autopilot, AutopilotSettings, AutopilotTelemetry
-from .frames import world_to_body, yaw_to_quaternion
+from asv_common.frames import world_to_body, yaw_to_quaternion
 from .scenario import ScenarioError, load_scenario, resolve_scenario
 from .world import ACTIVE, COLLECTED, World
 
@@ -231,8 +231,11 @@ class SimNode(Node):
         self._ls_wait_wall = time.monotonic()
         self._ls_logged = 0.0
         self._pub_stalled = self.create_publisher(LockstepTick, lockstep.STALLED_TOPIC, lockstep.TICK_QOS)
-        # retries while the start is held, the bridge's MAVLink frame is on its way or the pace is capped
+        # the start polls at 20 Hz (MAVLink clients, registrations, the release); later a 2 ms retry runs
+        # only while the bridge's MAVLink frame is on its way or the pace is capped
+        self._ls_start = self.create_timer(0.05, self._lockstep_run)
         self._ls_retry = self.create_timer(0.002, self._lockstep_run)
+        self._ls_retry.cancel()
         self.create_timer(1.0, self._publish_stalled)
         self._ls_opened_wall = 0.0
         self._ls_answer_wall: dict[str, float] = {}       # node -> wall s spent answering barriers
@@ -275,7 +278,7 @@ class SimNode(Node):
 
     def _lockstep_run(self) -> None:
         waiting_answers = self._lockstep_advance()
-        self._retry(not waiting_answers and not self._ls_finished)
+        self._retry(self._ls_started and not waiting_answers and not self._ls_finished)
 
     def _lockstep_advance(self) -> bool:
         """Step as far as possible. True when a barrier now waits for answers (they resume it)."""
@@ -290,6 +293,7 @@ class SimNode(Node):
                                             f"waiting for {', '.join(b.missing()) or 'MAVLink clients'}"))
                 return False
             self._ls_started = True
+            self._ls_start.cancel()
             self._ls_pace = (w.t_s, time.monotonic())
             self.get_logger().info(f"lockstep: {len(b.peers)} node(s) registered: starting at t = {w.t_s:.2f} s")
             self._emit(w.t_s)

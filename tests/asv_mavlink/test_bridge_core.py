@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from asv_sim import bridge_core as bc
-from asv_sim.frames import body_to_world, euler_to_matrix, ned_to_enu, quaternion_to_yaw
+from asv_mavlink import bridge_core as bc
+from asv_common.frames import body_to_world, euler_to_matrix, ned_to_enu, quaternion_to_yaw
 
 S = bc.BridgeSettings()
 S_LATERAL = bc.BridgeSettings(max_lateral_mps=1.0, max_reverse_mps=0.5)

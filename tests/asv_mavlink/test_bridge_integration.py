@@ -15,7 +15,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from asv_common import qos
 from asv_common.timeutil import to_sec
-from asv_sim.frames import body_to_world, quaternion_to_yaw, wrap_pi
+from asv_common.frames import body_to_world, quaternion_to_yaw, wrap_pi
 from asv_sim.scenario import load_scenario
 from asv_uav_msgs.msg import VehicleState
 from rostest_helpers import REPO
@@ -129,7 +129,7 @@ def start_sim(ros, port):
 
 
 def start_bridge(ros, port, **extra):
-    return ros.start("asv_sim.bridge_node", name="mavlink_bridge", params_file=CONFIG,
+    return ros.start("asv_mavlink.bridge_node", name="mavlink_bridge", params_file=CONFIG,
                      params={"connection": f"tcp:127.0.0.1:{port}", "auto_arm": True,
                              "use_sim_time": True, **extra})
 
@@ -243,7 +243,7 @@ def test_link_loss_and_automatic_reconnect(ros):
 def test_parameters_inputs_and_services_without_a_link(ros):
     """The node in-process with nobody at its address: bad parameters and inputs are rejected,
     the services answer at once, the state says disconnected."""
-    from asv_sim.bridge_node import MavlinkBridgeNode
+    from asv_mavlink.bridge_node import MavlinkBridgeNode
     node = MavlinkBridgeNode(context=ros.context, parameter_overrides=[
         Parameter("connection", value=f"tcp:127.0.0.1:{free_port()}"),
         Parameter("use_sim_time", value=True)])          # no /clock here: sim time stays 0 for both

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 from asv_common.spec import require, spec
 
-from .frames import attitude_ned_frd_to_enu_flu, euler_to_matrix, euler_to_quaternion, ned_to_enu
+from asv_common.frames import attitude_ned_frd_to_enu_flu, euler_to_matrix, euler_to_quaternion, ned_to_enu
 
 # --- MAVLink numbers (common.xml) ---------------------------------------------------------------
 MAV_FRAME_BODY_NED = 8
@@ -366,20 +366,39 @@ class LinkMonitor:
 # --- command acknowledgements -------------------------------------------------------------------
 @dataclass
 class AckTicket:
-    """One command waiting for its COMMAND_ACK; ``done`` is set when the result arrived."""
+    """One command waiting for its COMMAND_ACK; ``done`` is set when the result arrived (or the link
+    dropped: result None), and then every callback of ``add_done_callback`` runs."""
     command: int
     sent_s: float
     result: int | None = None
     done: threading.Event = field(default_factory=threading.Event)
+    _callbacks: list = field(default_factory=list, repr=False)
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     @property
     def accepted(self) -> bool:
         return self.result == MAV_RESULT_ACCEPTED
 
+    def add_done_callback(self, fn) -> None:
+        """``fn(ticket)`` once it is done (at once if it already is); from any thread."""
+        with self._lock:
+            if not self.done.is_set():
+                self._callbacks.append(fn)
+                return
+        fn(self)
+
+    def resolve(self, result: int | None) -> None:
+        with self._lock:
+            self.result = None if result is None else int(result)
+            self.done.set()
+            callbacks, self._callbacks = self._callbacks, []
+        for fn in callbacks:
+            fn(self)
+
 
 class AckBook:
     """Pending commands by MAV_CMD id; COMMAND_ACK resolves every pending ticket of that command.
-    Thread-safe (the MAVLink reader resolves, service threads wait on ``ticket.done``)."""
+    Thread-safe (the MAVLink reader or a lockstep barrier resolves; services await the ticket)."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
@@ -398,8 +417,7 @@ class AckBook:
         with self._lock:
             tickets = self._pending.pop(int(command), [])
         for t in tickets:
-            t.result = int(result)
-            t.done.set()
+            t.resolve(result)
         return tickets
 
     def discard(self, ticket: AckTicket) -> None:
@@ -417,7 +435,7 @@ class AckBook:
             tickets = [t for lst in self._pending.values() for t in lst]
             self._pending.clear()
         for t in tickets:
-            t.done.set()
+            t.resolve(None)
 
     def pending(self) -> int:
         with self._lock:

@@ -5,7 +5,7 @@ command as SET_POSITION_TARGET_LOCAL_NED (MAV_FRAME_BODY_NED) at ``cmd_rate_hz``
 ``/asv/odom`` (nav_msgs/Odometry, map ENU / base_link FLU) from LOCAL_POSITION_NED + ATTITUDE and
 ``/asv/state`` (asv_uav_msgs/VehicleState, frame base_link) at ``state_rate_hz`` and on change.
 Services ``/asv/arm`` (SetBool), ``/asv/set_guided`` and ``/asv/hold`` (Trigger) send the command
-and wait (in their own executor thread) for its COMMAND_ACK.
+and await its COMMAND_ACK (coroutine callbacks: the single-threaded executor goes on meanwhile).
 
 Threads: one MAVLink reader thread (owns the connection: opens, reads, closes and reconnects with
 back-off); timers on a steady (wall) clock for sending commands, the GCS heartbeat, the state and
@@ -36,7 +36,7 @@ from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.task import Future
 from std_srvs.srv import SetBool, Trigger
 
 from asv_common import qos
@@ -536,8 +536,23 @@ class MavlinkBridgeNode(LockstepNode):
         with self._lock:
             self._cmd, self._cmd_rx_s = target, self._mono()
 
-    def _command_and_wait(self, label: str, command: int, params: list[float]) -> tuple[bool, str]:
-        """Send a COMMAND_LONG and wait for its COMMAND_ACK (one re-send with confirmation 1)."""
+    async def _answered(self, ticket: bc.AckTicket, timeout_s: float) -> bool:
+        """Await the ticket's COMMAND_ACK (or the link's loss) for at most timeout_s wall seconds."""
+        fut = Future(executor=self.executor)
+
+        def finish(answered: bool) -> None:
+            if not fut.done():
+                fut.set_result(answered)
+
+        ticket.add_done_callback(lambda _t: finish(True))           # any thread; wakes the executor
+        timer = self.create_timer(timeout_s, lambda: finish(False), clock=Clock(clock_type=ClockType.STEADY_TIME))
+        try:
+            return await fut
+        finally:
+            self.destroy_timer(timer)
+
+    async def _command_and_wait(self, label: str, command: int, params: list[float]) -> tuple[bool, str]:
+        """Send a COMMAND_LONG and await its COMMAND_ACK (one re-send with confirmation 1)."""
         s = self._settings
         with self._lock:
             connected = self._link.connected(self._mono())
@@ -548,26 +563,26 @@ class MavlinkBridgeNode(LockstepNode):
             if not self._command_long(command, params, confirmation):
                 self._acks.discard(ticket)
                 return False, f"{label}: sending failed (link down)"
-            if ticket.done.wait(timeout=s.ack_timeout_s / 2.0):
+            if await self._answered(ticket, s.ack_timeout_s / 2.0):
                 if ticket.result is None:
                     return False, f"{label}: link lost before COMMAND_ACK"
                 return ticket.accepted, f"{label}: {bc.result_name(ticket.result)}"
             self._acks.discard(ticket)
         return False, f"{label}: no COMMAND_ACK within {s.ack_timeout_s} s"
 
-    def _on_arm(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+    async def _on_arm(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         label = "arm" if request.data else "disarm"
-        response.success, response.message = self._command_and_wait(
+        response.success, response.message = await self._command_and_wait(
             label, bc.MAV_CMD_COMPONENT_ARM_DISARM, [1.0 if request.data else 0.0])
         return response
 
-    def _on_set_guided(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        response.success, response.message = self._command_and_wait(
+    async def _on_set_guided(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success, response.message = await self._command_and_wait(
             "set GUIDED", bc.MAV_CMD_DO_SET_MODE, self._mode_params("GUIDED"))
         return response
 
-    def _on_hold(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        response.success, response.message = self._command_and_wait(
+    async def _on_hold(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success, response.message = await self._command_and_wait(
             "set HOLD", bc.MAV_CMD_DO_SET_MODE, self._mode_params("HOLD"))
         return response
 
@@ -608,7 +623,7 @@ def _make_node() -> MavlinkBridgeNode:
 
 def main(args=None) -> None:
     try:
-        run_node(_make_node, args, executor_factory=lambda: MultiThreadedExecutor(num_threads=4))
+        run_node(_make_node, args)
     except _StartupError as exc:
         rclpy.logging.get_logger(NODE_NAME).fatal(f"cannot start: {exc}")
         sys.exit(EXIT_BAD_CONFIG)

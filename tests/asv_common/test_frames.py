@@ -1,10 +1,10 @@
-"""Frame conventions of asv_sim.frames: ENU/NED, FLU/FRD, yaw, flat-earth geodesy, quaternions."""
+"""Frame conventions of asv_common.frames: ENU/NED, FLU/FRD, yaw, flat-earth geodesy, quaternions."""
 import math
 
 import numpy as np
 import pytest
 
-from asv_sim import frames as F
+from asv_common import frames as F
 
 RNG_SEED = 20240601
 
