@@ -100,8 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "them, stop on mission end / timeout / Ctrl-C, write OUT/summary.json.",
         epilog="Exit codes: 0 successful mission, 1 otherwise, 2 bad input, 130 Ctrl-C, 143 SIGTERM.")
     p.add_argument("--scenario", default="uniform_0p10",
-                   help="scenario name (file stem under bringup/scenarios/) or path to a YAML file "
-                        "(default: %(default)s)")
+                   help="scenario name (file stem under bringup/scenarios/), path to a YAML file or "
+                        "random:SEED (generated, written to OUT/scenario.yaml) (default: %(default)s)")
     p.add_argument("--list-scenarios", action="store_true", help="list the scenarios and exit")
     p.add_argument("--out", type=Path, default=None,
                    help="output directory (default: runs/<YYYYmmdd-HHMMSS>-<scenario>)")
@@ -183,11 +183,29 @@ def _port_free(port: int) -> bool:
     return True
 
 
+def scenario_file(ns: argparse.Namespace, now: datetime | None = None) -> Path:
+    """The scenario file of --scenario. ``random:SEED`` is generated (asv_sim.random_scenario) and
+    written to OUT/scenario.yaml, so that the run can be repeated with --scenario OUT/scenario.yaml;
+    without --out, ns.out is set here to the run's default folder runs/<stamp>-random_<SEED>."""
+    from asv_sim.random_scenario import random_seed
+    from asv_sim.scenario import ScenarioError, resolve_scenario
+
+    try:
+        seed = random_seed(ns.scenario)
+        if seed is None:
+            return resolve_scenario(ns.scenario).resolve()
+        if ns.out is None:
+            ns.out = RUNS_DIR / f"{(now or datetime.now()):%Y%m%d-%H%M%S}-random_{seed}"
+        return resolve_scenario(ns.scenario, write_dir=Path(ns.out).resolve()).resolve()
+    except (ScenarioError, RuntimeError) as exc:
+        raise UsageError(f"bad scenario: {exc}") from exc
+
+
 def resolve_options(ns: argparse.Namespace, now: datetime | None = None):
     """Validate the flags and load the scenario. Returns (RunOptions, Scenario); UsageError."""
-    from asv_sim.scenario import ScenarioError, load_scenario, resolve_scenario
+    from asv_sim.scenario import ScenarioError, load_scenario
 
-    path = resolve_scenario(ns.scenario).resolve()
+    path = scenario_file(ns, now)
     try:
         scenario = load_scenario(path)
     except ScenarioError as exc:

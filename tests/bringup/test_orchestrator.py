@@ -6,6 +6,7 @@ integration tests with the real sim_node and mavlink_bridge on the test's own do
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -14,6 +15,7 @@ import socket
 import subprocess
 import sys
 import time
+from datetime import datetime
 from pathlib import Path
 
 import psutil
@@ -22,6 +24,7 @@ import yaml
 
 from asv_bringup import orchestrator as orch
 from asv_bringup import summary as summ
+from asv_sim.random_scenario import generate
 from asv_sim.scenario import SCENARIO_DIR, load_scenario
 
 REPO = Path(__file__).resolve().parents[2]
@@ -134,6 +137,28 @@ def test_overrides_carry_the_scenario_and_flags(tmp_path):
     assert opts2.nodes[0] == orch.RECORDER and [n.name for n in opts2.nodes[1:]] == [n.name for n in orch.STACK]
     opts3, _ = _opts(tmp_path, scen, "--no-record", "--nodes", "asv_sim")
     assert [n.name for n in opts3.nodes] == ["sim_node"]
+
+
+def test_random_scenario_is_written_to_out_and_given_to_the_nodes(tmp_path):
+    opts, scenario = _opts(tmp_path, "random:5")
+    written = (tmp_path / "out" / "scenario.yaml").resolve()
+    assert opts.scenario_path == written and written.is_file()
+    assert opts.scenario_name == scenario.name == "random:5"
+    assert dataclasses.replace(scenario, path="") == dataclasses.replace(generate(5), path="")
+    ov = orch.node_overrides(scenario, opts, "{}")
+    assert ov["sim_node"]["scenario_path"] == ov["uav_flow_sensor"]["scenario_path"] == str(written)
+    assert ov["global_planner"]["final_targets_xy"] == list(generate(5).final_target)
+    # the written file re-runs the same scenario
+    _, again = _opts(tmp_path / "again", written)
+    assert dataclasses.replace(again, path="") == dataclasses.replace(scenario, path="")
+
+
+def test_random_scenario_default_out_folder(tmp_path, monkeypatch):
+    monkeypatch.setattr(orch, "RUNS_DIR", tmp_path / "runs")
+    ns = orch.build_parser().parse_args(["--scenario", "random:3", "--mavlink-port", str(_free_port())])
+    opts, _ = orch.resolve_options(ns, now=datetime(2026, 1, 2, 3, 4, 5))
+    assert opts.out_dir == (tmp_path / "runs" / "20260102-030405-random_3").resolve()
+    assert opts.scenario_path == opts.out_dir / "scenario.yaml" and opts.scenario_path.is_file()
 
 
 def test_node_command_shape(tmp_path):
@@ -277,6 +302,12 @@ def test_bad_scenario_is_refused_before_anything_starts(tmp_path):
     assert not out.exists()                                         # nothing was started or written
     r = _run_cli("--scenario", "no_such_scenario_h3b", "--out", str(out))
     assert r.returncode == 2 and "no_such_scenario_h3b.yaml" in r.stderr and not out.exists()
+
+
+def test_malformed_random_scenario_is_refused(tmp_path):
+    out = tmp_path / "out"
+    r = _run_cli("--scenario", "random:x1", "--out", str(out))
+    assert r.returncode == 2 and "random:SEED" in r.stderr and not out.exists()
 
 
 def test_unknown_node_is_refused(tmp_path):
@@ -508,6 +539,16 @@ def test_run_ends_by_itself_on_timeout(orchestrator):
     released = re.search(r"simulator released: rtf [\d.]+ -> 4.0 at sim t = ([\d.]+) s", out)
     assert released and float(released.group(1)) < 1.0, out[-3000:]
     assert not [p.pid for p in run.seen.values() if _alive(p)]
+
+
+@needs_sim
+def test_random_scenario_runs_from_its_written_file(orchestrator):
+    run = orchestrator("--scenario", "random:11", "--nodes", "asv_sim", "--no-record", "--rtf", "4", "--timeout", "3")
+    rc = run.wait(60)
+    s = run.summary()
+    assert rc == 1 and s["outcome"] == "timeout", run.output()[-3000:]
+    assert s["scenario"] == "random:11" and s["scenario_path"] == str((run.out / "scenario.yaml").resolve())
+    assert s["total"] == len(generate(11).floaters)              # sim_node simulated the generated scenario
 
 
 @needs_sim
