@@ -1,27 +1,40 @@
 """Mission benchmark: the scenario suite end to end through ``bringup/run_all.py``.
 
 Every scenario of bringup/scenarios/ (except bench_*.yaml) x every mode x every seed is run as
-``python3 bringup/run_all.py --scenario S --seed K --predict P --planner L --rtf R --out DIR``,
-one run at a time (each on a free ROS domain and a free MAVLink port), each in
-``<--out>/<scenario>/<predict>_<planner>/seed<K>/`` (summary.json, bag, logs, recording.rrd, PNGs).
-Modes are ``<predict>/<planner>``; the default set is field/improved, uniform/improved,
-none/improved and field/rrt_star.
+``python3 bringup/run_all.py --scenario S --seed K --predict P --planner L --rtf R [--lockstep] --out DIR``,
+each on a free ROS domain and a free MAVLink port, each in
+``<--out>/<scenario>/<predict>_<planner>/seed<K>/`` (summary.json, bag, logs, recording.rrd, PNGs;
+a ``random:SEED`` scenario in ``random_SEED/``, with the generated OUT/scenario.yaml). Modes are
+``<predict>/<planner>``; the default set is field/improved, uniform/improved, none/improved and
+field/rrt_star. Every mode gets the same runs (scenarios x seeds); the runs go seed by seed, so
+an interrupted bench still has about as many runs in every cell.
 
-Printed at the end: ONE table, per scenario and mode: runs, success rate (all floaters collected,
-final target reached, no collision: the summary's ``success``), median mission time, median path
-length (both over the successful runs only: a timed-out run has no mission time), smallest min
-clearance (hull to reef or moving obstacle, over every run), median prediction error at collection
-time (every run). ``--json PATH`` writes {scenario: {"<predict>/<planner>": {"runs": n,
-"success_rate": x, "mission_time_s_median": x, "path_length_m_median": x,
-"min_clearance_m_min": x, "prediction_error_m_median": x}}} (null where no run gave the number);
-``--markdown PATH`` writes the table as Markdown (for the README).
+``--scenarios`` takes names, YAML files, ``random:SEED`` (a scenario generated from the seed, see
+asv_sim.random_scenario) and ranges ``random:FIRST-LAST`` (inclusive).
 
-    python3 bench/missions.py [--scenarios uniform_0p10 vortex] [--modes field/improved none/improved]
-                              [--seeds 0 1 2 | --n-seeds 3] [--rtf 4] [--out runs/bench-missions]
-                              [--json out.json] [--markdown out.md]
+Printed at the end: ONE table (asv_bringup.mission_stats), per scenario and mode, then summary
+rows per mode over all scenarios (``ALL``; ``ALL random`` and ``ALL named`` as well when both
+kinds are in the bench): runs, successes and success rate (all floaters collected, final target
+reached, no collision: the summary's ``success``) with its 95 % Wilson interval, floaters
+collected / total over the runs, contacts (runs with a collision), median mission time and path
+length (over the successful runs only: a timed-out run has no mission time), smallest min
+clearance (hull to reef or moving obstacle, over every run), median prediction error at
+collection time (every run). ``--json PATH`` writes {scenario: {"<predict>/<planner>": {"runs": n,
+"successes": k, "success_rate": x, "success_ci95": [low, high], "collected": n, "total": n,
+"contacts": n, "no_summary": n, "mission_time_s_median": x, "path_length_m_median": x,
+"min_clearance_m_min": x, "prediction_error_m_median": x}}} (null where no run gave the number),
+the summary rows under their names; ``--markdown PATH`` writes the table as Markdown (for the README).
 
-A run that crashes or exceeds its wall budget counts as a failure (its numbers are left out).
-Ctrl-C stops the current run (run_all.py shuts its nodes down) and prints what was measured.
+    python3 bench/missions.py [--scenarios uniform_0p10 vortex random:0-49] [--modes field/improved none/improved]
+                              [--seeds 0 1 2 | --n-seeds 3] [--rtf 4] [--lockstep | --no-lockstep]
+                              [--jobs 1] [--out runs/bench-missions] [--json out.json] [--markdown out.md]
+
+``--lockstep`` is passed on to run_all.py (lockstep sim time: results independent of the machine's
+load); it is on by default when run_all.py has the flag. ``--jobs N`` runs N missions at once
+(use it with lockstep only: in real-time pacing the runs slow each other and change the results).
+A run that crashes or exceeds its wall budget (scenario timeout / rtf x 2 + 120 s) counts as a
+failure (its numbers are left out). Ctrl-C stops the current runs (run_all.py shuts its nodes
+down) and prints what was measured.
 """
 import sys
 from pathlib import Path
@@ -35,11 +48,15 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import signal  # noqa: E402
 import socket  # noqa: E402
-import statistics  # noqa: E402
 import subprocess  # noqa: E402
+import threading  # noqa: E402
 import time  # noqa: E402
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
 from datetime import datetime  # noqa: E402
 
+from asv_bringup import mission_stats as ms  # noqa: E402
+from asv_sim.random_scenario import generate, random_seed  # noqa: E402
 from asv_sim.scenario import SCENARIO_DIR, load_scenario  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -63,119 +80,126 @@ def parse_mode(text: str) -> tuple[str, str]:
     return predict, planner
 
 
+def lockstep_available() -> bool:
+    """Whether run_all.py has a --lockstep flag."""
+    from asv_bringup.orchestrator import build_parser
+    _, unknown = build_parser().parse_known_args(["--lockstep"])
+    return not unknown
+
+
 def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
 
 
-def _median(xs):
-    xs = [x for x in xs if x is not None]
-    return statistics.median(xs) if xs else None
+@dataclass(frozen=True)
+class ScenarioInfo:
+    label: str            # table row and summary name: the entry as given (file entries: the stem)
+    arg: str              # what run_all.py gets as --scenario
+    folder: str           # folder name under --out
+    timeout_s: float
+    floaters: int
 
 
-def aggregate(rows: list[dict]) -> dict:
-    """Per-run rows -> {scenario: {mode: stats}} (the --json layout)."""
-    out: dict = {}
-    for r in rows:
-        out.setdefault(r["scenario"], {}).setdefault(r["mode"], []).append(r)
-    table: dict = {}
-    for scen, modes in out.items():
-        table[scen] = {}
-        for mode, runs in modes.items():
-            s = [r["summary"] for r in runs if r["summary"] is not None]
-            good = [x for x in s if x.get("success")]
-            clear = [x.get("min_clearance_m") for x in s if x.get("min_clearance_m") is not None]
-            table[scen][mode] = {
-                "runs": len(runs),
-                "success_rate": len(good) / len(runs) if runs else None,
-                "mission_time_s_median": _median([x.get("mission_time_s") for x in good]),
-                "path_length_m_median": _median([x.get("path_length_m") for x in good]),
-                "min_clearance_m_min": min(clear) if clear else None,
-                "prediction_error_m_median": _median([x.get("prediction_error_m_median") for x in s]),
-            }
-    return table
+def scenario_info(entry: str, known: set[str]) -> ScenarioInfo:
+    """Label, run_all.py argument, folder, timeout and floater count of one --scenarios entry;
+    ValueError if it names no scenario."""
+    seed = random_seed(entry)
+    if seed is not None:
+        s = generate(seed)
+        return ScenarioInfo(entry, entry, f"random_{seed}", s.timeout_s, len(s.floaters))
+    if entry in known:
+        s = load_scenario(SCENARIO_DIR / f"{entry}.yaml")
+        return ScenarioInfo(entry, entry, entry, s.timeout_s, len(s.floaters))
+    if Path(entry).is_file():
+        s = load_scenario(entry)
+        return ScenarioInfo(Path(entry).stem, str(Path(entry).resolve()), Path(entry).stem, s.timeout_s, len(s.floaters))
+    raise ValueError(f"unknown scenario {entry!r} (known: {', '.join(sorted(known))}, a YAML file, "
+                     f"random:SEED or random:FIRST-LAST)")
 
 
-COLUMNS = ("scenario", "mode", "runs", "success", "time [s]", "path [m]", "min clear. [m]", "pred. err [m]")
+def plan_jobs(infos: list[ScenarioInfo], modes: list[tuple[str, str]], seeds: list[int]) -> list[tuple]:
+    """(scenario info, predict, planner, seed) of every run, seed by seed: every mode gets the same
+    runs, and an interrupted bench keeps the cells about even."""
+    return [(info, pr, pl, k) for k in seeds for info in infos for pr, pl in modes]
 
 
-def table_rows(table: dict) -> list[list[str]]:
-    def f(v, d=2):
-        return "-" if v is None else f"{v:.{d}f}"
-    rows = []
-    for scen in sorted(table):
-        for mode, st in table[scen].items():
-            rate = st["success_rate"]
-            rows.append([scen, mode, str(st["runs"]), "-" if rate is None else f"{100 * rate:.0f} %",
-                         f(st["mission_time_s_median"], 1), f(st["path_length_m_median"], 1),
-                         f(st["min_clearance_m_min"]), f(st["prediction_error_m_median"])])
-    return rows
+def run_dir(out_root: Path, folder: str, predict: str, planner: str, seed: int) -> Path:
+    return out_root / folder / f"{predict}_{planner}" / f"seed{seed}"
 
 
-def format_table(table: dict) -> str:
-    rows = table_rows(table)
-    widths = [max(len(c), *(len(r[i]) for r in rows)) if rows else len(c) for i, c in enumerate(COLUMNS)]
-    line = "  ".join("-" * w for w in widths)
-    out = [line, "  ".join(c.ljust(w) for c, w in zip(COLUMNS, widths)), line]
-    out += ["  ".join(v.ljust(w) if i < 2 else v.rjust(w) for i, (v, w) in enumerate(zip(r, widths))) for r in rows]
-    return "\n".join(out + [line])
+class Runner:
+    """Starts run_all.py processes; stop() forwards Ctrl-C to the running ones."""
 
+    def __init__(self, rtf: float, lockstep: bool) -> None:
+        self.rtf, self.lockstep = rtf, lockstep
+        self._live: set[subprocess.Popen] = set()
+        self._lock = threading.Lock()
+        self.stopping = False
 
-def format_markdown(table: dict, note: str) -> str:
-    rows = table_rows(table)
-    out = ["| " + " | ".join(COLUMNS) + " |", "|" + "|".join(["---"] * 2 + ["---:"] * (len(COLUMNS) - 2)) + "|"]
-    out += ["| " + " | ".join(r) + " |" for r in rows]
-    return "\n".join(out) + f"\n\n{note}\n"
+    def stop(self) -> None:
+        self.stopping = True
+        with self._lock:
+            for proc in self._live:
+                if proc.poll() is None:
+                    proc.send_signal(signal.SIGINT)
 
-
-def run_dir(out_root: Path, scenario: str, predict: str, planner: str, seed: int) -> Path:
-    return out_root / Path(scenario).stem / f"{predict}_{planner}" / f"seed{seed}"
-
-
-def run_one(scenario: str, predict: str, planner: str, seed: int, rtf: float, out: Path,
-            wall_budget_s: float) -> tuple[dict | None, int | None, float, str]:
-    """One run_all.py run. Returns (summary or None, exit code or None, wall s, note)."""
-    out.mkdir(parents=True, exist_ok=True)
-    cmd = [sys.executable, str(RUN_ALL), "--scenario", scenario, "--seed", str(seed), "--predict", predict,
-           "--planner", planner, "--rtf", str(rtf), "--out", str(out), "--mavlink-port", str(free_port())]
-    t0 = time.monotonic()
-    note = ""
-    with open(out / "run_all.out", "w") as log:
-        proc = subprocess.Popen(cmd, cwd=REPO, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
-        try:
-            rc = proc.wait(timeout=wall_budget_s)
-        except subprocess.TimeoutExpired:
-            note = f"over the wall budget of {wall_budget_s:.0f} s: stopped"
-            proc.send_signal(signal.SIGUSR1)          # run_all.py dumps its threads' stacks into run_all.out
-            time.sleep(1.0)
-            proc.send_signal(signal.SIGINT)           # run_all.py stops its nodes and writes the summary
+    def run_one(self, scenario: str, predict: str, planner: str, seed: int, out: Path,
+                wall_budget_s: float) -> tuple[dict | None, int | None, float, str]:
+        """One run_all.py run. Returns (summary or None, exit code or None, wall s, note)."""
+        out.mkdir(parents=True, exist_ok=True)
+        cmd = [sys.executable, str(RUN_ALL), "--scenario", scenario, "--seed", str(seed), "--predict", predict,
+               "--planner", planner, "--rtf", str(self.rtf), "--out", str(out), "--mavlink-port", str(free_port())]
+        if self.lockstep:
+            cmd.append("--lockstep")
+        t0 = time.monotonic()
+        note = ""
+        with open(out / "run_all.out", "w") as log:
+            proc = subprocess.Popen(cmd, cwd=REPO, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+            with self._lock:
+                self._live.add(proc)
             try:
-                rc = proc.wait(timeout=90)
+                rc = proc.wait(timeout=wall_budget_s)
             except subprocess.TimeoutExpired:
-                proc.kill()
-                rc = proc.wait()
-        except KeyboardInterrupt:
-            proc.send_signal(signal.SIGINT)
-            proc.wait(timeout=120)
-            raise
-    wall = time.monotonic() - t0
-    path = out / "summary.json"
-    if note:                                           # over budget: a failure, numbers left out
-        return None, rc, wall, note
-    if not path.is_file():
-        return None, rc, wall, f"no summary.json (exit code {rc}; see {out / 'run_all.out'})"
-    try:
-        return json.loads(path.read_text()), rc, wall, ""
-    except json.JSONDecodeError:
-        return None, rc, wall, "summary.json unreadable"
+                note = f"over the wall budget of {wall_budget_s:.0f} s: stopped"
+                proc.send_signal(signal.SIGUSR1)          # run_all.py dumps its threads' stacks into run_all.out
+                time.sleep(1.0)
+                proc.send_signal(signal.SIGINT)           # run_all.py stops its nodes and writes the summary
+                try:
+                    rc = proc.wait(timeout=90)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    rc = proc.wait()
+            finally:
+                with self._lock:
+                    self._live.discard(proc)
+        wall = time.monotonic() - t0
+        path = out / "summary.json"
+        if note:                                           # over budget: a failure, numbers left out
+            return None, rc, wall, note
+        if not path.is_file():
+            return None, rc, wall, f"no summary.json (exit code {rc}; see {out / 'run_all.out'})"
+        try:
+            return json.loads(path.read_text()), rc, wall, ""
+        except json.JSONDecodeError:
+            return None, rc, wall, "summary.json unreadable"
 
 
-def main(argv=None) -> int:
+def describe(summary: dict | None) -> str:
+    if summary is None:
+        return "FAIL (no summary)"
+    return (f"{'ok  ' if summary.get('success') else 'FAIL'} collected {summary.get('collected')}/"
+            f"{summary.get('total')} collisions {summary.get('collisions')} "
+            f"time {summary.get('mission_time_s') or 0:.1f} s rtf {summary.get('realtime_factor_achieved') or 0:.1f}")
+
+
+def parse_args(argv):
     p = argparse.ArgumentParser(prog="missions.py", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenarios", nargs="+", default=None, metavar="NAME",
-                   help="scenarios (default: every bringup/scenarios/*.yaml except bench_*)")
+                   help="scenarios: names, YAML files, random:SEED, random:FIRST-LAST "
+                        "(default: every bringup/scenarios/*.yaml except bench_*)")
     p.add_argument("--modes", nargs="+", type=parse_mode, default=None, metavar="PREDICT/PLANNER",
                    help=f"modes (default: {' '.join(DEFAULT_MODES)})")
     seeds = p.add_mutually_exclusive_group()
@@ -183,66 +207,94 @@ def main(argv=None) -> int:
     seeds.add_argument("--n-seeds", type=int, default=3, metavar="N", help="seeds 0..N-1 (default 3)")
     p.add_argument("--rtf", type=float, default=DEFAULT_RTF,
                    help=f"real-time factor of each run (default {DEFAULT_RTF})")
+    p.add_argument("--lockstep", action=argparse.BooleanOptionalAction, default=None,
+                   help="pass --lockstep to run_all.py (default: on when run_all.py has it)")
+    p.add_argument("--jobs", type=int, default=1, metavar="N", help="runs at the same time (default 1)")
     p.add_argument("--out", type=Path, default=None,
                    help="bench folder (default runs/bench-missions-<YYYYmmdd-HHMMSS>)")
     p.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the table as JSON")
     p.add_argument("--markdown", type=Path, default=None, metavar="PATH", help="write the table as Markdown")
-    args = p.parse_args(argv)
+    return p, p.parse_args(argv)
 
-    scenarios = args.scenarios or suite_scenarios()
-    known = set(suite_scenarios()) | {p.stem for p in SCENARIO_DIR.glob("bench_*.yaml")}
-    unknown = [s for s in scenarios if s not in known and not Path(s).is_file()]
-    if unknown:
-        p.error(f"unknown scenario(s) {unknown} (known: {', '.join(sorted(known))})")
+
+def main(argv=None) -> int:
+    p, args = parse_args(argv)
+    known = set(suite_scenarios()) | {q.stem for q in SCENARIO_DIR.glob("bench_*.yaml")}
+    try:
+        infos = [scenario_info(e, known) for e in ms.expand_scenarios(args.scenarios or suite_scenarios())]
+    except (ValueError, RuntimeError) as exc:
+        p.error(str(exc))
     modes = args.modes or [parse_mode(m) for m in DEFAULT_MODES]
     seed_list = args.seeds if args.seeds is not None else list(range(args.n_seeds))
-    if not seed_list or args.rtf <= 0:
-        p.error("need at least one seed and --rtf > 0")
+    if not seed_list or args.rtf <= 0 or args.jobs < 1:
+        p.error("need at least one seed, --rtf > 0 and --jobs >= 1")
+    have_lockstep = lockstep_available()
+    if args.lockstep and not have_lockstep:
+        p.error("--lockstep: run_all.py has no --lockstep flag")
+    lockstep = have_lockstep if args.lockstep is None else args.lockstep
     out_root = (args.out or REPO / "runs" / f"bench-missions-{datetime.now():%Y%m%d-%H%M%S}").resolve()
-    timeouts = {s: load_scenario(SCENARIO_DIR / f"{s}.yaml" if not Path(s).is_file() else s).timeout_s
-                for s in scenarios}
-    jobs = [(s, pr, pl, k) for s in scenarios for pr, pl in modes for k in seed_list]
-    used = [d for d in (run_dir(out_root, *j) for j in jobs) if (d / "summary.json").exists() or (d / "bag").exists()]
+    jobs = plan_jobs(infos, modes, seed_list)
+    dirs = [run_dir(out_root, info.folder, pr, pl, k) for info, pr, pl, k in jobs]
+    used = [d for d in dirs if (d / "summary.json").exists() or (d / "bag").exists()]
     if used:        # run_all.py would refuse them and their old summary.json would count as this run's
         p.error(f"{len(used)} run folder(s) under {out_root} already hold a run (e.g. {used[0]}): choose another --out")
-    print(f"[missions] {len(jobs)} runs ({len(scenarios)} scenarios x {len(modes)} modes x {len(seed_list)} seeds) "
-          f"at rtf {args.rtf:g} into {out_root}", flush=True)
-    rows, t_start, interrupted = [], time.monotonic(), False
-    for i, (scen, predict, planner, seed) in enumerate(jobs, 1):
-        mode = f"{predict}/{planner}"
-        budget = timeouts[scen] / args.rtf * 2.0 + WALL_SLACK_S
-        out = run_dir(out_root, scen, predict, planner, seed)
-        try:
-            summary, rc, wall, note = run_one(scen, predict, planner, seed, args.rtf, out, budget)
-        except KeyboardInterrupt:
-            print("\n[missions] interrupted: the table holds the finished runs", flush=True)
-            interrupted = True
-            break
-        rows.append({"scenario": Path(scen).stem, "mode": mode, "seed": seed, "summary": summary, "rc": rc})
-        if summary is not None:
-            res = (f"{'ok  ' if summary.get('success') else 'FAIL'} collected {summary.get('collected')}/"
-                   f"{summary.get('total')} collisions {summary.get('collisions')} "
-                   f"time {summary.get('mission_time_s') or 0:.1f} s "
-                   f"rtf {summary.get('realtime_factor_achieved') or 0:.1f}")
-        else:
-            res = "FAIL (no summary)"
-        elapsed = time.monotonic() - t_start
-        eta = elapsed / i * (len(jobs) - i)
-        print(f"[missions] {i:3d}/{len(jobs)} {scen} {mode} seed {seed}: {res}  ({wall:.0f} s wall"
-              f"{'; ' + note if note else ''}; eta {eta / 60:.0f} min)", flush=True)
-    table = aggregate(rows)
-    print(format_table(table))
-    note = (f"{len(rows)} runs, seeds {seed_list}, rtf {args.rtf:g}; success = all floaters collected, final "
-            f"target reached, no collision; time and path: medians over the successful runs; min clearance = "
-            f"smallest hull clearance to a reef or moving obstacle; pred. err = median distance at collection "
-            f"time between the prediction made >= 10 s before and the truth.")
+    print(f"[missions] {len(jobs)} runs ({len(infos)} scenarios x {len(modes)} modes x {len(seed_list)} seeds) "
+          f"at rtf {args.rtf:g}{', lockstep' if lockstep else ''}, {args.jobs} at a time, into {out_root}", flush=True)
+    rows, interrupted = run_all_jobs(jobs, dirs, Runner(args.rtf, lockstep), args.jobs)
+    table = ms.aggregate(rows)
+    print(ms.format_table(table))
+    note = (f"{len(rows)} runs, seeds {seed_list}, rtf {args.rtf:g}{', lockstep' if lockstep else ''}; success = all "
+            f"floaters collected, final target reached, no collision; 95 % CI: Wilson score interval (ALL rows: the "
+            f"runs of every scenario pooled); contacts = runs with a collision; time and path: medians over the "
+            f"successful runs; min clearance = smallest hull clearance to a reef or moving obstacle; pred. err = "
+            f"median distance at collection time between the prediction made >= 10 s before and the truth.")
     if args.json:
-        args.json.write_text(json.dumps(table, indent=2, sort_keys=True) + "\n")
+        args.json.write_text(json.dumps(ms.table_json(table), indent=2) + "\n")
         print(f"[missions] wrote {args.json}")
     if args.markdown:
-        args.markdown.write_text(format_markdown(table, note))
+        args.markdown.write_text(ms.format_markdown(table, note))
         print(f"[missions] wrote {args.markdown}")
     return 130 if interrupted else 0
+
+
+def run_all_jobs(jobs, dirs, runner: Runner, n_jobs: int) -> tuple[list[ms.RunResult], bool]:
+    """Run the jobs, n_jobs at a time; results in job order. Ctrl-C stops the running ones."""
+    results: dict[int, ms.RunResult] = {}
+    t_start = time.monotonic()
+
+    def one(i: int):
+        info, predict, planner, seed = jobs[i]
+        if runner.stopping:
+            return i, None
+        budget = info.timeout_s / runner.rtf * 2.0 + WALL_SLACK_S
+        return i, runner.run_one(info.arg, predict, planner, seed, dirs[i], budget)
+
+    interrupted = False
+    with ThreadPoolExecutor(max_workers=n_jobs) as pool:
+        pending = {pool.submit(one, i) for i in range(len(jobs))}
+        while pending:
+            try:
+                done, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
+            except KeyboardInterrupt:
+                if not interrupted:
+                    print("\n[missions] interrupted: stopping the running runs; the table holds the finished ones",
+                          flush=True)
+                interrupted = True
+                runner.stop()
+                continue
+            for fut in done:
+                i, res = fut.result()
+                if res is None or interrupted:
+                    continue
+                summary, _rc, wall, note = res
+                info, predict, planner, seed = jobs[i]
+                results[i] = ms.RunResult(info.label, f"{predict}/{planner}", seed, summary, info.floaters)
+                elapsed = time.monotonic() - t_start
+                eta = elapsed / len(results) * (len(jobs) - len(results))
+                print(f"[missions] {len(results):3d}/{len(jobs)} {info.label} {predict}/{planner} seed {seed}: "
+                      f"{describe(summary)}  ({wall:.0f} s wall{'; ' + note if note else ''}; eta {eta / 60:.0f} min)",
+                      flush=True)
+    return [results[i] for i in sorted(results)], interrupted
 
 
 if __name__ == "__main__":
