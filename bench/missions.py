@@ -238,6 +238,9 @@ def main(argv=None) -> int:
     used = [d for d in dirs if (d / "summary.json").exists() or (d / "bag").exists()]
     if used:        # run_all.py would refuse them and their old summary.json would count as this run's
         p.error(f"{len(used)} run folder(s) under {out_root} already hold a run (e.g. {used[0]}): choose another --out")
+    if args.jobs > 1 and not lockstep:
+        print(f"[missions] warning: --jobs {args.jobs} without lockstep: the runs share the cores in real-time "
+              "pacing, which changes their results", flush=True)
     print(f"[missions] {len(jobs)} runs ({len(infos)} scenarios x {len(modes)} modes x {len(seed_list)} seeds) "
           f"at rtf {args.rtf:g}{', lockstep' if lockstep else ''}, {args.jobs} at a time, into {out_root}", flush=True)
     rows, interrupted = run_all_jobs(jobs, dirs, Runner(args.rtf, lockstep), args.jobs)

@@ -65,10 +65,10 @@ def test_generated_scenario_is_valid_and_within_the_ranges(seed, generated):
     assert math.isfinite(vis.distances([s.start_xy, s.final_target])[0, 1])   # the target is reachable
 
 
-def _check_leg(s, vis, from_xy, from_s, leg):
+def _check_leg(s, vis, from_xy, from_s, leg, speed_fraction):
     """The shortest path of the leg (polyline checked with shapely against the raw reefs and the
     area) is short enough for the boat at the assumed speed."""
-    speed = SETTINGS.catch_speed_fraction * s.max_speed_mps
+    speed = speed_fraction * s.max_speed_mps
     assert leg.catch_s <= leg.lost_s - SETTINGS.catch_margin_s
     length, path = vis.shortest_path(from_xy, leg.catch_xy)
     assert length == pytest.approx(leg.distance_m, abs=1e-6)
@@ -88,12 +88,12 @@ def test_every_floater_is_catchable_and_all_in_one_tour_in_the_world(seed, gener
     reach = rs.floater_reach(s, SETTINGS)
     assert len(reach) == len(s.floaters)
     for r in reach:
-        _check_leg(s, vis, s.start_xy, SETTINGS.catch_delay_s, r)
+        _check_leg(s, vis, s.start_xy, SETTINGS.catch_delay_s, r, SETTINGS.catch_speed_fraction)
     tour = rs.catch_schedule(s, SETTINGS)
     assert tour.missed == () and sorted(leg.index for leg in tour.legs) == list(range(len(s.floaters)))
     here, now = s.start_xy, SETTINGS.catch_delay_s
     for leg in tour.legs:
-        _check_leg(s, vis, here, now, leg)
+        _check_leg(s, vis, here, now, leg, SETTINGS.tour_speed_fraction)
         here, now = leg.catch_xy, leg.catch_s
     w = World(dataclasses.replace(s, capture_radius_m=1e-6), seed=seed)   # the unpowered boat collects nothing
     for r in sorted(list(reach) + list(tour.legs), key=lambda r: r.catch_s):
@@ -199,17 +199,19 @@ def test_the_boat_must_be_there_the_margin_before_the_floater_is_lost(margin_s, 
 
 def test_a_tour_misses_what_no_single_boat_can_catch_both_of():
     # two floaters 0.1 m/s east, one near the north edge, one near the south edge, both leaving at
-    # 45 s: each is caught on its own at about 35 s, but not both by one boat
+    # 45 s: each is caught on its own at about 35 s, but not both by one boat, even at that speed
     s = hand([(15.5, 9.0), (15.5, 1.0)], flow=[{"type": "uniform", "velocity_mps": [0.1, 0.0]}], start=(1.0, 5.0))
     assert all(r.catchable for r in rs.floater_reach(s, SETTINGS))
-    tour = rs.catch_schedule(s, SETTINGS)
+    fast = dataclasses.replace(SETTINGS, tour_speed_fraction=SETTINGS.catch_speed_fraction)
+    tour = rs.catch_schedule(s, fast)
     assert len(tour.legs) == 1 and len(tour.missed) == 1
+    assert rs.catch_schedule(s, SETTINGS).missed == (0, 1)          # at the tour's (lower) speed: neither
     # still water: the same two floaters are both caught, in one tour, the nearer one first
     still = dataclasses.replace(s, flow=parse_scenario({**_HAND, "flow": []}).flow,
                                 floaters=((6.0, 5.0), (12.0, 5.0)))
     tour = rs.catch_schedule(still, SETTINGS)
     assert tour.missed == () and [leg.index for leg in tour.legs] == [0, 1]
-    speed = SETTINGS.catch_speed_fraction * still.max_speed_mps
+    speed = SETTINGS.tour_speed_fraction * still.max_speed_mps
     assert tour.legs[1].catch_s >= tour.legs[0].catch_s + (tour.legs[1].distance_m - still.capture_radius_m) / speed
     assert tour.end_s == tour.legs[1].catch_s
 

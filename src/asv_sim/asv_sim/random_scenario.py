@@ -21,9 +21,9 @@ same scenario on every machine), the mapping :func:`asv_sim.scenario.parse_scena
   top speed along the shortest collision-free path (visibility graph of
   :mod:`global_planner.visibility`, boat clearance ``hull_radius_m + catch_safety_margin_m``)
   is within the capture radius. Floaters that are not are redrawn. With ``one_tour`` (default),
-  ONE boat must also catch them all: a greedy tour by the same rule (:func:`catch_schedule`,
-  always the floater it can catch first, from the last catch) may miss none, else the missed ones
-  are redrawn;
+  ONE boat must also catch them all: a greedy tour by the same rule at the lower
+  ``tour_speed_fraction`` (:func:`catch_schedule`, always the floater it can catch first, from the
+  last catch) may miss none, else the missed ones are redrawn;
 - the mission timeout from that tour's duration and the way on to the final target;
 - for areas wider than the paper's 10 m, the UAV survey spacings and altitude scaled with the
   area (``scale_uav_survey``), so a survey takes about as long as on the paper's map.
@@ -109,6 +109,9 @@ class RandomScenarioSettings:
     check_dt_s: float = _setting(0.2, "world step of the drift check [s] (RK4)", 0.01, 1.0)
     one_tour: bool = field(default=True, metadata=spec(
         "also require one greedy tour to catch every floater (catch_schedule), not only each on its own"))
+    tour_speed_fraction: float = _setting(
+        0.5, "share of the top speed assumed over the whole tour (turns, pick-ups, avoidance; the paper-map "
+             "missions average about 0.3-0.4 m/s)", 0.05, 1.0)
     schedule_horizon_s: float = _setting(400.0, "latest catch time of the tour [s]", 1.0, 1e5)
     # mission
     timeout_base_s: float = _setting(120.0, "mission timeout: fixed part [s]", 1.0, 1e5)
@@ -225,14 +228,18 @@ def drift_samples(scenario: Scenario, settings: RandomScenarioSettings, horizon_
 class _Boat:
     """The assumed boat of the catch checks."""
     vis: object              # global_planner VisibilityGraph
-    speed_mps: float         # catch_speed_fraction x max speed
+    speed_mps: float         # catch_speed_fraction (or tour_speed_fraction) x max speed
     capture_m: float
     margin_s: float
 
     @classmethod
-    def of(cls, scenario: Scenario, settings: RandomScenarioSettings) -> "_Boat":
-        return cls(visibility_graph(scenario, settings), settings.catch_speed_fraction * scenario.max_speed_mps,
+    def of(cls, scenario: Scenario, settings: RandomScenarioSettings, vis=None) -> "_Boat":
+        return cls(vis or visibility_graph(scenario, settings), settings.catch_speed_fraction * scenario.max_speed_mps,
                    scenario.capture_radius_m, settings.catch_margin_s)
+
+    def touring(self, scenario: Scenario, settings: RandomScenarioSettings) -> "_Boat":
+        """The same boat at the tour's speed."""
+        return dataclasses.replace(self, speed_mps=settings.tour_speed_fraction * scenario.max_speed_mps)
 
 
 def _intercept(boat: _Boat, drift: Drift, i: int, from_xy, from_s: float, chunk: int = 16) -> FloaterReach:
@@ -275,10 +282,12 @@ class CatchSchedule:
 
 def catch_schedule(scenario: Scenario, settings: RandomScenarioSettings = RandomScenarioSettings()) -> CatchSchedule:
     """A sufficient check that ONE boat can catch every floater: from the start at catch_delay_s,
-    repeatedly go to the floater that can be caught earliest (same intercept rule as
-    floater_reach, from the last catch point and time), up to ``schedule_horizon_s``."""
+    repeatedly go to the floater that can be caught earliest (the intercept rule of floater_reach
+    at ``tour_speed_fraction`` of the top speed, from the last catch point and time), up to
+    ``schedule_horizon_s``."""
     drift = drift_samples(scenario, settings, settings.schedule_horizon_s)
-    return _schedule(_Boat.of(scenario, settings), drift, scenario.start_xy, settings.catch_delay_s)
+    boat = _Boat.of(scenario, settings).touring(scenario, settings)
+    return _schedule(boat, drift, scenario.start_xy, settings.catch_delay_s)
 
 
 def _schedule(boat: _Boat, drift: Drift, start_xy, delay_s: float) -> CatchSchedule:
@@ -532,7 +541,8 @@ def _draw_floaters(rng, s: RandomScenarioSettings, layout: _Layout, boat: _Boat)
     n = _integer(rng, s.floater_count)
     pool, budget = _Pool([], []), [s.max_draws]
     while _fill(rng, s, layout, boat, pool, n, budget):
-        sched = _schedule(boat, Drift.take(pool.columns), layout.scenario.start_xy, s.catch_delay_s)
+        sched = _schedule(boat.touring(layout.scenario, s), Drift.take(pool.columns), layout.scenario.start_xy,
+                          s.catch_delay_s)
         if not s.one_tour or not sched.missed:
             return pool.xy, sched
         pool.drop(sched.missed)
@@ -551,7 +561,8 @@ def _timeout_s(s: RandomScenarioSettings, scenario: Scenario, boat: _Boat, sched
     final target at the assumed speed), in whole 10 s, at least timeout_min_s."""
     here = sched.legs[-1].catch_xy if sched.legs else scenario.start_xy
     way = _way_m(boat, here, scenario.final_target)
-    tour_s = sched.end_s + (way if math.isfinite(way) else math.dist(here, scenario.final_target)) / boat.speed_mps
+    speed = s.tour_speed_fraction * scenario.max_speed_mps
+    tour_s = sched.end_s + (way if math.isfinite(way) else math.dist(here, scenario.final_target)) / speed
     return float(max(s.timeout_min_s, 10.0 * math.ceil((s.timeout_base_s + s.timeout_tour_factor * tour_s) / 10.0)))
 
 
