@@ -142,7 +142,7 @@ class FloaterReach:
     index: int
     lost_s: float          # sim time the floater strands or leaves the area (inf: not within the horizon)
     catch_s: float         # earliest sampled time the boat could be within the capture radius (inf: none)
-    distance_m: float      # shortest collision-free distance start -> floater at catch_s (inf: none)
+    distance_m: float      # shortest collision-free distance from the start (a tour: the leg's start) (inf: none)
     catch_xy: tuple[float, float] | None   # the floater's position at catch_s
 
     @property
@@ -233,8 +233,8 @@ class _Boat:
     margin_s: float
 
     @classmethod
-    def of(cls, scenario: Scenario, settings: RandomScenarioSettings, vis=None) -> "_Boat":
-        return cls(vis or visibility_graph(scenario, settings), settings.catch_speed_fraction * scenario.max_speed_mps,
+    def of(cls, scenario: Scenario, settings: RandomScenarioSettings) -> "_Boat":
+        return cls(visibility_graph(scenario, settings), settings.catch_speed_fraction * scenario.max_speed_mps,
                    scenario.capture_radius_m, settings.catch_margin_s)
 
     def touring(self, scenario: Scenario, settings: RandomScenarioSettings) -> "_Boat":
