@@ -342,7 +342,8 @@ def parse_scenario(data: Any, *, file: str = "<memory>", name: str = "scenario")
 
 
 def resolve_scenario(name_or_path: str) -> Path:
-    """A scenario name (file stem under bringup/scenarios/) or a path to a YAML file."""
+    """A scenario name (file stem under bringup/scenarios/) or a path to a YAML file (random
+    scenarios, ``random:SEED``, are generated into a file by asv_bringup.random_scenario)."""
     p = Path(name_or_path)
     if p.suffix in (".yaml", ".yml") or p.exists():
         return p
