@@ -207,7 +207,7 @@ def sample_window(s: DwaSettings, win: Window) -> tuple[np.ndarray, np.ndarray]:
     return vv.ravel(), ww.ravel()
 
 
-def _current_fn(current: Current) -> Callable[[np.ndarray], np.ndarray] | None:
+def as_current_fn(current: Current) -> Callable[[np.ndarray], np.ndarray] | None:
     if current is None:
         return None
     if callable(current):
@@ -254,7 +254,7 @@ def rollout(s: DwaSettings, state: BoatState, v_cmd: np.ndarray, w_cmd: np.ndarr
     ground[..., 0] = surge * np.cos(yaw_mid)
     ground[..., 1] = surge * np.sin(yaw_mid)
     start = np.array([state.x, state.y], dtype=float)
-    fn = _current_fn(current)
+    fn = as_current_fn(current)
     if fn is not None:
         c0 = np.asarray(fn(start), dtype=float).reshape(2)
         if s.current_mode == "along_rollout" and not getattr(current, "uniform", False):
@@ -317,6 +317,18 @@ class DwaResult:
         return None if self.best_index < 0 else self.rollouts.xy[self.best_index]
 
 
+@dataclass(frozen=True)
+class _Evaluation:
+    """One scored sample set."""
+    v: np.ndarray                # (S,) surge commands
+    w: np.ndarray                # (S,) yaw-rate commands
+    rollouts: Rollouts
+    context: CriticContext
+    costs: np.ndarray            # (S, C) unweighted critic costs
+    valid: np.ndarray            # (S,) no critic found a collision
+    static_valid: np.ndarray     # (S,) valid apart from the moving obstacles
+
+
 def _normalise(costs: np.ndarray, valid: np.ndarray, mode: str) -> np.ndarray:
     if mode == "none" or not np.any(valid):
         return costs
@@ -363,9 +375,8 @@ class DwaPlanner:
         k = int(np.argmax(score))
         return k, (0, float(score[k]))
 
-    def _evaluate(self, state: BoatState, problem: LocalProblem, v: np.ndarray, w: np.ndarray):
-        """Roll the commands out (twice with constant arcs, see the module doc) and score them:
-        -> (v, w, rollouts, context, costs (S, C), valid (S,), valid apart from moving obstacles (S,))."""
+    def _evaluate(self, state: BoatState, problem: LocalProblem, v: np.ndarray, w: np.ndarray) -> "_Evaluation":
+        """Roll the commands out (twice with constant arcs, see the module doc) and score them."""
         s = self.settings
         hold = None
         if s.velocity_response == "ramp" and 0.0 < s.yaw_rate_hold_s < s.horizon_s:
@@ -391,10 +402,15 @@ class DwaPlanner:
                 valid &= ~res.invalid
                 if critic.name != "obstacles":
                     static_valid &= ~res.invalid
-        return v, w, ro, ctx, costs, valid, static_valid
+        return _Evaluation(v, w, ro, ctx, costs, valid, static_valid)
+
+    def _total(self, ev: "_Evaluation", weights: np.ndarray) -> np.ndarray:
+        """sum(weight * normalised cost) per sample, +inf where invalid."""
+        norm = _normalise(ev.costs, ev.valid, self.settings.normalization)
+        return np.where(ev.valid, norm @ weights if len(weights) else np.zeros(ev.v.size), np.inf)
 
     def plan(self, state: BoatState, problem: LocalProblem) -> DwaResult:
-        t0 = time.perf_counter()
+        t0 = time.perf_counter()        # (compute_time_s is reported, never decided on)
         s = self.settings
         if not state.finite():
             raise ValueError(f"state must be finite, got {state}")
@@ -403,37 +419,39 @@ class DwaPlanner:
         if turn_cap is not None:
             cap = turn_cap if cap is None else min(cap, turn_cap)
         win = dynamic_window(s, state.v, state.w, cap)
-        v, w, ro, ctx, costs, valid, static_valid = self._evaluate(state, problem, *sample_window(s, win))
+        ev = self._evaluate(state, problem, *sample_window(s, win))
         weights = np.array([c.weight for c in self.critics], dtype=float)
-        norm = _normalise(costs, valid, s.normalization)
-        total = np.where(valid, norm @ weights if len(weights) else np.zeros(v.size), np.inf)
-        blocked = not bool(np.any(valid))
+        total = self._total(ev, weights)
+        blocked = not bool(np.any(ev.valid))
         evading = False
         if blocked:
-            best, score = self._least_bad(ctx, static_valid)
-            # escape commands: (astern to) full ahead, the whole yaw-rate range
-            esc = Window(min(s.min_speed_mps, -s.evade_reverse_speed_mps), s.max_speed_mps,
-                         -s.max_yaw_rate_radps, s.max_yaw_rate_radps)
-            got = self._evaluate(state, problem, *sample_window(s, esc))
-            if bool(np.any(got[5])):
-                # a collision-free escape exists: the best-scored of those
-                v, w, ro, ctx, costs, valid, static_valid = got
-                win = esc
-                norm = _normalise(costs, valid, s.normalization)
-                total = np.where(valid, norm @ weights if len(weights) else np.zeros(v.size), np.inf)
-                best = int(np.argmin(total))
-            else:
-                best2, score2 = self._least_bad(got[3], got[6])
-                if best2 >= 0 and score2 > score:
-                    best, win = best2, esc
-                    v, w, ro, ctx, costs, valid, static_valid = got
-                    total = np.full(v.size, np.inf)
-            vc, wc = (0.0, 0.0) if best < 0 else (float(v[best]), float(w[best]))
+            ev, win, total, best = self._escape(state, problem, ev, win, weights)
+            vc, wc = (0.0, 0.0) if best < 0 else (float(ev.v[best]), float(ev.w[best]))
             evading = best >= 0
         else:
             best = int(np.argmin(total))
-            vc, wc = float(v[best]), float(w[best])
+            vc, wc = float(ev.v[best]), float(ev.w[best])
         return DwaResult(v_mps=vc, w_radps=wc, blocked=blocked, evading=evading, best_index=best, window=win,
                          critic_names=tuple(c.name for c in self.critics),
-                         critic_weights=tuple(float(x) for x in weights), costs=costs, valid=valid,
-                         total=total, rollouts=ro, compute_time_s=time.perf_counter() - t0)
+                         critic_weights=tuple(float(x) for x in weights), costs=ev.costs, valid=ev.valid,
+                         total=total, rollouts=ev.rollouts, compute_time_s=time.perf_counter() - t0)
+
+    def _escape(self, state: BoatState, problem: LocalProblem, ev: "_Evaluation", win: Window,
+                weights: np.ndarray) -> tuple["_Evaluation", Window, np.ndarray, int]:
+        """Every window sample is invalid: the least-bad one, or a better escape command beyond the
+        window (astern to full ahead, the whole yaw-rate range). -> (evaluation, window, totals,
+        chosen index; -1 without clearance information)."""
+        s = self.settings
+        best, score = self._least_bad(ev.context, ev.static_valid)
+        total = np.full(ev.v.size, np.inf)
+        esc = Window(min(s.min_speed_mps, -s.evade_reverse_speed_mps), s.max_speed_mps,
+                     -s.max_yaw_rate_radps, s.max_yaw_rate_radps)
+        got = self._evaluate(state, problem, *sample_window(s, esc))
+        if bool(np.any(got.valid)):
+            # a collision-free escape exists: the best-scored of those
+            total = self._total(got, weights)
+            return got, esc, total, int(np.argmin(total))
+        best2, score2 = self._least_bad(got.context, got.static_valid)
+        if best2 >= 0 and score2 > score:
+            return got, esc, np.full(got.v.size, np.inf), best2
+        return ev, win, total, best
