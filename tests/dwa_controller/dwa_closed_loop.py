@@ -1,6 +1,6 @@
-"""Closed-loop harness for the DWA tests: the DWA core drives the simulator's vessel model
-(asv_sim.vessel: dynamics + the autopilot's inner speed / yaw-rate loops) in a current, with
-moving obstacles on straight lines. Pure numpy, no ROS."""
+"""Closed-loop harness for the DWA tests: the controller core (LocalController: the node's whole
+cycle) drives the simulator's vessel model (asv_sim.vessel: dynamics + the autopilot's inner speed
+/ yaw-rate loops) in a current, with moving obstacles on straight lines. Pure numpy, no ROS."""
 from __future__ import annotations
 
 import math
@@ -10,10 +10,11 @@ from typing import Callable
 import numpy as np
 
 from asv_sim.vessel import Vessel, VesselParams, VesselState
-from dwa_controller.critics import ObstacleSet, default_critics
-from dwa_controller.dwa import BoatState, DwaPlanner, DwaSettings, LocalProblem
-from dwa_controller.progress import stale_reason
-from dwa_controller.segments import PlanInput, SegmentManager, SegmentSettings
+from dwa_controller.controller import (MODE_DWA, ControllerConfig, ControllerInputs, LocalController, NodeSettings,
+                                       OdomSample, Stamped)
+from dwa_controller.critics import CRITIC_TYPES, ObstacleSet
+from dwa_controller.dwa import DwaSettings
+from dwa_controller.segments import PlanInput, SegmentSettings
 
 
 @dataclass
@@ -45,15 +46,19 @@ def run_closed_loop(path_xy, *, start_yaw: float = 0.0, settings: DwaSettings = 
                     true_current: Callable[[np.ndarray], np.ndarray] | np.ndarray | None = "same",
                     duration_s: float = 60.0, control_dt_s: float = 0.1, sim_dt_s: float = 0.05,
                     odom_cutoff_s: float | None = None, odom_timeout_s: float = 0.5) -> LoopResult:
-    """Drive from path_xy[0] along path_xy to its last point (one final segment)."""
+    """Drive from path_xy[0] along path_xy to its last point (one final segment). critics: a list
+    of critics (their settings are used) or None for the defaults; without a distance field the
+    controller runs without a water map (require_map off)."""
     path_xy = np.asarray(path_xy, dtype=float)
     if isinstance(true_current, str):
         true_current = current
     truth = (lambda xy: np.zeros(2)) if true_current is None else \
         (true_current if callable(true_current) else (lambda xy, c=np.asarray(true_current): c))
-    planner = DwaPlanner(settings, critics if critics is not None else default_critics())
-    seg = SegmentManager(seg_settings)
-    seg.set_plan(PlanInput.from_path(1, path_xy))
+    node = NodeSettings(odom_timeout_s=odom_timeout_s, require_map=distance_field is not None)
+    crit = {} if critics is None else {c.name: c.settings for c in critics}
+    assert set(crit) <= set(CRITIC_TYPES), crit
+    ctl = LocalController(ControllerConfig(node=node, dwa=settings, segments=seg_settings, critics=crit))
+    plan = Stamped(0.0, PlanInput.from_path(1, path_xy))
     vessel = Vessel(VesselParams(max_speed_mps=settings.max_speed_mps, max_accel_mps2=settings.max_accel_mps2,
                                  max_yaw_rate_radps=settings.max_yaw_rate_radps,
                                  max_yaw_accel_radps2=settings.max_yaw_accel_radps2,
@@ -64,31 +69,25 @@ def run_closed_loop(path_xy, *, start_yaw: float = 0.0, settings: DwaSettings = 
     min_gap = math.inf
     blocked = 0
     reached, t_reached = False, math.nan
-    last_odom_t = 0.0
+    odom = None
     t = 0.0
-    cmd = (0.0, 0.0)
     while t < duration_s:
         s = vessel.state
         if odom_cutoff_s is None or t < odom_cutoff_s:
-            last_odom_t = t
-            odom = BoatState(s.x, s.y, s.yaw, s.u, s.r)
-        if stale_reason("odometry", last_odom_t, t, odom_timeout_s) is not None:
-            cmd = (0.0, 0.0)                  # the controller's staleness guard, as in the node
-        else:
-            status = seg.update((odom.x, odom.y), t)
-            if status.finished:
-                if not reached:
-                    reached, t_reached = True, t
-                cmd = (0.0, 0.0)
-            else:
-                obs = ObstacleSet(np.array([o.at(t) for o in obstacles]).reshape(-1, 2),
-                                  np.array([o.vel for o in obstacles], dtype=float).reshape(-1, 2),
-                                  np.array([o.radius_m for o in obstacles], dtype=float))
-                res = planner.plan(odom, LocalProblem(goal_xy=tuple(status.goal_xy), path_xy=status.path_xy,
-                                                      distance_field=distance_field, obstacles=obs,
-                                                      current=current, speed_cap_mps=status.speed_cap_mps))
-                blocked += int(res.blocked)
-                cmd = (res.v_mps, res.w_radps)
+            # odometry over ground (base_link FLU): the vessel's velocity through the water plus the current
+            c, sn = math.cos(s.yaw), math.sin(s.yaw)
+            cur = np.asarray(truth(np.array([s.x, s.y])), dtype=float).reshape(2)
+            gx, gy = c * s.u - sn * s.v + cur[0], sn * s.u + c * s.v + cur[1]
+            odom = OdomSample(t, s.x, s.y, s.yaw, c * gx + sn * gy, -sn * gx + c * gy, s.r)
+        obs = ObstacleSet(np.array([o.at(t) for o in obstacles]).reshape(-1, 2),
+                          np.array([o.vel for o in obstacles], dtype=float).reshape(-1, 2),
+                          np.array([o.radius_m for o in obstacles], dtype=float))
+        out = ctl.step(ControllerInputs(now_s=t, odom=odom, plan=plan, distance_field=distance_field,
+                                        obstacles=Stamped(t, obs), current=Stamped(t, current)))
+        if out.status is not None and out.status.finished and not reached:
+            reached, t_reached = True, t
+        blocked += int(out.mode == MODE_DWA and out.dwa.blocked)
+        cmd = (out.v_mps, out.w_radps)
         xs.append((s.x, s.y))
         ts.append(t)
         cmds.append(cmd)

@@ -1,7 +1,9 @@
 """The DWA local controller node (``python -m dwa_controller.node``, node name ``dwa_controller``).
 
-Sim time (``use_sim_time:=true``). Callbacks validate and cache; the control timer (``rate_hz``,
-sim time) does the work: segment manager -> dynamic window -> critics -> command.
+Sim time (``use_sim_time:=true``). Callbacks validate and cache (in core types); the control timer
+(``rate_hz``, sim time) hands the cached inputs to :class:`controller.LocalController` (every
+decision of the cycle: stale-input stops, segments, hold, recovery, DWA, replan requests) and
+publishes what it returns.
 
 Subscribes: /asv/odom (Odometry, map / base_link; twist in base_link FLU, over ground),
 /planner/plan (CleaningPlan, LATCHED), /planner/path (Path, LATCHED; used only while no
@@ -21,7 +23,7 @@ pushed it beyond ``station_keep_radius_m`` (then it approaches the target again)
 
 Parameters: the DwaSettings fields without prefix (``max_speed_mps``, ``max_accel_mps2``,
 ``hull_radius_m``, ...), the SegmentSettings fields without prefix (``arrive_radius_m``, ...),
-the node's own (``rate_hz``, timeouts, ...), ``progress.*`` (ProgressSettings) and
+the NodeSettings fields (controller.py: ``rate_hz``, timeouts, ...), ``progress.*`` (ProgressSettings) and
 ``critics.<name>.*`` for every critic (``critics.heading.weight``, ``critics.apf.safety_distance_m``, ...).
 """
 from __future__ import annotations
@@ -29,7 +31,6 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from dataclasses import dataclass, field
 
 import numpy as np
 from builtin_interfaces.msg import Duration
@@ -42,70 +43,21 @@ from visualization_msgs.msg import Marker, MarkerArray
 from asv_common import qos
 from asv_common.frames import yaw_from_quaternion
 from asv_common.node_main import run_node
-from asv_common.params import SettingsBinding, spec
+from asv_common.params import SettingsBinding
 from asv_common.timeutil import from_sec, now_sec, to_sec
 from asv_common.validate import RejectCounter, check_header, finite
 from asv_uav_msgs.msg import (CleaningPlan, CleaningTarget, DwaEvaluation, DwaSample,
                               DynamicObstacleArray, FloaterCollected, FloaterTrackArray, FlowField,
                               ReplanRequest, WaterMap)
 
+from .controller import (COLLECTED_BUFFER, MODE_DWA, MODE_HOLDING, PARAMETER_GROUPS, ControllerConfig,
+                         ControllerInputs, ControllerOutput, LocalController, NodeSettings, OdomSample, Stamped)
 from .costmap import DistanceField, GridCurrent, build_distance_field
-from .critics import CRITIC_TYPES, ObstacleSet
-from .dwa import BoatState, DwaPlanner, DwaResult, DwaSettings, LocalProblem, hold_threatened
-from .progress import (OscillationChecker, ProgressChecker, ProgressSettings, Recovery,
-                       stale_reason)
-from .segments import (CollectedEvent, PlanInput, SegmentManager, SegmentSettings, SegmentStatus,
-                       TrackInfo)
-from .surge import SurgeEstimator
+from .critics import ObstacleSet
+from .dwa import DwaResult
+from .segments import CollectedEvent, PlanInput, SegmentStatus, TrackInfo
 
-
-@dataclass(frozen=True)
-class NodeSettings:
-    rate_hz: float = field(default=10.0, metadata=spec("control rate [1/sim s]", 0.1, 200.0))
-    odom_timeout_s: float = field(default=0.5, metadata=spec("odometry older than this stops the boat [sim s]", 0.01, 60.0))
-    plan_timeout_s: float = field(default=0.0, metadata=spec("a plan older than this stops the boat; 0 = never stale [sim s]", 0.0, 1e6))
-    obstacles_timeout_s: float = field(default=1.0, metadata=spec("obstacle lists older than this are dropped [sim s]", 0.01, 60.0))
-    flow_timeout_s: float = field(default=120.0, metadata=spec("a current estimate older than this counts as none [sim s]", 0.1, 1e6))
-    tracks_timeout_s: float = field(default=5.0, metadata=spec("track lists older than this are not used [sim s]", 0.1, 1e6))
-    replan_min_interval_s: float = field(default=3.0, metadata=spec("least time between two replan requests of one reason [sim s]", 0.0, 1e4))
-    map_resolution_m: float = field(default=0.05, metadata=spec("distance-field cell size [m]", 0.01, 5.0))
-    evaluation_every_n: int = field(default=5, metadata=spec(
-        "publish /dwa/evaluation (every sample: costly to serialise) every n-th cycle (0 = never)", 0, 1000))
-    marker_rollouts: int = field(default=12, metadata=spec("rollouts drawn in /dwa/markers besides the best", 0, 1000))
-    require_map: bool = field(default=True, metadata=spec(
-        "hold (zero command) until a water map arrived: without it reefs and banks are unknown"))
-    hold_evade_margin_m: float = field(default=0.15, metadata=spec(
-        "holding at the final target, an obstacle predicted closer than this makes the DWA move away [m]", 0.0, 10.0))
-    surge_model_tolerance_mps: float = field(default=0.3, metadata=spec(
-        "the window starts from the modelled response to the last command while it is within this of the measured "
-        "surge (ground velocity minus the estimated current, off where the current estimate is) [m/s]; 0 = measured",
-        0.0, 10.0))
-
-    def __post_init__(self) -> None:
-        for name in ("rate_hz", "odom_timeout_s", "obstacles_timeout_s", "flow_timeout_s",
-                     "tracks_timeout_s", "map_resolution_m"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0.0):
-                raise ValueError(f"{name}: must be finite and > 0, got {v}")
-        for name in ("plan_timeout_s", "replan_min_interval_s", "hold_evade_margin_m", "surge_model_tolerance_mps"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"{name}: must be finite and >= 0, got {v}")
-        if self.evaluation_every_n < 0:
-            raise ValueError(f"evaluation_every_n: must be >= 0, got {self.evaluation_every_n}")
-        if self.marker_rollouts < 0:
-            raise ValueError(f"marker_rollouts: must be >= 0, got {self.marker_rollouts}")
-
-
-@dataclass(frozen=True)
-class _Odom:
-    t_s: float
-    x: float
-    y: float
-    yaw: float
-    vx_body: float   # ground velocity in base_link FLU [m/s]
-    vy_body: float
-    wz: float
+__all__ = ["DwaControllerNode", "NodeSettings", "main"]
 
 
 def _color(r: float, g: float, b: float, a: float = 1.0) -> ColorRGBA:
@@ -116,40 +68,24 @@ class DwaControllerNode(Node):
     def __init__(self) -> None:
         super().__init__("dwa_controller")
         self._rejects = RejectCounter(self.get_logger(), "dwa_controller")
-        self._node_b = SettingsBinding(self, NodeSettings, on_change=self._node_changed)
-        self._dwa_b = SettingsBinding(self, DwaSettings, on_change=lambda _s: self._rebuild_planner())
-        self._seg_b = SettingsBinding(self, SegmentSettings, on_change=self._seg_changed)
-        self._prog_b = SettingsBinding(self, ProgressSettings, prefix="progress.",
-                                       on_change=self._prog_changed)
-        self._critic_b = {name: SettingsBinding(self, scls, prefix=f"critics.{name}.",
-                                                on_change=lambda _s: self._rebuild_planner())
-                          for name, (_cls, scls) in CRITIC_TYPES.items()}
-        self._rebuild_planner()
-        self._segments = SegmentManager(self._seg_b.settings)
-        self._progress = ProgressChecker(self._prog_b.settings)
-        self._oscillation = OscillationChecker(self._prog_b.settings)
-        self._recovery = Recovery(self._prog_b.settings)
+        self._bindings = {key: SettingsBinding(self, scls, prefix=prefix, on_change=self._settings_changed)
+                          for key, prefix, scls in PARAMETER_GROUPS}
+        self._controller = LocalController(self._config())
 
         # cached inputs (written by callbacks only)
-        self._odom: _Odom | None = None
+        self._odom: OdomSample | None = None
         self._odom_bad: str | None = None
-        self._plan: PlanInput | None = None
-        self._plan_t_s = 0.0
+        self._plan: Stamped[PlanInput] | None = None
         self._have_cleaning_plan = False
         self._path_plans = 0
         self._map_msg: WaterMap | None = None
         self._map_dirty = False
         self._field: DistanceField | None = None
-        self._obstacles: tuple[float, ObstacleSet] | None = None
-        self._current: tuple[float, GridCurrent | None] | None = None
-        self._tracks: tuple[float, dict[int, TrackInfo]] | None = None
-        self._collected: deque[CollectedEvent] = deque(maxlen=100)
-
-        # controller state (timer only)
-        self._last_replan: dict[int, float] = {}
+        self._obstacles: Stamped[ObstacleSet] | None = None
+        self._current: Stamped[GridCurrent | None] | None = None
+        self._tracks: Stamped[dict[int, TrackInfo]] | None = None
+        self._collected: deque[CollectedEvent] = deque(maxlen=COLLECTED_BUFFER)   # since the last cycle
         self._cycle = 0
-        self._hold_logged = False
-        self._last_status: SegmentStatus | None = None
 
         self._pub_cmd = self.create_publisher(TwistStamped, "/asv/cmd_vel", qos.COMMAND)
         self._pub_eval = self.create_publisher(DwaEvaluation, "/dwa/evaluation", qos.SENSOR)
@@ -165,40 +101,31 @@ class DwaControllerNode(Node):
         self.create_subscription(FloaterCollected, "/asv/collected", self._on_collected, qos.STATE)
         self._timer = None
         self._make_timer()
-        s = self._dwa_b.settings
+        s = self._controller.config.dwa
         self.get_logger().info(
             f"dwa_controller up: {s.v_samples}x{s.w_samples} samples, {s.n_steps} steps of {s.step_s} s, "
             f"v_max {s.max_speed_mps} m/s, a_max {s.max_accel_mps2} m/s^2, hull {s.hull_radius_m} m, "
-            f"critics {', '.join(c.name for c in self._planner.critics)}")
+            f"critics {', '.join(c.name for c in self._controller.planner.critics)}")
 
     # --- settings ---------------------------------------------------------------------------
-    def _rebuild_planner(self) -> None:
-        # (the bindings call on_change only for later parameter changes, never while constructing)
-        critics = [cls(self._critic_b[name].settings) for name, (cls, _s) in CRITIC_TYPES.items()]
-        self._planner = DwaPlanner(self._dwa_b.settings, critics)
-        self._rebuild_surge()
+    def _config(self) -> ControllerConfig:
+        return ControllerConfig.from_groups({key: b.settings for key, b in self._bindings.items()})
 
-    def _rebuild_surge(self) -> None:
-        # (a binding holds its new settings before it calls on_change)
-        self._surge = SurgeEstimator(self._dwa_b.settings.max_accel_mps2, self._node_b.settings.surge_model_tolerance_mps)
+    def _settings_changed(self, _s) -> None:
+        # (a binding holds its new settings before it calls on_change; the bindings call it only
+        # for later parameter changes, never while constructing)
+        old = self._controller.config.node
+        self._controller.configure(self._config())
+        new = self._controller.config.node
+        if new.rate_hz != old.rate_hz:
+            self._make_timer()
+        if new.map_resolution_m != old.map_resolution_m:
+            self._map_dirty = self._map_msg is not None
 
     def _make_timer(self) -> None:
         if self._timer is not None:
             self.destroy_timer(self._timer)
-        self._timer = self.create_timer(1.0 / self._node_b.settings.rate_hz, self._control)
-
-    def _node_changed(self, s: NodeSettings) -> None:
-        self._make_timer()
-        self._rebuild_surge()
-        self._map_dirty = self._map_msg is not None
-
-    def _seg_changed(self, s: SegmentSettings) -> None:
-        self._segments.settings = s
-
-    def _prog_changed(self, s: ProgressSettings) -> None:
-        self._progress.settings = s
-        self._oscillation.settings = s
-        self._recovery.settings = s
+        self._timer = self.create_timer(1.0 / self._controller.config.node.rate_hz, self._control)
 
     # --- callbacks: validate and cache ------------------------------------------------------
     def _on_odom(self, msg: Odometry) -> None:
@@ -218,7 +145,7 @@ class DwaControllerNode(Node):
             self._rejects.reject("/asv/odom", reason)
             return
         self._odom_bad = None
-        self._odom = _Odom(to_sec(msg.header.stamp), float(p.x), float(p.y), yaw_from_quaternion(q),
+        self._odom = OdomSample(to_sec(msg.header.stamp), float(p.x), float(p.y), yaw_from_quaternion(q),
                            float(tw.linear.x), float(tw.linear.y), float(tw.angular.z))
 
     def _on_plan(self, msg: CleaningPlan) -> None:
@@ -241,7 +168,7 @@ class DwaControllerNode(Node):
         if reason is not None:
             self._rejects.reject("/planner/plan", reason)
             return
-        self._plan, self._plan_t_s, self._have_cleaning_plan = plan, to_sec(msg.header.stamp), True
+        self._plan, self._have_cleaning_plan = Stamped(to_sec(msg.header.stamp), plan), True
 
     def _check_path(self, path: Path) -> str | None:
         if not path.poses:
@@ -261,8 +188,7 @@ class DwaControllerNode(Node):
         self._path_plans += 1
         xy = np.array([[ps.pose.position.x, ps.pose.position.y] for ps in msg.poses])
         # bare paths get negative ids, so they never collide with a CleaningPlan's plan_id
-        self._plan = PlanInput.from_path(-self._path_plans, xy)
-        self._plan_t_s = to_sec(msg.header.stamp)
+        self._plan = Stamped(to_sec(msg.header.stamp), PlanInput.from_path(-self._path_plans, xy))
 
     def _on_map(self, msg: WaterMap) -> None:
         reason = check_header(msg.header, now_sec(self))
@@ -288,7 +214,7 @@ class DwaControllerNode(Node):
             self._rejects.reject("/asv/obstacles", reason)
             return
         ob = msg.obstacles
-        self._obstacles = (to_sec(msg.header.stamp), ObstacleSet(
+        self._obstacles = Stamped(to_sec(msg.header.stamp), ObstacleSet(
             np.array([[o.position.x, o.position.y] for o in ob], dtype=float).reshape(-1, 2),
             np.array([[o.velocity.x, o.velocity.y] for o in ob], dtype=float).reshape(-1, 2),
             np.array([o.radius_m for o in ob], dtype=float)))
@@ -305,7 +231,7 @@ class DwaControllerNode(Node):
         if reason is not None:
             self._rejects.reject("/predictor/flow_field", reason)
             return
-        self._current = (to_sec(msg.header.stamp), grid)
+        self._current = Stamped(to_sec(msg.header.stamp), grid)
 
     def _on_tracks(self, msg: FloaterTrackArray) -> None:
         reason = check_header(msg.header, now_sec(self))
@@ -317,7 +243,7 @@ class DwaControllerNode(Node):
             if finite(t.position.x, t.position.y):
                 vel = (float(t.velocity.x), float(t.velocity.y)) if finite(t.velocity.x, t.velocity.y) else (0.0, 0.0)
                 tracks[int(t.id)] = TrackInfo(int(t.id), (float(t.position.x), float(t.position.y)), int(t.status), vel)
-        self._tracks = (to_sec(msg.header.stamp), tracks)
+        self._tracks = Stamped(to_sec(msg.header.stamp), tracks)
 
     def _on_collected(self, msg: FloaterCollected) -> None:
         reason = check_header(msg.header, now_sec(self))
@@ -330,97 +256,32 @@ class DwaControllerNode(Node):
                                               (float(msg.position.x), float(msg.position.y))))
 
     # --- the control cycle --------------------------------------------------------------------
-    def _fresh(self, item, now: float, timeout: float):
-        if item is None or now - item[0] > timeout:
-            return None
-        return item[1]
-
     def _control(self) -> None:
         t_wall = time.perf_counter()
         now = now_sec(self)
-        ns = self._node_b.settings
         self._cycle += 1
         if self._map_dirty:
             self._rebuild_field()
-        odom = self._odom
-        if self._odom_bad is not None:
-            return self._stop(now, f"odometry rejected: {self._odom_bad}")
-        why = stale_reason("odometry", None if odom is None else odom.t_s, now, ns.odom_timeout_s)
-        if why is not None:
-            return self._stop(now, why, warn=odom is not None)
-        why = stale_reason("plan", None if self._plan is None else self._plan_t_s, now, ns.plan_timeout_s)
-        if why is not None:
-            return self._stop(now, why, warn=self._plan is not None)
-        if ns.require_map and self._field is None:
-            return self._stop(now, "no water map yet (reefs unknown)", warn=False)
-        if self._segments.set_plan(self._plan):
-            self._on_new_plan()
-        tracks = self._fresh(self._tracks, now, ns.tracks_timeout_s)
-        events = list(self._collected)
+        out = self._controller.step(self._inputs(now))
         self._collected.clear()
-        xy = (odom.x, odom.y)
-        sight = None if self._field is None else self._field.line_of_sight(self._seg_b.settings.sight_clearance_m)
-        status = self._segments.update(xy, now, tracks, events, sight)
-        self._last_status = status
-        for d in status.done:
-            what = "final target" if d.track_id is None else f"track {d.track_id}"
-            self.get_logger().info(f"segment {d.index} ({what}) done: {d.reason}")
-            self._request_replan(now, ReplanRequest.REASON_SEGMENT_DONE,
-                                 f"segment {d.index} ({what}) {d.reason}", force=True)
-            self._progress.reset()
-            self._oscillation.reset()
-        obstacles = self._obstacles_now(now)
-        if status.finished:
-            if not self._hold_logged:
-                self.get_logger().info("final target reached: holding (zero command)")
-                self._hold_logged = True
-            if not hold_threatened(self._dwa_b.settings, xy, obstacles, ns.hold_evade_margin_m):
-                return self._stop(now, "final target reached", warn=False, status=status)
-            self.get_logger().warning("holding at the final target: a moving obstacle is coming, "
-                                      "moving out of its way", throttle_duration_sec=5.0)
-        current = self._fresh(self._current, now, ns.flow_timeout_s)
-        if self._recovery.active(now):
-            v, w = self._recovery.command(now, xy, odom.yaw, status.goal_xy)
-            self._publish_cmd(now, v, w)
-            return
-        state = self._boat_state(odom, current, now)
-        problem = LocalProblem(goal_xy=tuple(status.goal_xy), path_xy=status.path_xy,
-                               distance_field=self._field, obstacles=obstacles, current=current,
-                               speed_cap_mps=None if status.finished else status.speed_cap_mps,
-                               goal_velocity_mps=status.goal_velocity_mps, homing=status.homing)
-        res = self._planner.plan(state, problem)
-        if res.blocked:
-            if res.evading:
-                self.get_logger().warning("every DWA sample meets a reef or a moving obstacle within the "
-                                          "horizon: taking the least-bad one (latest contact / largest clearance)",
-                                          throttle_duration_sec=5.0)
+        log = self.get_logger()
+        for e in out.events:             # (throttled by the controller, on sim time)
+            if e.level == "warning":
+                log.warning(e.text)
             else:
-                self.get_logger().warning("every DWA sample collides and no clearance is known: stopping",
-                                          throttle_duration_sec=5.0)
-            self._request_replan(now, ReplanRequest.REASON_BLOCKED,
-                                 f"all {res.total.size} samples invalid at ({odom.x:.2f}, {odom.y:.2f})")
-            self._progress.reset()
-        elif not status.finished:      # (evading while holding is no lack of progress)
-            if self._progress.check(xy, now, status.progress_m, (status.index, status.homing)):
-                self.get_logger().warning("no progress: rotating towards the goal and asking for a replan")
-                self._recovery.start(Recovery.ROTATE, now)
-                self._request_replan(now, ReplanRequest.REASON_STUCK,
-                                     f"moved < {self._prog_b.settings.required_movement_radius_m} m in "
-                                     f"{self._prog_b.settings.movement_time_allowance_s} s")
-            elif self._oscillation.add(now, res.w_radps):
-                self.get_logger().warning("oscillating: stopping briefly and asking for a replan")
-                self._recovery.start(Recovery.STOP, now)
-                self._request_replan(now, ReplanRequest.REASON_OSCILLATING, "yaw-rate sign flips")
-        self._publish_cmd(now, res.v_mps, res.w_radps)
-        self._publish_debug(now, res, status, time.perf_counter() - t_wall)
+                log.info(e.text)
+        for r in out.replan:
+            self._publish_replan(now, r.reason, r.detail)
+        self._publish_cmd(now, out)
+        if out.mode == MODE_DWA:
+            self._publish_debug(now, out.dwa, out.status, time.perf_counter() - t_wall)
+        elif out.mode == MODE_HOLDING:
+            self._publish_target_marker(now, out.status)
 
-    def _on_new_plan(self) -> None:
-        self.get_logger().info(f"following plan {self._plan.plan_id}: {len(self._plan.key_node_indices)} "
-                               f"segment(s), {len(self._plan.path_xy)} poses")
-        self._progress.reset()
-        self._oscillation.reset()
-        self._recovery.cancel()
-        self._hold_logged = False
+    def _inputs(self, now: float) -> ControllerInputs:
+        return ControllerInputs(now_s=now, odom=self._odom, odom_rejected=self._odom_bad, plan=self._plan,
+                                distance_field=self._field, obstacles=self._obstacles, current=self._current,
+                                tracks=self._tracks, collected=tuple(self._collected))
 
     def _rebuild_field(self) -> None:
         msg = self._map_msg
@@ -430,48 +291,14 @@ class DwaControllerNode(Node):
         obstacles = [[(p.x, p.y) for p in poly.points] for poly in msg.obstacles if len(poly.points) >= 3]
         try:
             self._field = build_distance_field(boundary if len(boundary) >= 3 else None, obstacles,
-                                               self._node_b.settings.map_resolution_m)
+                                               self._controller.config.node.map_resolution_m)
         except ValueError as exc:
             self._rejects.reject("/uav/water_map", str(exc))
             return
         self.get_logger().info(f"distance field {self._field.shape[1]}x{self._field.shape[0]} for "
                                f"{len(obstacles)} obstacle(s) in {1e3 * (time.perf_counter() - t0):.0f} ms")
 
-    def _boat_state(self, odom: _Odom, current: GridCurrent | None, now: float) -> BoatState:
-        """Surge through the water: the ground velocity minus the current, along the bow, or the
-        modelled response to the last command while the two agree (surge.py)."""
-        c, s = math.cos(odom.yaw), math.sin(odom.yaw)
-        gx = c * odom.vx_body - s * odom.vy_body
-        gy = s * odom.vx_body + c * odom.vy_body
-        if current is not None:
-            cu = current(np.array([odom.x, odom.y]))
-            gx, gy = gx - float(cu[0]), gy - float(cu[1])
-        return BoatState(odom.x, odom.y, odom.yaw, self._surge.estimate(now, c * gx + s * gy), odom.wz)
-
-    def _obstacles_now(self, now: float) -> ObstacleSet | None:
-        if self._obstacles is None:
-            return None
-        t, ob = self._obstacles
-        if now - t > self._node_b.settings.obstacles_timeout_s:
-            return None
-        return ObstacleSet(ob.xy, ob.vel, ob.radius_m, age_s=max(0.0, now - t))
-
-    def _stop(self, now: float, why: str, *, warn: bool = True, status: SegmentStatus | None = None) -> None:
-        if warn:
-            self.get_logger().warning(f"zero command: {why}", throttle_duration_sec=5.0)
-        else:
-            self.get_logger().info(f"zero command: {why}", throttle_duration_sec=10.0)
-        self._progress.reset()
-        self._oscillation.reset()
-        self._publish_cmd(now, 0.0, 0.0)
-        if status is not None:
-            self._publish_target_marker(now, status)
-
-    def _request_replan(self, now: float, reason: int, detail: str, force: bool = False) -> None:
-        last = self._last_replan.get(reason, -math.inf)
-        if not force and now - last < self._node_b.settings.replan_min_interval_s:
-            return
-        self._last_replan[reason] = now
+    def _publish_replan(self, now: float, reason: int, detail: str) -> None:
         m = ReplanRequest()
         m.header.stamp = from_sec(max(now, 0.0))
         m.header.frame_id = "map"
@@ -480,17 +307,16 @@ class DwaControllerNode(Node):
         self._pub_replan.publish(m)
 
     # --- publishing ---------------------------------------------------------------------------
-    def _publish_cmd(self, now: float, v: float, w: float) -> None:
+    def _publish_cmd(self, now: float, out: ControllerOutput) -> None:
         m = TwistStamped()
         m.header.stamp = from_sec(max(now, 0.0))
         m.header.frame_id = "base_link"
-        m.twist.linear.x = float(v)
-        m.twist.angular.z = float(w)
+        m.twist.linear.x = float(out.v_mps)
+        m.twist.angular.z = float(out.w_radps)
         self._pub_cmd.publish(m)
-        self._surge.commanded(v)
 
     def _publish_debug(self, now: float, res: DwaResult, status: SegmentStatus, cycle_s: float) -> None:
-        ns = self._node_b.settings
+        ns = self._controller.config.node
         stamp = from_sec(max(now, 0.0))
         if ns.evaluation_every_n and self._cycle % ns.evaluation_every_n == 0:
             ev = DwaEvaluation()
@@ -543,7 +369,7 @@ class DwaControllerNode(Node):
         arr = MarkerArray()
         ro = res.rollouts
         n = ro.n_samples
-        k = min(self._node_b.settings.marker_rollouts, n)
+        k = min(self._controller.config.node.marker_rollouts, n)
         picks = np.unique(np.linspace(0, n - 1, k).round().astype(int)) if k > 0 else np.zeros(0, int)
         for j, i in enumerate(picks):
             col = _color(0.6, 0.6, 0.6, 0.5) if res.valid[i] else _color(1.0, 0.0, 0.0, 0.4)
