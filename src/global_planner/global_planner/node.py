@@ -5,13 +5,13 @@ Subscribes ``/uav/water_map`` (LATCHED), ``/predictor/predictions`` (STATE), ``/
 ``/uav/survey_status`` (LATCHED); publishes ``/planner/plan`` (asv_uav_msgs/CleaningPlan,
 LATCHED) and ``/planner/path`` (nav_msgs/Path, LATCHED, frame ``map``). Uses sim time.
 
-Callbacks validate and cache; a timer at ``rate_hz`` decides whether to (re)plan and plans with
-``planner.plan_mission``: first plan; new water map; a floater collected; the set of confirmed
-tracks changed; a prediction moved a planned intercept by more than ``replan_intercept_shift_m``;
-the boat is more than ``replan_path_deviation_m`` off the path; the controller asked
-(``/dwa/replan_request``); a survey finished; the next mission segment started; parameters
-changed. Replans are at least ``replan_min_interval_s`` apart (sim time) except the first plan,
-a new map and a new segment.
+Callbacks validate and cache; a timer at ``rate_hz`` asks :class:`replan.ReplanPolicy` whether
+to (re)plan (first plan; new water map; a floater collected; the set of confirmed tracks changed; a
+prediction moved a planned intercept by more than ``replan_intercept_shift_m``; the boat is more
+than ``replan_path_deviation_m`` off the path; the controller asked (``/dwa/replan_request``); a
+survey finished; the next mission segment started; parameters changed; at least
+``replan_min_interval_s`` apart except the first plan, a new map and a new segment) and plans
+with ``planner.plan_mission`` on a worker thread.
 
 ``final_targets_xy`` = [x0, y0, x1, y1, ...] are the mission's segment final targets in order. The
 node moves on to the next one when the boat is within ``arrive_radius_m`` of the current one and
@@ -23,10 +23,8 @@ with ``custom`` the use_band / use_apf / use_key_nodes / use_shortcut parameters
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import threading
-from dataclasses import dataclass, field
 
 import numpy as np
 from geometry_msgs.msg import Point, PoseStamped
@@ -46,83 +44,13 @@ from drift_predictor.query import PredictionQuery
 from asv_uav_msgs.msg import (CleaningPlan, CleaningTarget, DriftPredictionArray, FloaterCollected,
                               FloaterTrack, FloaterTrackArray, ReplanRequest, WaterMap)
 
-from .collision import CollisionSettings, CollisionWorld, check
-from .ordering import OrderSettings
-from .planner import STATUS_PLANNED, BoatMotion, MissionPlan, catch_reach_m, heading_target, plan_mission
-from .rrt import RrtSettings, VARIANTS
+from .collision import CollisionSettings, CollisionWorld
+from .planner import STATUS_PLANNED, BoatMotion, MissionPlan, heading_target, plan_mission
+from .replan import (PARAMETER_GROUPS, PARAMETERS_CHANGED, PlannerNodeSettings, ReplanInputs, ReplanPolicy,
+                     collected_reason, controller_reason, leg_settings, survey_done_reason)
 from .visibility import VisibilityGraph
 
-
-def _spec(description: str, lo=None, hi=None) -> dict:
-    return {"description": description, "lo": lo, "hi": hi}
-
-
-@dataclass(frozen=True)
-class PlannerNodeSettings:
-    variant: str = field(default="improved", metadata=_spec("rrt_star | improved | custom (custom: the use_* parameters)"))
-    final_targets_xy: tuple[float, ...] = field(default=(), metadata=_spec("segment final targets [x0, y0, x1, y1, ...], map ENU [m]"))
-    arrive_radius_m: float = field(default=0.4, metadata=_spec("the boat has reached a final target within this [m]", 0.01, 1000.0))
-    hull_radius_m: float = field(default=0.25, metadata=_spec("boat hull radius [m]", 0.01, 10.0))
-    safety_margin_m: float = field(default=0.5, metadata=_spec("clearance kept beyond the hull [m] (hull + margin = paper's 0.75 m)", 0.0, 50.0))
-    boat_speed_mps: float = field(default=0.8, metadata=_spec("boat maximum speed [m/s]", 0.01, 20.0))
-    capture_radius_m: float = field(default=0.35, metadata=_spec("the boat collects a floater this close to its centre [m]", 0.0, 10.0))
-    catch_margin_m: float = field(default=0.3, metadata=_spec(
-        "hull-to-reef/bank clearance the controller comes down to while homing on a floater (its "
-        "homing clearance): an intercept inside the safety margin counts as reachable when a point "
-        "within capture_radius_m of it keeps this clearance [m]", 0.0, 50.0))
-    cruise_speed_fraction: float = field(default=0.75, metadata=_spec("fraction of boat_speed_mps used to time intercepts", 0.05, 1.0))
-    sprint: bool = field(default=True, metadata=_spec(
-        "a plan that skips a target is made again with intercepts timed at boat_speed_mps, taken when it "
-        "collects more (a floater about to leave the area may be catchable only at full speed)"))
-    rate_hz: float = field(default=4.0, metadata=_spec("decision timer rate [1/sim s]", 0.1, 100.0))
-    replan_intercept_shift_m: float = field(default=0.5, metadata=_spec("replan when a planned intercept moved more than this [m]", 0.0, 1000.0))
-    replan_path_deviation_m: float = field(default=1.0, metadata=_spec("replan when the boat is this far off the path [m]", 0.0, 1000.0))
-    replan_min_interval_s: float = field(default=2.0, metadata=_spec("least time between replans [sim s]", 0.0, 3600.0))
-    odom_max_age_s: float = field(default=2.0, metadata=_spec("older odometry is rejected [sim s]", 0.01, 3600.0))
-    predictions_max_age_s: float = field(default=10.0, metadata=_spec("older predictions are rejected [sim s]", 0.01, 3600.0))
-    allow_start_escape: bool = field(default=True, metadata=_spec("a start inside the safety margin (not the reef) escapes to free space first"))
-    start_lead_max_s: float = field(default=3.0, metadata=_spec(
-        "the plan starts where the boat will be when the plan reaches it: the odometry's arc over the "
-        "last plan's planning time (sim s), at most this [s]; 0 = from where the boat is", 0.0, 60.0))
-    turn_rate_radps: float = field(default=1.0, metadata=_spec(
-        "the boat's top yaw rate (the controller's max_yaw_rate_radps): an escape from the safety "
-        "margin is the quickest one, its turn from the boat's heading included [rad/s]", 0.01, 100.0))
-    request_resurvey: bool = field(default=True, metadata=_spec("call /uav/survey when the next segment starts"))
-    retry_skipped_s: float = field(default=5.0, metadata=_spec(
-        "a plan that skipped a confirmed target is re-planned this often: a floater out of reach now "
-        "(behind a reef, in a sliver along a bank) may come within reach [sim s]; 0 = never", 0.0, 3600.0))
-    first_plan_wait_s: float = field(default=5.0, metadata=_spec("before the first confirmed track, wait this long (sim time) before planning straight to the final target [s]", 0.0, 3600.0))
-
-    def __post_init__(self) -> None:
-        check(self.variant in (*VARIANTS, "custom"), "variant", f"must be rrt_star, improved or custom, got {self.variant!r}")
-        check(len(self.final_targets_xy) % 2 == 0, "final_targets_xy", "needs pairs [x0, y0, x1, y1, ...]")
-        check(all(math.isfinite(v) for v in self.final_targets_xy), "final_targets_xy", "must be finite")
-        for name in ("arrive_radius_m", "hull_radius_m", "boat_speed_mps", "cruise_speed_fraction", "rate_hz",
-                     "odom_max_age_s", "predictions_max_age_s", "turn_rate_radps"):
-            check(math.isfinite(getattr(self, name)) and getattr(self, name) > 0.0, name, "must be > 0")
-        for name in ("safety_margin_m", "capture_radius_m", "catch_margin_m", "replan_intercept_shift_m",
-                     "replan_path_deviation_m", "replan_min_interval_s", "start_lead_max_s"):
-            check(math.isfinite(getattr(self, name)) and getattr(self, name) >= 0.0, name, "must be >= 0")
-
-    @property
-    def reach_tolerance_m(self) -> float:
-        return catch_reach_m(self.capture_radius_m, self.safety_margin_m, self.catch_margin_m)
-
-    @property
-    def final_targets(self) -> list[tuple[float, float]]:
-        v = self.final_targets_xy
-        return [(v[i], v[i + 1]) for i in range(0, len(v), 2)]
-
-
-def _point_to_polyline_distance(p: np.ndarray, path: np.ndarray) -> float:
-    if len(path) == 0:
-        return math.inf
-    if len(path) == 1:
-        return float(np.hypot(*(p - path[0])))
-    a, b = path[:-1], path[1:]
-    d = b - a
-    t = np.clip(((p - a) * d).sum(axis=1) / np.maximum((d * d).sum(axis=1), 1e-18), 0.0, 1.0)
-    return float(np.min(np.linalg.norm(a + t[:, None] * d - p, axis=1)))
+__all__ = ["GlobalPlannerNode", "PlannerNodeSettings", "main"]
 
 
 def _time_msg(t: float):
@@ -133,9 +61,9 @@ class GlobalPlannerNode(Node):
     def __init__(self) -> None:
         super().__init__("global_planner")
         self._rejects = RejectCounter(self.get_logger(), "global_planner")
-        self._node_binding = SettingsBinding(self, PlannerNodeSettings, on_change=self._params_changed)
-        self._rrt_binding = SettingsBinding(self, RrtSettings, on_change=self._params_changed)
-        self._order_binding = SettingsBinding(self, OrderSettings, on_change=self._params_changed)
+        b = {key: SettingsBinding(self, scls, prefix=prefix, on_change=self._params_changed)
+             for key, prefix, scls in PARAMETER_GROUPS}
+        self._node_binding, self._rrt_binding, self._order_binding = b["node"], b["rrt"], b["order"]
         s = self._node_binding.settings
         # cached inputs
         self._map_msg: WaterMap | None = None
@@ -145,16 +73,10 @@ class GlobalPlannerNode(Node):
         self._boat_xy: np.ndarray | None = None
         self._query: PredictionQuery | None = None
         self._track_status: dict[int, int] | None = None
-        self._pending: list[str] = []
-        self._plan_t_s = -math.inf
+        self._events: list[str] = []             # reasons noted by the callbacks since the last cycle
         self._survey_idle: str | None = None
-        # plan state
-        self._plan: MissionPlan | None = None
-        self._plan_ids: set[int] = set()
-        self._plan_id = 0
-        self._last_attempt_s = -math.inf
-        self._last_failed = False
-        self._segment = 0
+        # plan state (when to plan: the policy; the plan itself: self._policy.plan)
+        self._policy = ReplanPolicy(s)
         self._worker: threading.Thread | None = None
         self._worker_result: tuple = ()
         self._boat_motion: tuple | None = None   # (yaw [rad], ground velocity map (2,) [m/s], yaw rate [rad/s])
@@ -178,7 +100,8 @@ class GlobalPlannerNode(Node):
     def _params_changed(self, _new) -> None:
         if self._map_msg is not None:
             self._map_dirty = True               # clearance may have changed
-        self._pending.append("parameters changed")
+        self._policy.settings = self._node_binding.settings
+        self._events.append(PARAMETERS_CHANGED)
 
     def _on_map(self, msg: WaterMap) -> None:
         reason = check_header(msg.header, now_sec(self), max_age_s=None, max_future_s=1e9)
@@ -242,7 +165,7 @@ class GlobalPlannerNode(Node):
         if reason:
             self._rejects.reject("/asv/collected", reason)
             return
-        self._pending.append(f"floater collected (total {msg.count})")
+        self._events.append(collected_reason(msg.count))
 
     def _on_replan_request(self, msg: ReplanRequest) -> None:
         reason = check_header(msg.header, now_sec(self), max_age_s=30.0, frame_id=None)
@@ -251,13 +174,13 @@ class GlobalPlannerNode(Node):
             return
         names = {ReplanRequest.REASON_STUCK: "stuck", ReplanRequest.REASON_OSCILLATING: "oscillating",
                  ReplanRequest.REASON_BLOCKED: "blocked", ReplanRequest.REASON_SEGMENT_DONE: "segment done"}
-        self._pending.append(f"controller: {names.get(msg.reason, str(msg.reason))} {msg.detail}".strip())
+        self._events.append(controller_reason(names.get(msg.reason, str(msg.reason)), msg.detail))
 
     def _on_survey_status(self, msg: String) -> None:
         text = msg.data.strip()
         if text.startswith("idle") and text != self._survey_idle:
-            if self._survey_idle is not None or self._plan is not None:
-                self._pending.append(f"survey done ({text})")
+            if self._survey_idle is not None or self._policy.plan is not None:
+                self._events.append(survey_done_reason(text))
             self._survey_idle = text
 
     # ------------------------------------------------------------------ timer: decide and plan
@@ -288,7 +211,6 @@ class GlobalPlannerNode(Node):
                                f"{len(self._vis.vertices)} visibility vertices")
 
     def _tick(self) -> None:
-        s = self._node_binding.settings
         if self._worker is not None:
             if self._worker.is_alive():
                 return                      # a plan is being computed off the executor thread
@@ -296,62 +218,19 @@ class GlobalPlannerNode(Node):
             self._plan_latency_s = max(0.0, now_sec(self) - self._worker_result[1])
             self._finish_plan(*self._worker_result)
         now = now_sec(self)
-        reasons = []
-        if self._map_dirty:
+        map_changed = self._map_dirty
+        if map_changed:
             self._rebuild_world()
-            reasons.append("water map")
-        if self._world is None or self._boat_xy is None:
-            return
-        finals = s.final_targets
-        if not finals:
-            self.get_logger().warning("global_planner: no final_targets_xy set; not planning", throttle_duration_sec=10.0)
-            return
+        events, self._events = tuple(self._events), []
         ids = self._target_ids()
-        if self._plan is None and not ids and now < s.first_plan_wait_s:
-            return                          # the first survey frames are on their way: plan with targets
-        urgent = bool(reasons) or self._plan is None
-        if self._plan is None:
-            reasons.append("first plan")
-        # next segment: reached the current final target with nothing left to collect
-        self._segment = min(self._segment, len(finals) - 1)
-        final = np.asarray(finals[self._segment], dtype=float)
-        if (self._segment < len(finals) - 1 and float(np.hypot(*(self._boat_xy - final))) <= s.arrive_radius_m
-                and not ids):
-            self._segment += 1
-            final = np.asarray(finals[self._segment], dtype=float)
-            reasons.append(f"segment {self._segment} (final target {final[0]:.2f}, {final[1]:.2f})")
-            urgent = True
+        d = self._policy.step(ReplanInputs(now, self._boat_xy, self._world is not None, tuple(ids), self._query,
+                                           map_changed, events))
+        if d.warning is not None:
+            self.get_logger().warning(f"global_planner: {d.warning}", throttle_duration_sec=10.0)
+        if d.request_survey:
             self._request_survey()
-        reasons.extend(self._pending)
-        if self._plan is not None:
-            if set(ids) != self._plan_ids:
-                reasons.append("confirmed tracks changed")
-            if self._query is not None and self._plan.success:
-                known = set(self._query.track_ids())
-                for tg in self._plan.targets:
-                    if tg.status != STATUS_PLANNED or tg.track_id not in known:
-                        continue
-                    t_ic = tg.intercept_t_s if math.isfinite(tg.intercept_t_s) else tg.eta_s
-                    xy, _ = self._query.position(tg.track_id, t_ic)
-                    shift = float(np.hypot(*(np.asarray(xy) - tg.xy)))
-                    if shift > s.replan_intercept_shift_m:
-                        reasons.append(f"intercept of track {tg.track_id} moved {shift:.2f} m")
-                        break
-            if s.retry_skipped_s > 0.0 and now - self._plan_t_s >= s.retry_skipped_s:
-                skipped = [tg.track_id for tg in self._plan.targets
-                           if tg.status != STATUS_PLANNED and tg.track_id in ids]
-                if skipped:
-                    reasons.append(f"retry skipped track(s) {', '.join(str(i) for i in skipped)}")
-            dev = _point_to_polyline_distance(self._boat_xy, self._plan.path)
-            if dev > s.replan_path_deviation_m:
-                reasons.append(f"boat {dev:.2f} m off the path")
-        if not reasons:
-            return
-        if (not urgent or self._last_failed) and now - self._last_attempt_s < s.replan_min_interval_s:
-            return                                   # keep the reasons pending until the interval passed
-        self._pending.clear()
-        self._last_attempt_s = now
-        self._make_plan(now, final, ids, "; ".join(reasons))
+        if d.plan:
+            self._make_plan(now, d.final_xy, list(d.target_ids), d.reason)
 
     def _motion(self) -> BoatMotion | None:
         """The boat's motion for the planner: heading, velocity, yaw rate from odometry and the
@@ -364,8 +243,6 @@ class GlobalPlannerNode(Node):
                           turn_rate_radps=s.turn_rate_radps)
 
     def _request_survey(self) -> None:
-        if not self._node_binding.settings.request_resurvey:
-            return
         if not self._survey.service_is_ready():
             self.get_logger().warning("global_planner: /uav/survey is not available; no re-survey requested")
             return
@@ -380,12 +257,10 @@ class GlobalPlannerNode(Node):
         node's clock and subscriptions meanwhile. The timer publishes the result when it is done
         (_finish_plan); the controller keeps following the previous plan until then."""
         s = self._node_binding.settings
-        base = self._rrt_binding.settings
-        rrt = base if s.variant == "custom" else RrtSettings.for_variant(s.variant, base=base)
-        rrt = dataclasses.replace(rrt, seed=(base.seed + self._plan_id) % (2**31))
+        rrt = leg_settings(s, self._rrt_binding.settings, self._policy.plan_id)
         speed = s.boat_speed_mps * s.cruise_speed_fraction
         args = (self._world, np.array(self._boat_xy), now, final, self._query if ids else None, rrt, speed)
-        heading = heading_target(self._plan, ids)     # keeps its place first in the order, and its meeting place
+        heading = heading_target(self._policy.plan, ids)     # keeps its place first in the order, and its meeting place
         kwargs = dict(vis=self._vis, track_ids=list(ids), order=self._order_binding.settings,
                       allow_start_escape=s.allow_start_escape, reach_tolerance_m=s.reach_tolerance_m,
                       prefer_first=heading.track_id if heading is not None else None,
@@ -404,32 +279,18 @@ class GlobalPlannerNode(Node):
 
     def _finish_plan(self, plan: MissionPlan | Exception, now: float, ids: list[int], reason: str) -> None:
         s = self._node_binding.settings
-        if isinstance(plan, Exception):
-            self._last_failed = True
-            self._pending.append("retry after a failed plan")
-            self.get_logger().error(f"global_planner: planner raised {plan!r} ({reason})")
+        landed = self._policy.plan_landed(plan, now, ids, self._target_ids())
+        if landed.error is not None:
+            self.get_logger().error(f"global_planner: planner raised {landed.error} ({reason})")
             return
-        if set(self._target_ids()) != set(ids):
-            # a target was collected or confirmed while planning: plan again at once. The plan is
-            # still published when it succeeded -- it is better than the one the controller
-            # follows now (a collected target in it is skipped by the controller).
-            self._pending.append("targets changed while planning")
-            self._last_attempt_s = -math.inf
-        self._last_failed = not plan.success
-        if not plan.success:
-            if "retry after a failed plan" not in self._pending:
-                self._pending.append("retry after a failed plan")   # after replan_min_interval_s
+        if not landed.accepted:
             self.get_logger().error(f"global_planner: planning failed ({reason}): {plan.failure_reason} "
                                     f"[{plan.planning_time_s:.2f} s]", throttle_duration_sec=5.0)
             return
-        self._plan = plan
-        self._plan_t_s = now
-        self._plan_ids = set(ids)
-        self._plan_id += 1
         self._publish(plan, now, reason, s.variant)
         n_planned = sum(1 for t in plan.targets if t.status == STATUS_PLANNED)
         self.get_logger().info(
-            f"global_planner: plan {self._plan_id} ({reason}): {n_planned} target(s), "
+            f"global_planner: plan {landed.plan_id} ({reason}): {n_planned} target(s), "
             f"{len(plan.targets) - n_planned} skipped, {plan.length_m:.1f} m, eta {plan.eta_final_s:.1f} s, "
             f"{plan.iterations} iterations, {plan.node_count} nodes, planned in {plan.planning_time_s:.3f} s"
             + (" (intercepts timed at full speed: the cruise-speed plan skipped more)" if plan.sprinted else "")
@@ -453,7 +314,7 @@ class GlobalPlannerNode(Node):
             path.poses.append(ps)
         msg = CleaningPlan()
         msg.header = path.header
-        msg.plan_id = self._plan_id
+        msg.plan_id = self._policy.plan_id
         msg.planner = variant
         msg.replan_reason = reason
         for t in plan.targets:
