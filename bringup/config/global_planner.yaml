@@ -1,28 +1,11 @@
-# ROS parameters of the global_planner node (python -m global_planner.node).
+# ROS parameters of the global_planner node (python -m global_planner.node): overrides only.
+# The tuned values are the defaults of the settings dataclasses (global_planner.replan.PlannerNodeSettings,
+# global_planner.rrt.RrtSettings, global_planner.ordering.OrderSettings).
 # The orchestrator adds use_sim_time, variant, seed, final_targets_xy, arrive_radius_m,
-# hull_radius_m, capture_radius_m and boat_speed_mps. Every other parameter defaults to its settings dataclass
-# (global_planner.rrt.RrtSettings, global_planner.ordering.OrderSettings,
-# global_planner.node.PlannerNodeSettings); the values below are those defaults, listed to be tuned.
+# hull_radius_m, capture_radius_m and boat_speed_mps.
 # Floats must be written with a decimal point (ROS parameter types).
 global_planner:
   ros__parameters:
-    # node (PlannerNodeSettings)
-    safety_margin_m: 0.5            # hull 0.25 + 0.5 = the paper's safety distance 0.75 m
-    catch_margin_m: 0.3             # hull clearance while homing (the DWA's homing clearance): intercepts within
-                                    # capture radius + (0.5 - 0.3) m of the free space count as reachable
-    cruise_speed_fraction: 0.75     # intercepts are timed at this fraction of boat_speed_mps
-    sprint: true                    # a plan that skips a target is tried again with intercepts at boat_speed_mps
-    rate_hz: 4.0
-    replan_intercept_shift_m: 1.0
-    replan_path_deviation_m: 1.0
-    replan_min_interval_s: 2.0
-    retry_skipped_s: 5.0            # a plan that skipped a confirmed target is re-planned this often
-    odom_max_age_s: 2.0
-    predictions_max_age_s: 10.0
-    allow_start_escape: true
-    start_lead_max_s: 3.0           # plans start where the boat will be when they land (last planning time, capped)
-    turn_rate_radps: 1.0            # the DWA's max_yaw_rate_radps: an escape is the quickest one, turn included
-    request_resurvey: true
     # RRT* (RrtSettings); variant rrt_star|improved sets the four use_* switches
     step_size_m: 0.5
     max_iterations: 50000           # paper, Table 5

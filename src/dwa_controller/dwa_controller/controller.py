@@ -62,7 +62,8 @@ class NodeSettings:
     require_map, hold_evade_margin_m, replan_min_interval_s and surge_model_tolerance_mps; the
     node the rest (timer rate, distance-field resolution, debug output)."""
     rate_hz: float = field(default=10.0, metadata=_spec("control rate [1/sim s]", 0.1, 200.0))
-    odom_timeout_s: float = field(default=0.5, metadata=_spec("odometry older than this stops the boat [sim s]", 0.01, 60.0))
+    odom_timeout_s: float = field(default=1.0, metadata=_spec(
+        "odometry older than this stops the boat (10+ missed 20 Hz updates) [sim s]", 0.01, 60.0))
     plan_timeout_s: float = field(default=0.0, metadata=_spec("a plan older than this stops the boat; 0 = never stale [sim s]", 0.0, 1e6))
     obstacles_timeout_s: float = field(default=1.0, metadata=_spec("obstacle lists older than this are dropped [sim s]", 0.01, 60.0))
     flow_timeout_s: float = field(default=120.0, metadata=_spec("a current estimate older than this counts as none [sim s]", 0.1, 1e6))

@@ -328,15 +328,11 @@ class ClearanceSettings:
         "clearance beyond which the cost is 0 [m]", 0.01, 100.0))
     contact_margin_m: float = field(default=0.05, metadata=_spec(
         "a rollout closer than this (hull to obstacle) is a collision [m]", 0.0, 10.0))
-    lookahead_s: float = field(default=0.0, metadata=_spec(
-        "moving obstacles only: the check continues each rollout this much longer at its final "
-        "ground velocity (0 = the horizon only) [s]", 0.0, 60.0))
 
     def __post_init__(self) -> None:
         _finite_nonneg(self.weight, "weight")
         _positive(self.range_m, "range_m")
         _finite_nonneg(self.contact_margin_m, "contact_margin_m")
-        _finite_nonneg(self.lookahead_s, "lookahead_s")
 
 
 class _ClearanceCritic(_WeightedCritic):
@@ -386,11 +382,18 @@ class ReefClearanceCritic(_ClearanceCritic):
 
 @dataclass(frozen=True)
 class ObstacleClearanceSettings(ClearanceSettings):
+    lookahead_s: float = field(default=3.0, metadata=_spec(
+        "the check continues each rollout this much longer at its final ground velocity, so an "
+        "obstacle closing in just beyond the horizon is seen (0 = the horizon only) [s]", 0.0, 60.0))
     turn_back_check: bool = field(default=True, metadata=_spec(
         "the contact check also assumes every obstacle may turn back now (a shuttle reversing at "
         "the end of its lane, a boat changing course), over the horizon: the boat keeps the room to "
         "stop or turn away behind an obstacle it follows; the cost is the constant-velocity "
         "prediction's"))
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _finite_nonneg(self.lookahead_s, "lookahead_s")
 
 
 class ObstacleClearanceCritic(_ClearanceCritic):

@@ -81,7 +81,7 @@ class DwaSettings:
         "bow-to-goal angle above which the top speed is lowered (turn before going fast) [rad]", 0.0, 3.2))
     turn_slowdown_full_rad: float = field(default=1.4, metadata=_spec(
         "bow-to-goal angle at which the top speed is down to turn_speed_mps [rad]", 0.0, 3.2))
-    turn_speed_mps: float = field(default=0.2, metadata=_spec(
+    turn_speed_mps: float = field(default=0.35, metadata=_spec(
         "top speed while the goal is far off the bow [m/s]", 0.0, 10.0))
     velocity_response: str = field(default="ramp", metadata=_spec(
         "rollout velocity model: ramp (acceleration-limited approach to the command) or instant"))

@@ -42,8 +42,8 @@ TRACK_TENTATIVE, TRACK_CONFIRMED, TRACK_LOST, TRACK_COLLECTED = 0, 1, 2, 3
 @dataclass(frozen=True)
 class SegmentSettings:
     arrive_radius_m: float = field(default=0.4, metadata=_spec("final target reached within this distance [m]", 0.01, 100.0))
-    homing_radius_m: float = field(default=2.0, metadata=_spec("home on the tracked floater within this distance [m]", 0.0, 100.0))
-    homing_speed_mps: float = field(default=0.5, metadata=_spec("top speed while homing on a floater [m/s]", 0.01, 10.0))
+    homing_radius_m: float = field(default=1.5, metadata=_spec("home on the tracked floater within this distance [m]", 0.0, 100.0))
+    homing_speed_mps: float = field(default=0.6, metadata=_spec("top speed while homing on a floater [m/s]", 0.01, 10.0))
     lookahead_m: float = field(default=3.0, metadata=_spec("local goal distance ahead along the segment [m]", 0.0, 100.0))
     lookahead_step_m: float = field(default=0.25, metadata=_spec(
         "a local goal out of sight is pulled back along the path by this much at a time [m]", 0.01, 100.0))

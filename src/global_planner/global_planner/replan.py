@@ -56,7 +56,7 @@ class PlannerNodeSettings:
         "a plan that skips a target is made again with intercepts timed at boat_speed_mps, taken when it "
         "collects more (a floater about to leave the area may be catchable only at full speed)"))
     rate_hz: float = field(default=4.0, metadata=_spec("decision timer rate [1/sim s]", 0.1, 100.0))
-    replan_intercept_shift_m: float = field(default=0.5, metadata=_spec("replan when a planned intercept moved more than this [m]", 0.0, 1000.0))
+    replan_intercept_shift_m: float = field(default=1.0, metadata=_spec("replan when a planned intercept moved more than this [m]", 0.0, 1000.0))
     replan_path_deviation_m: float = field(default=1.0, metadata=_spec("replan when the boat is this far off the path [m]", 0.0, 1000.0))
     replan_min_interval_s: float = field(default=2.0, metadata=_spec("least time between replans [sim s]", 0.0, 3600.0))
     odom_max_age_s: float = field(default=2.0, metadata=_spec("older odometry is rejected [sim s]", 0.01, 3600.0))
