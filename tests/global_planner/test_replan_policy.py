@@ -154,6 +154,24 @@ def test_an_intercept_the_prediction_moved_replans(seed, shift_fraction):
         assert d.reason.startswith("intercept of track 1 moved")
 
 
+def test_an_intercept_time_already_past_is_no_reason():
+    """The boat is late: the floater has drifted on from the meeting place (the prediction starts
+    now), which says nothing new about the prediction."""
+    policy = ReplanPolicy(SETTINGS)
+    ic = np.array([5.0, 0.5])
+    drifting = PredictionQuery([TrackPrediction(1, np.array([20.0, 40.0]), np.array([[5.0, 2.5], [5.0, 4.5]]),
+                                                np.broadcast_to(np.eye(2) * 1e-4, (2, 2, 2)))])
+    planned(policy, 10.0, ids=(1,), query=static_query({1: tuple(ic)}),
+            p=plan([target(1, ic, 16.0)], path=((0, 0), tuple(ic), (10, 0))))
+    assert not step(policy, 20.0, boat=(4.0, 0.4), ids=(1,), query=drifting).plan
+    # ahead of the boat the same prediction is a reason
+    late = ReplanPolicy(SETTINGS)
+    planned(late, 10.0, ids=(1,), query=static_query({1: tuple(ic)}),
+            p=plan([target(1, ic, 30.0)], path=((0, 0), tuple(ic), (10, 0))))
+    d = step(late, 20.0, boat=(4.0, 0.4), ids=(1,), query=drifting)
+    assert d.plan and d.reason == "intercept of track 1 moved 3.00 m"
+
+
 @pytest.mark.parametrize("retry", [0.0, 5.0])
 def test_a_skipped_target_is_retried_every_retry_skipped_s(retry):
     policy = ReplanPolicy(PlannerNodeSettings(final_targets_xy=FINAL, retry_skipped_s=retry))

@@ -12,8 +12,8 @@ A cycle plans when there is a reason:
   final target with nothing left to collect; a re-survey is requested then, ``request_resurvey``);
 - reasons noted since the last plan (:meth:`ReplanInputs.events`: a floater collected, a controller
   request, a survey done, parameters changed, a failed plan, targets changed while planning);
-- the set of confirmed targets differs from the plan's; a prediction moved a planned intercept by
-  more than ``replan_intercept_shift_m``; every ``retry_skipped_s`` while the plan skips a confirmed
+- the set of confirmed targets differs from the plan's; a prediction moved a planned intercept
+  still ahead by more than ``replan_intercept_shift_m``; every ``retry_skipped_s`` while the plan skips a confirmed
   target; the boat more than ``replan_path_deviation_m`` off the path.
 
 Plans are at least ``replan_min_interval_s`` apart (input time), except urgent ones (the first
@@ -238,7 +238,7 @@ class ReplanPolicy:
         out = []
         if set(ids) != self._plan_ids:
             out.append("confirmed tracks changed")
-        shift = self._intercept_shift(query)
+        shift = self._intercept_shift(now, query)
         if shift is not None:
             out.append(shift)
         if s.retry_skipped_s > 0.0 and now - self._plan_t_s >= s.retry_skipped_s:
@@ -250,8 +250,12 @@ class ReplanPolicy:
             out.append(f"boat {dev:.2f} m off the path")
         return out
 
-    def _intercept_shift(self, query) -> str | None:
-        """The first planned intercept the prediction moved by more than replan_intercept_shift_m."""
+    def _intercept_shift(self, now: float, query) -> str | None:
+        """The first planned intercept still ahead that the prediction moved by more than
+        replan_intercept_shift_m. An intercept time already past is left alone: the prediction
+        starts now, so "where the floater is at the intercept time" would be where it is now --
+        the measure would be the boat's lateness, not a new prediction; the controller homes on
+        the floater it is late for (and gives it up after homing_timeout_s)."""
         if query is None or not self.plan.success:
             return None
         known = set(query.track_ids())
@@ -259,6 +263,8 @@ class ReplanPolicy:
             if tg.status != STATUS_PLANNED or tg.track_id not in known:
                 continue
             t_ic = tg.intercept_t_s if math.isfinite(tg.intercept_t_s) else tg.eta_s
+            if not t_ic > now:
+                continue
             xy, _ = query.position(tg.track_id, t_ic)
             shift = float(np.hypot(*(np.asarray(xy) - tg.xy)))
             if shift > self.settings.replan_intercept_shift_m:
