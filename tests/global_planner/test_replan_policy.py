@@ -186,13 +186,15 @@ def test_a_skipped_target_is_retried_every_retry_skipped_s(retry):
         assert d.reason == "retry skipped track(s) 2"
 
 
-@pytest.mark.parametrize("off, replans", [(0.5, False), (0.99, False), (1.01, True), (3.0, True)])
-def test_a_boat_off_the_path_replans(off, replans):
-    policy = ReplanPolicy(SETTINGS)
+@pytest.mark.parametrize("limit", [1.0, 2.0])
+@pytest.mark.parametrize("fraction", [0.5, 0.99, 1.01, 3.0])
+def test_a_boat_off_the_path_replans(limit, fraction):
+    policy = ReplanPolicy(PlannerNodeSettings(final_targets_xy=FINAL, replan_path_deviation_m=limit))
     planned(policy, 10.0)
-    d = step(policy, 12.0, boat=(4.0, off))
-    assert d.plan == replans
-    if replans:
+    off = fraction * limit
+    d = step(policy, 12.0, boat=(4.0, -off))
+    assert d.plan == (fraction > 1.0)
+    if d.plan:
         assert d.reason == f"boat {off:.2f} m off the path"
 
 

@@ -57,7 +57,9 @@ class PlannerNodeSettings:
         "collects more (a floater about to leave the area may be catchable only at full speed)"))
     rate_hz: float = field(default=4.0, metadata=_spec("decision timer rate [1/sim s]", 0.1, 100.0))
     replan_intercept_shift_m: float = field(default=1.0, metadata=_spec("replan when a planned intercept moved more than this [m]", 0.0, 1000.0))
-    replan_path_deviation_m: float = field(default=1.0, metadata=_spec("replan when the boat is this far off the path [m]", 0.0, 1000.0))
+    replan_path_deviation_m: float = field(default=2.0, metadata=_spec(
+        "replan when the boat is this far off the path [m]; more than the controller's homing_radius_m "
+        "(1.5 m): homing on a floater and turning round leave the path on purpose", 0.0, 1000.0))
     replan_min_interval_s: float = field(default=2.0, metadata=_spec("least time between replans [sim s]", 0.0, 3600.0))
     odom_max_age_s: float = field(default=2.0, metadata=_spec("older odometry is rejected [sim s]", 0.01, 3600.0))
     predictions_max_age_s: float = field(default=10.0, metadata=_spec("older predictions are rejected [sim s]", 0.01, 3600.0))
