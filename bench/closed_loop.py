@@ -29,7 +29,7 @@ from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 
 from asv_bringup.closed_loop import ClosedLoop, LoopSettings  # noqa: E402
 from asv_sim.scenario import SCENARIO_DIR, load_scenario, resolve_scenario  # noqa: E402
-from dwa_controller.critics import CRITIC_TYPES  # noqa: E402
+from dwa_controller.controller import ControllerConfig  # noqa: E402
 
 
 def suite_scenarios() -> list[str]:
@@ -43,29 +43,26 @@ def _typed(old, text: str):
 
 
 def build_settings(assignments: list[str], planner: str) -> LoopSettings:
-    """--set group.name=value: group is loop, dwa, segments, progress, rrt, order or critics.<critic>."""
-    s = LoopSettings.from_config(planner_variant=planner)
-    critics = dict(s.critic_overrides)
+    """--set group.name=value: group is node, dwa, segments, progress or critics.<critic> (the
+    controller's), planner, rrt or order (the planner's), or prediction."""
+    s = LoopSettings.from_config()
+    s = dataclasses.replace(s, planner=dataclasses.replace(s.planner, variant=planner))
+    groups = s.controller.groups()
     for a in assignments:
         key, sep, value = a.partition("=")
         if not sep:
             raise SystemExit(f"--set {a!r}: expected group.name=value")
-        parts = key.split(".")
-        if parts[0] == "critics" and len(parts) == 3:
-            name, attr = parts[1], parts[2]
-            if name not in CRITIC_TYPES:
-                raise SystemExit(f"--set {a!r}: unknown critic {name!r}")
-            base = critics.get(name) or CRITIC_TYPES[name][1]()
-            critics[name] = dataclasses.replace(base, **{attr: _typed(getattr(base, attr), value)})
-        elif parts[0] == "loop" and len(parts) == 2:
-            s = dataclasses.replace(s, **{parts[1]: _typed(getattr(s, parts[1]), value)})
-        elif parts[0] in ("dwa", "segments", "progress", "rrt", "order") and len(parts) == 2:
-            group = getattr(s, parts[0])
-            s = dataclasses.replace(s, **{parts[0]: dataclasses.replace(
-                group, **{parts[1]: _typed(getattr(group, parts[1]), value)})})
+        group, _, attr = key.rpartition(".")
+        if group in groups:
+            base = groups[group]
+            groups[group] = dataclasses.replace(base, **{attr: _typed(getattr(base, attr), value)})
+        elif group in ("planner", "rrt", "order", "prediction"):
+            base = getattr(s, group)
+            s = dataclasses.replace(s, **{group: dataclasses.replace(base, **{attr: _typed(getattr(base, attr), value)})})
         else:
-            raise SystemExit(f"--set {a!r}: unknown group (loop, dwa, segments, progress, rrt, order, critics.<name>)")
-    return dataclasses.replace(s, critic_overrides=critics)
+            raise SystemExit(f"--set {a!r}: unknown group (node, dwa, segments, progress, critics.<name>, "
+                             f"planner, rrt, order, prediction)")
+    return dataclasses.replace(s, controller=ControllerConfig.from_groups(groups))
 
 
 def run_one(job):

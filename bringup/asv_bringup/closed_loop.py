@@ -4,17 +4,22 @@ What it is for: the controller's and planner's behaviour on whole missions, quic
 deterministically, against the simulator's truth -- for tests (a boat that stalls next to a reef
 or never catches a drifting floater fails them) and for tuning (``bench/closed_loop.py``). What it
 leaves out on purpose, so that a failure here is the controller's or the planner's own: perception
-(the tracks are the true floater positions and velocities), the flow estimate (the DWA and the
-drift prediction get the true current), MAVLink and the message transport, and planning time (a
-plan is ready in the same control cycle). The whole system with all of those is
-``bringup/run_all.py``.
+(the tracks are the true floater positions and velocities, every moving obstacle is seen), the
+flow estimate (the DWA and the drift prediction get the true current), MAVLink and the message
+transport, and planning time (a plan lands in the cycle that asked for it). The whole system with
+all of those is ``bringup/run_all.py``.
 
-The loop mirrors the nodes' logic: the global planner (``plan_mission``) plans on the first
-cycle, when a segment is done, when the controller asks (stuck, blocked, oscillating), when a
-planned intercept moved by more than ``replan_intercept_shift_m`` and every ``retry_skipped_s``
-while a plan skips an active floater; the controller runs the
-segment manager, progress and oscillation checks with their recoveries, and the DWA at
-``rate_hz``; the simulator steps at its own dt in between.
+The loop holds no decision of its own. It converts the World to the cores' inputs, the way the
+nodes convert their messages, and back:
+
+- the planner node's ReplanPolicy (``global_planner.replan``) at its ``rate_hz``, with the
+  events the planner node would have heard (a floater collected, the controller's replan
+  requests), and ``plan_mission`` when the policy says so;
+- the controller node's LocalController (``dwa_controller.controller``) at its ``rate_hz``;
+- the simulator stepping at its own dt in between.
+
+Settings: the nodes' parameter files (bringup/config/*.yaml over the dataclass defaults) and, per
+scenario, what the orchestrator passes the two nodes (``orchestrator.node_overrides``).
 """
 from __future__ import annotations
 
@@ -24,88 +29,81 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from asv_sim.scenario import Scenario
 from asv_sim.world import ACTIVE, RUNNING, STARTING, MissionSnapshot, World
+from drift_predictor.prediction import PredictionSettings
 from drift_predictor.query import PredictionQuery, TrackPrediction
+from dwa_controller import controller as ctl
+from dwa_controller.controller import ControllerConfig, ControllerInputs, LocalController, OdomSample, Stamped
 from dwa_controller.costmap import build_distance_field
-from dwa_controller.critics import CRITIC_TYPES, ObstacleSet, default_critics
-from dwa_controller.dwa import BoatState, DwaPlanner, DwaSettings, LocalProblem, hold_threatened
-from dwa_controller.progress import OscillationChecker, ProgressChecker, ProgressSettings, Recovery
-from dwa_controller.segments import (TRACK_CONFIRMED, CollectedEvent, PlanInput, SegmentManager,
-                                     SegmentSettings, TrackInfo)
+from dwa_controller.critics import ObstacleSet
+from dwa_controller.progress import Recovery
+from dwa_controller.segments import TRACK_CONFIRMED, CollectedEvent, PlanInput, TrackInfo
+from global_planner import replan as rp
 from global_planner.collision import CollisionSettings, CollisionWorld
-from global_planner.planner import STATUS_PLANNED, BoatMotion, catch_reach_m, heading_target, plan_mission
 from global_planner.ordering import OrderSettings
+from global_planner.planner import STATUS_PLANNED, BoatMotion, heading_target, plan_mission
+from global_planner.replan import PlannerNodeSettings, ReplanInputs, ReplanPolicy, leg_settings
 from global_planner.rrt import RrtSettings
 from global_planner.visibility import VisibilityGraph
 
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "config"
+from .config import CONFIG_DIR, node_parameters, settings_from
+from .orchestrator import RunOptions, node_overrides
 
 
 @dataclass(frozen=True)
 class LoopSettings:
-    rate_hz: float = 10.0                  # controller rate [1/sim s]
-    cruise_speed_fraction: float = 0.75    # planner: intercepts timed at this fraction of v_max
-    sprint: bool = True                    # planner: a plan that skips a target is tried at v_max too
-    safety_margin_m: float = 0.5           # planner: clearance = hull + this [m]
-    catch_margin_m: float = 0.3            # planner: hull clearance while homing (intercept reach) [m]
-    replan_intercept_shift_m: float = 1.0
-    replan_min_interval_s: float = 2.0
-    retry_skipped_s: float = 5.0           # a plan that skipped an active floater is re-planned this often
-    prediction_horizon_s: float = 120.0
-    prediction_step_s: float = 1.0
-    planner_variant: str = "improved"
-    dwa: DwaSettings = field(default_factory=DwaSettings)
-    segments: SegmentSettings = field(default_factory=SegmentSettings)
-    progress: ProgressSettings = field(default_factory=ProgressSettings)
+    """The two nodes' settings (and the predictor's horizon for the true-drift predictions)."""
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    planner: PlannerNodeSettings = field(default_factory=PlannerNodeSettings)
     rrt: RrtSettings = field(default_factory=RrtSettings)
     order: OrderSettings = field(default_factory=OrderSettings)
-    critic_overrides: dict = field(default_factory=dict)    # critic name -> settings instance
+    prediction: PredictionSettings = field(default_factory=PredictionSettings)
+    prediction_period_s: float = 0.5       # the predictor node's node.publish_period_s (PredictorNodeSettings)
+
+    def planner_groups(self) -> dict[str, object]:
+        """The planner's settings keyed like global_planner.replan.PARAMETER_GROUPS."""
+        return {"node": self.planner, "rrt": self.rrt, "order": self.order}
 
     @classmethod
     def from_config(cls, config_dir: Path = CONFIG_DIR, **overrides) -> "LoopSettings":
-        """The settings the nodes run with: bringup/config/dwa_controller.yaml and
-        global_planner.yaml, read the way the nodes' parameter bindings read them."""
-        dwa = _flat_params(config_dir / "dwa_controller.yaml", "dwa_controller")
-        gp = _flat_params(config_dir / "global_planner.yaml", "global_planner")
-        critics = {name: _pick(scls, dwa, f"critics.{name}.") for name, (_c, scls) in CRITIC_TYPES.items()}
+        """The settings the nodes run with: bringup/config/dwa_controller.yaml,
+        global_planner.yaml and drift_predictor.yaml, read the way the nodes' parameter bindings
+        read them."""
+        dwa = node_parameters("dwa_controller", config_dir)
+        gp = node_parameters("global_planner", config_dir)
+        pred = node_parameters("drift_predictor", config_dir)
+        planner = {key: settings_from(scls, gp, prefix) for key, prefix, scls in rp.PARAMETER_GROUPS}
         base = dict(
-            rate_hz=float(dwa.get("rate_hz", cls.rate_hz)),
-            cruise_speed_fraction=float(gp.get("cruise_speed_fraction", cls.cruise_speed_fraction)),
-            sprint=bool(gp.get("sprint", cls.sprint)),
-            safety_margin_m=float(gp.get("safety_margin_m", cls.safety_margin_m)),
-            catch_margin_m=float(gp.get("catch_margin_m", cls.catch_margin_m)),
-            replan_intercept_shift_m=float(gp.get("replan_intercept_shift_m", cls.replan_intercept_shift_m)),
-            replan_min_interval_s=float(gp.get("replan_min_interval_s", cls.replan_min_interval_s)),
-            retry_skipped_s=float(gp.get("retry_skipped_s", cls.retry_skipped_s)),
-            dwa=_pick(DwaSettings, dwa, ""), segments=_pick(SegmentSettings, dwa, ""),
-            progress=_pick(ProgressSettings, dwa, "progress."), rrt=_pick(RrtSettings, gp, ""),
-            order=_pick(OrderSettings, gp, ""), critic_overrides=critics)
+            controller=ControllerConfig.from_groups(
+                {key: settings_from(scls, dwa, prefix) for key, prefix, scls in ctl.PARAMETER_GROUPS}),
+            planner=planner["node"], rrt=planner["rrt"], order=planner["order"],
+            prediction=settings_from(PredictionSettings, pred, ""),
+            prediction_period_s=float(pred.get("node.publish_period_s", cls.prediction_period_s)))
         base.update(overrides)
         return cls(**base)
 
-
-def _flat_params(path: Path, node: str) -> dict:
-    doc = yaml.safe_load(path.read_text()) or {}
-    out: dict = {}
-
-    def walk(d: dict, prefix: str) -> None:
-        for k, v in d.items():
-            if isinstance(v, dict):
-                walk(v, f"{prefix}{k}.")
-            else:
-                out[f"{prefix}{k}"] = v
-    walk(doc.get(node, {}).get("ros__parameters", {}), "")
-    return out
+    def for_scenario(self, scenario: Scenario, seed: int) -> "LoopSettings":
+        """With what the orchestrator passes the planner and the controller for this scenario and
+        seed (parameters given on the command line win over the parameter files)."""
+        params = scenario_parameters(scenario, seed, self.planner.variant)
+        dwa, gp = params["dwa_controller"], params["global_planner"]
+        groups, pgroups = self.controller.groups(), self.planner_groups()
+        controller = ControllerConfig.from_groups(
+            {key: settings_from(scls, dwa, prefix, base=groups[key]) for key, prefix, scls in ctl.PARAMETER_GROUPS})
+        planner = {key: settings_from(scls, gp, prefix, base=pgroups[key]) for key, prefix, scls in rp.PARAMETER_GROUPS}
+        return dataclasses.replace(self, controller=controller, planner=planner["node"], rrt=planner["rrt"],
+                                   order=planner["order"])
 
 
-def _pick(settings_type, params: dict, prefix: str):
-    """settings_type built from the params under prefix (its fields only; the rest default)."""
-    names = {f.name for f in dataclasses.fields(settings_type)}
-    kw = {k[len(prefix):]: v for k, v in params.items() if k.startswith(prefix) and k[len(prefix):] in names}
-    return settings_type(**kw)
+def scenario_parameters(scenario: Scenario, seed: int, variant: str) -> dict[str, dict]:
+    """The parameters the orchestrator passes each node for this scenario (node_overrides)."""
+    opts = RunOptions(scenario_name=scenario.name, scenario_path=Path(scenario.path), seed=seed, rtf=1.0,
+                      timeout_s=float(scenario.timeout_s), nodes=(), record=False, domain_id=None, mavlink_port=0,
+                      predict="field", planner=variant, viewer=False, out_dir=Path("."), start_timeout_s=0.0,
+                      max_restarts=0, flags={})
+    return node_overrides(scenario, opts, "")
 
 
 @dataclass
@@ -143,184 +141,136 @@ class ClosedLoop:
     def __init__(self, scenario: Scenario, *, seed: int = 0, settings: LoopSettings = LoopSettings()) -> None:
         self.scenario = scenario
         self.seed = seed
-        self.s = settings
+        self.s = settings.for_scenario(scenario, seed)
+        gp = self.s.planner
         self.world = World(scenario, seed=seed)
         self.cworld = CollisionWorld.from_scenario(scenario, CollisionSettings(
-            hull_radius_m=scenario.hull_radius_m, safety_margin_m=settings.safety_margin_m))
-        boundary = list(scenario.area_shape.exterior.coords)[:-1]
-        reefs = [list(r.polygon) for r in scenario.reefs]
+            hull_radius_m=gp.hull_radius_m, safety_margin_m=gp.safety_margin_m))
         self.vis = VisibilityGraph(self.cworld)
-        self.field = build_distance_field(boundary, reefs, 0.05)
-        dwa = dataclasses.replace(settings.dwa, max_speed_mps=scenario.max_speed_mps,
-                                  max_accel_mps2=scenario.max_accel_mps2, hull_radius_m=scenario.hull_radius_m,
-                                  capture_radius_m=scenario.capture_radius_m)
-        self.dwa = DwaPlanner(dwa, default_critics(settings.critic_overrides))
-        self.segments = SegmentManager(dataclasses.replace(settings.segments,
-                                                           arrive_radius_m=scenario.arrive_radius_m))
-        self.progress = ProgressChecker(settings.progress)
-        self.oscillation = OscillationChecker(settings.progress)
-        self.recovery = Recovery(settings.progress)
-        self.plan = None
-        self.plan_id = 0
-        self.plan_ids: set[int] = set()
-        self.final_index = 0
+        boundary = list(scenario.area_shape.exterior.coords)[:-1]
+        self.field = build_distance_field(boundary, [list(r.polygon) for r in scenario.reefs],
+                                          self.s.controller.node.map_resolution_m)
+        self.controller = LocalController(self.s.controller)
+        self.policy = ReplanPolicy(gp)
+        self._plan: Stamped[PlanInput] | None = None
+        self._events: list[str] = []                 # what the planner node would hear next cycle
+        self._collected: list[CollectedEvent] = []   # bin-sensor events for the controller's next cycle
+        self._map_sent = False
+        self._query: tuple[float, PredictionQuery] | None = None    # (made at, predictions)
         self.stuck_events = 0
         self.blocked_cycles = 0
-        self._last_plan_t = -math.inf
-        self._replan = True
-        self.trace: list[dict] = []       # one row per control cycle (boat, goal, command, why)
+        self.trace: list[dict] = []       # one row per DWA cycle (boat, goal, command, costs)
 
     # -------------------------------------------------------------------------------- planner
-    def _final(self) -> np.ndarray:
-        segs = self.scenario.segments
-        return np.asarray(segs[min(self.final_index, len(segs) - 1)].final_target, dtype=float)
-
-    def _make_plan(self, t: float) -> None:
+    def _planner_cycle(self, t: float) -> None:
         w = self.world
-        ids = [int(i) for i in np.flatnonzero(w.floater_status == ACTIVE)]
-        query = truth_query(w, t, self.s.prediction_horizon_s, self.s.prediction_step_s) if ids else None
-        rrt = RrtSettings.for_variant(self.s.planner_variant,
-                                      base=dataclasses.replace(self.s.rrt, seed=self.seed + self.plan_id))
         b = w.boat.state
-        boat = np.array([b.x, b.y])
-        heading = heading_target(self.plan, ids)
-        # planning takes no sim time here: no lead, but the escape counts the turn from the heading
-        motion = BoatMotion(b.yaw, tuple(float(v) for v in w.boat_ground_velocity()), b.r,
-                            turn_rate_radps=max(self.s.dwa.max_yaw_rate_radps, 1e-3))
-        plan = plan_mission(self.cworld, boat, t, self._final(), query, rrt,
-                            self.scenario.max_speed_mps * self.s.cruise_speed_fraction, vis=self.vis,
-                            track_ids=ids, order=self.s.order, allow_start_escape=True,
+        ids = tuple(int(i) for i in np.flatnonzero(w.floater_status == ACTIVE))
+        query = self._predictions(t, ids)
+        events, self._events = tuple(self._events), []
+        d = self.policy.step(ReplanInputs(t, np.array([b.x, b.y]), True, ids, query,
+                                          map_changed=not self._map_sent, events=events))
+        self._map_sent = True
+        if not d.plan:
+            return
+        plan = self._plan_mission(t, d, query)
+        landed = self.policy.plan_landed(plan, t, d.target_ids, ids)   # no sim time passes while planning
+        if landed.accepted:
+            tids = tuple(int(tg.track_id) for tg in plan.targets if tg.status == STATUS_PLANNED)
+            keys = tuple(int(k) for k in plan.key_node_indices)
+            self._plan = Stamped(t, PlanInput(landed.plan_id, plan.path, keys, tids[:len(keys) - 1]))
+
+    def _predictions(self, t: float, ids: tuple[int, ...]) -> PredictionQuery | None:
+        """The true drift of the active floaters, refreshed as often as the predictor publishes
+        (and at once when a floater is not in it)."""
+        if not ids:
+            return None
+        if self._query is None or t - self._query[0] >= self.s.prediction_period_s - 1e-9 or \
+                not set(ids) <= set(self._query[1].track_ids()):
+            pred = self.s.prediction
+            self._query = (t, truth_query(self.world, t, pred.horizon_s, pred.step_s))
+        return self._query[1]
+
+    def _plan_mission(self, t: float, d: rp.ReplanDecision, query):
+        """The planner node's plan_mission call, with the World's boat (planning takes no sim
+        time here: no lead)."""
+        s = self.s.planner
+        b = self.world.boat.state
+        ids = list(d.target_ids)
+        rrt = leg_settings(s, self.s.rrt, self.policy.plan_id)
+        heading = heading_target(self.policy.plan, ids)
+        motion = BoatMotion(b.yaw, tuple(float(v) for v in self.world.boat_ground_velocity()), b.r,
+                            turn_rate_radps=s.turn_rate_radps)
+        return plan_mission(self.cworld, np.array([b.x, b.y]), t, d.final_xy, query if ids else None, rrt,
+                            s.boat_speed_mps * s.cruise_speed_fraction, vis=self.vis, track_ids=ids,
+                            order=self.s.order, allow_start_escape=s.allow_start_escape,
+                            reach_tolerance_m=s.reach_tolerance_m,
                             prefer_first=heading.track_id if heading is not None else None,
                             prefer_first_xy=heading.xy if heading is not None else None,
-                            reach_tolerance_m=catch_reach_m(self.scenario.capture_radius_m,
-                                                            self.s.safety_margin_m, self.s.catch_margin_m),
-                            sprint_speed_mps=self.scenario.max_speed_mps if self.s.sprint else None,
-                            motion=motion)
-        self._last_plan_t = t
-        self._replan = False
-        if not plan.success:
-            self._replan = True             # retried after replan_min_interval_s
-            return
-        self.plan = plan
-        self.plan_ids = set(ids)
-        self.plan_id += 1
-        tids = tuple(int(tg.track_id) for tg in plan.targets if tg.status == STATUS_PLANNED)
-        self.segments.set_plan(PlanInput(self.plan_id, plan.path, tuple(plan.key_node_indices), tids))
-        self.progress.reset()
-        self.oscillation.reset()
-        self.recovery.cancel()
-
-    def _intercept_moved(self, t: float) -> bool:
-        if self.plan is None:
-            return False
-        w = self.world
-        for tg in self.plan.targets:
-            if tg.status != STATUS_PLANNED or w.floater_status[tg.track_id] != ACTIVE:
-                continue
-            t_ic = tg.intercept_t_s if math.isfinite(tg.intercept_t_s) else tg.eta_s
-            if t_ic <= t:
-                continue
-            xy = w.floater_xy[tg.track_id][None, :]
-            tt, dt = t, self.s.prediction_step_s
-            while tt < t_ic - 1e-9:
-                h = min(dt, t_ic - tt)
-                xy = w.flow.advect_rk4(xy, tt, h)
-                tt += h
-            if float(np.hypot(*(xy[0] - tg.xy))) > self.s.replan_intercept_shift_m:
-                return True
-        return False
+                            sprint_speed_mps=s.boat_speed_mps if s.sprint else None, motion=motion)
 
     # -------------------------------------------------------------------------------- controller
-    def _tracks(self) -> dict[int, TrackInfo]:
-        w = self.world
-        return {int(i): TrackInfo(int(i), (float(w.floater_xy[i, 0]), float(w.floater_xy[i, 1])), TRACK_CONFIRMED,
-                                  (float(w.floater_velocity[i, 0]), float(w.floater_velocity[i, 1])))
-                for i in np.flatnonzero(w.floater_status == ACTIVE)}
-
-    def _control(self, t: float, events: list[CollectedEvent]) -> None:
+    def _inputs(self, t: float) -> ControllerInputs:
         w = self.world
         b = w.boat.state
-        xy = (b.x, b.y)
-        if self.plan is None:
-            w.set_command(0.0, 0.0)
-            return
-        status = self.segments.update(xy, t, self._tracks(), events,
-                                      self.field.line_of_sight(self.segments.settings.sight_clearance_m))
-        if status.done:
-            self._replan = True
-            self.progress.reset()
-            self.oscillation.reset()
+        gx, gy = w.boat_ground_velocity()
+        c, s = math.cos(b.yaw), math.sin(b.yaw)
+        odom = OdomSample(t, b.x, b.y, b.yaw, c * gx + s * gy, -s * gx + c * gy, b.r)
+        active = np.flatnonzero(w.floater_status == ACTIVE)
+        tracks = {int(i): TrackInfo(int(i), (float(w.floater_xy[i, 0]), float(w.floater_xy[i, 1])), TRACK_CONFIRMED,
+                                    (float(w.floater_velocity[i, 0]), float(w.floater_velocity[i, 1])))
+                  for i in active}
         obstacles = ObstacleSet(w.obstacle_xy.copy(), w.obstacle_velocity.copy(), w.obstacle_radius.copy())
-        if status.finished and not hold_threatened(self.dwa.settings, xy, obstacles, 0.15):
-            w.set_command(0.0, 0.0)
-            return
-        if self.recovery.active(t):
-            w.set_command(*self.recovery.command(t, xy, b.yaw, status.goal_xy))
-            return
-        flow, tt = w.flow, t
+        flow = w.flow
 
         def current(p):
-            return flow.velocity(p, tt)
-        cur0 = flow.velocity(np.array([b.x, b.y]), t)
-        gx, gy = w.boat_ground_velocity()
-        c, s_ = math.cos(b.yaw), math.sin(b.yaw)
-        surge = c * (gx - cur0[0]) + s_ * (gy - cur0[1])
-        state = BoatState(b.x, b.y, b.yaw, surge, b.r)
-        problem = LocalProblem(goal_xy=tuple(status.goal_xy), path_xy=status.path_xy, distance_field=self.field,
-                               obstacles=obstacles, current=current,
-                               speed_cap_mps=None if status.finished else status.speed_cap_mps,
-                               goal_velocity_mps=status.goal_velocity_mps, homing=status.homing)
-        res = self.dwa.plan(state, problem)
-        if res.blocked:
-            self.blocked_cycles += 1
-            self._replan = True
-            self.progress.reset()
-        elif not status.finished:
-            if self.progress.check(xy, t, status.progress_m, (status.index, status.homing)):
-                self.stuck_events += 1
-                self.recovery.start(Recovery.ROTATE, t)
-                self._replan = True
-            elif self.oscillation.add(t, res.w_radps):
-                self.recovery.start(Recovery.STOP, t)
-                self._replan = True
-        w.set_command(res.v_mps, res.w_radps)
-        self.trace.append({"t": t, "xy": xy, "yaw": b.yaw, "v": surge, "goal": tuple(status.goal_xy),
-                           "seg": status.index, "homing": status.homing, "cmd": (res.v_mps, res.w_radps),
-                           "blocked": res.blocked,
+            return flow.velocity(p, t)
+        collected, self._collected = tuple(self._collected), []
+        return ControllerInputs(now_s=t, odom=odom, plan=self._plan, distance_field=self.field,
+                                obstacles=Stamped(t, obstacles), current=Stamped(t, current),
+                                tracks=Stamped(t, tracks), collected=collected)
+
+    def _controller_cycle(self, t: float) -> None:
+        out = self.controller.step(self._inputs(t))
+        self.world.set_command(out.v_mps, out.w_radps)
+        self._events.extend(rp.controller_reason(r.name, r.detail) for r in out.replan)
+        self.stuck_events += int(out.recovery_started == Recovery.ROTATE)
+        if out.mode != ctl.MODE_DWA:
+            return
+        res, st = out.dwa, out.status
+        self.blocked_cycles += int(res.blocked)
+        self.trace.append({"t": t, "xy": (out.state.x, out.state.y), "yaw": out.state.yaw, "v": out.state.v,
+                           "goal": tuple(st.goal_xy), "seg": st.index, "homing": st.homing,
+                           "cmd": (res.v_mps, res.w_radps), "blocked": res.blocked,
                            "costs": None if res.best_index < 0 else dict(zip(res.critic_names, res.costs[res.best_index]))})
 
     # -------------------------------------------------------------------------------- loop
     def run(self, timeout_s: float | None = None) -> LoopResult:
         w = self.world
         timeout = float(timeout_s or w.timeout_s)
-        steps_per_cycle = max(1, int(round(1.0 / (self.s.rate_hz * w.dt_s))))
-        events: list[CollectedEvent] = []
+        every_ctrl = max(1, int(round(1.0 / (self.s.controller.node.rate_hz * w.dt_s))))
+        every_plan = max(1, int(round(1.0 / (self.s.planner.rate_hz * w.dt_s))))
         last_collected = 0
         speeds = []
+        k = 0
         while w.t_s < timeout and w.state in (STARTING, RUNNING):
             t = w.t_s
-            segs = self.scenario.segments
-            if (self.final_index < len(segs) - 1 and w.remaining == 0 and
-                    math.hypot(w.boat.state.x - self._final()[0], w.boat.state.y - self._final()[1])
-                    <= self.scenario.arrive_radius_m):
-                self.final_index += 1
-                self._replan = True
-            due = t - self._last_plan_t >= self.s.replan_min_interval_s
-            retry = self.plan is not None and t - self._last_plan_t >= self.s.retry_skipped_s and any(
-                tg.status != STATUS_PLANNED and w.floater_status[tg.track_id] == ACTIVE for tg in self.plan.targets)
-            if self.plan is None or (self._replan and due) or retry or (due and self._intercept_moved(t)):
-                self._make_plan(t)
-            self._control(t, events)
-            events = []
-            for _ in range(steps_per_cycle):
-                w.step()
-                if w.collected > last_collected:
-                    last_collected = w.collected
-                    events.append(CollectedEvent(w.t_s, (w.boat.state.x, w.boat.state.y)))
-            speeds.append(math.hypot(*w.boat_ground_velocity()))
+            if k % every_ctrl == 0:
+                self._controller_cycle(t)
+                speeds.append(math.hypot(*w.boat_ground_velocity()))
+            if k % every_plan == 0:
+                # after the controller: a plan reaches it one control cycle later at the earliest
+                # (and the bin-sensor events of the instant go to the plan they happened under)
+                self._planner_cycle(t)
+            w.step()
+            k += 1
+            if w.collected > last_collected:
+                last_collected = w.collected
+                self._collected.append(CollectedEvent(w.t_s, (w.boat.state.x, w.boat.state.y)))
+                self._events.append(rp.collected_reason(w.collected))
             if self._finished():
                 break
-        return LoopResult(self.scenario.name, self.seed, w.mission(), self.plan_id, self.stuck_events,
+        return LoopResult(self.scenario.name, self.seed, w.mission(), self.policy.plan_id, self.stuck_events,
                           self.blocked_cycles, float(np.mean(speeds)) if speeds else 0.0)
 
     def _finished(self) -> bool:

@@ -1,6 +1,7 @@
 """Whole missions through the planner and controller cores closed around the simulator (no ROS):
-asv_bringup.closed_loop. Perfect perception and instant planning, so a failure here is the
-planner's or the controller's own (a stall next to a reef, a floater never caught)."""
+asv_bringup.closed_loop, the nodes' ReplanPolicy and LocalController. Perfect perception and
+instant planning, so a failure here is the planner's or the controller's own (a stall next to a
+reef, a floater never caught)."""
 from __future__ import annotations
 
 import dataclasses
@@ -11,6 +12,7 @@ import pytest
 from asv_bringup.closed_loop import ClosedLoop, LoopSettings, truth_query
 from asv_sim.scenario import load_scenario, resolve_scenario
 from asv_sim.world import World
+from dwa_controller.critics import ApfSettings
 
 
 @pytest.fixture(scope="module")
@@ -25,11 +27,40 @@ def test_rrt_budget_comes_from_the_planner_config():
     assert s.rrt.time_budget_s == pytest.approx(0.4)
 
 
-def test_config_is_read_like_the_nodes_read_it(settings):
-    # the values of bringup/config/*.yaml, not the dataclass defaults where they differ
-    assert settings.dwa.turn_speed_mps == pytest.approx(0.35)
-    assert settings.segments.homing_radius_m == pytest.approx(1.5)
-    assert settings.critic_overrides["apf"].safety_distance_m == pytest.approx(0.75)
+def test_config_is_read_like_the_nodes_read_it(tmp_path):
+    (tmp_path / "dwa_controller.yaml").write_text(
+        "dwa_controller:\n  ros__parameters:\n    turn_speed_mps: 0.5\n    homing_radius_m: 1.2\n"
+        "    rate_hz: 5.0\n    progress:\n      recovery_duration_s: 3.0\n    critics:\n"
+        "      apf: {safety_distance_m: 0.9}\n")
+    (tmp_path / "global_planner.yaml").write_text(
+        "global_planner:\n  ros__parameters:\n    retry_skipped_s: 7.0\n    refine_iterations: 11\n"
+        "    spare_time_s: 2.0\n")
+    s = LoopSettings.from_config(tmp_path)
+    c = s.controller
+    assert (c.dwa.turn_speed_mps, c.segments.homing_radius_m, c.node.rate_hz) == (0.5, 1.2, 5.0)
+    assert c.progress.recovery_duration_s == 3.0 and c.critics["apf"].safety_distance_m == 0.9
+    assert (s.planner.retry_skipped_s, s.rrt.refine_iterations, s.order.spare_time_s) == (7.0, 11, 2.0)
+    # everything else: the dataclass defaults (the tuned values)
+    d = LoopSettings()
+    assert c.dwa.horizon_s == d.controller.dwa.horizon_s and s.planner.rate_hz == d.planner.rate_hz
+    assert c.critics["apf"].eta == ApfSettings().eta
+
+
+def test_the_scenario_parameters_are_the_orchestrators():
+    sc = load_scenario(resolve_scenario("segments"))
+    s = LoopSettings.from_config().for_scenario(sc, 7)
+    c = s.controller
+    assert (c.dwa.max_speed_mps, c.dwa.max_accel_mps2, c.dwa.hull_radius_m, c.dwa.capture_radius_m) == (
+        sc.max_speed_mps, sc.max_accel_mps2, sc.hull_radius_m, sc.capture_radius_m)
+    assert c.segments.arrive_radius_m == sc.arrive_radius_m == s.planner.arrive_radius_m
+    assert s.planner.final_targets == [tuple(seg.final_target) for seg in sc.segments]
+    assert (s.planner.boat_speed_mps, s.planner.capture_radius_m, s.rrt.seed) == (sc.max_speed_mps, sc.capture_radius_m, 7)
+
+
+def test_predictions_refresh_as_often_as_the_predictor_publishes():
+    from drift_predictor.predictor_node import PredictorNodeSettings
+    assert LoopSettings().prediction_period_s == PredictorNodeSettings().publish_period_s
+    assert LoopSettings.from_config().prediction_period_s == PredictorNodeSettings().publish_period_s
 
 
 def test_truth_query_follows_the_simulated_drift():
