@@ -62,7 +62,9 @@ class SimSettings:
     timeout_s: float = field(default=0.0, metadata=spec("mission timeout [sim s] (0: the scenario's)", 0.0, 1e6, read_only=True))
     tick_hz: float = field(default=50.0, metadata=spec("wall-clock loop rate [Hz]", 1.0, 1000.0, read_only=True))
     max_catchup_steps: int = field(default=40, metadata=spec("most physics steps per tick", 1, 10000))
-    truth_rate_hz: float = field(default=20.0, metadata=spec("/sim/odom, /sim/floaters, /sim/obstacles rate [1/sim s]", 0.1, 1000.0))
+    truth_rate_hz: float = field(default=10.0, metadata=spec(
+        "/sim/odom, /sim/floaters, /sim/obstacles rate [1/sim s] (the camera carries the floaters' truth "
+        "forward by their velocity to its frame time)", 0.1, 1000.0))
     mission_status_rate_hz: float = field(default=5.0, metadata=spec("/sim/mission_status rate [1/sim s]", 0.1, 100.0))
     flow_truth_rate_hz: float = field(default=1.0, metadata=spec("/sim/flow_truth rate [1/sim s]", 0.01, 100.0))
     flow_truth_resolution_m: float = field(default=0.5, metadata=spec("/sim/flow_truth cell size [m]", 0.05, 100.0, read_only=True))

@@ -73,6 +73,8 @@ class NodeSettings:
     evaluation_every_n: int = field(default=5, metadata=_spec(
         "publish /dwa/evaluation (every sample: serialising it costs ~10-25 ms) every n-th cycle (0 = never)", 0, 1000))
     marker_rollouts: int = field(default=12, metadata=_spec("rollouts drawn in /dwa/markers besides the best", 0, 1000))
+    markers_every_n: int = field(default=2, metadata=_spec(
+        "publish /dwa/markers every n-th cycle (0 = never): building them costs as much as a cycle", 0, 1000))
     require_map: bool = field(default=True, metadata=_spec(
         "hold (zero command) until a water map arrived: without it reefs and banks are unknown"))
     hold_evade_margin_m: float = field(default=0.15, metadata=_spec(
@@ -92,6 +94,7 @@ class NodeSettings:
             _require(math.isfinite(v) and v >= 0.0, name, f"must be finite and >= 0, got {v}")
         _require(self.evaluation_every_n >= 0, "evaluation_every_n", f"must be >= 0, got {self.evaluation_every_n}")
         _require(self.marker_rollouts >= 0, "marker_rollouts", f"must be >= 0, got {self.marker_rollouts}")
+        _require(self.markers_every_n >= 0, "markers_every_n", f"must be >= 0, got {self.markers_every_n}")
 
 
 # the node's parameter groups: (ControllerConfig field or "critics.<name>", parameter prefix, settings)

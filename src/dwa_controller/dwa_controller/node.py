@@ -335,7 +335,8 @@ class DwaControllerNode(LockstepNode):
             ev.segment_index = int(status.index)
             ev.cycle_time_s = float(cycle_s)
             self._pub_eval.publish(ev)
-        if self._pub_markers.get_subscription_count() > 0:
+        if ns.markers_every_n and self._cycle % ns.markers_every_n == 0 \
+                and self._pub_markers.get_subscription_count() > 0:
             self._pub_markers.publish(self._markers(stamp, res, status))
 
     def _marker(self, stamp, mid: int, ns: str, mtype: int, color: ColorRGBA, scale: float) -> Marker:
