@@ -64,11 +64,17 @@ RECORD_GRACE_WALL_S = 1.0      # after the final status, before stopping: the re
 # (its smallest) and gets the requested --rtf once every node is up: otherwise the mission clock
 # would run (and the uncontrolled boat drift with the current) for --rtf x the start-up time.
 HOLD_RTF = 0.01
+MONITOR_NODE = "/run_all"      # the orchestrator's own ROS node; in lockstep the gate of the start
 DEFAULT_LOCKSTEP_GRACE_S = 60.0  # wall seconds a lockstep barrier may wait before the run fails
 LOCKSTEP_LATENCY_RULE = (
     "lockstep: a plan lands planning_latency_s = {latency} s of sim time after its request (global_planner); "
     "every other node cycle costs no sim time; a message reaches its readers at their next barrier "
     "(one physics step later at the soonest)")
+
+
+def default_planning_latency_s() -> float:
+    from global_planner.replan import PlannerNodeSettings
+    return PlannerNodeSettings().planning_latency_s
 
 
 @dataclass(frozen=True)
@@ -124,6 +130,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lockstep", action="store_true",
                    help="lockstep time: the simulator steps only when every node with work due is done; "
                         "the same seed gives the same mission on any machine load (asv_common.lockstep)")
+    p.add_argument("--planning-latency", type=float, default=None, metavar="S",
+                   help="--lockstep: sim seconds from a plan's request to its landing (default: the planner's "
+                        "planning_latency_s)")
     p.add_argument("--lockstep-grace", type=float, default=DEFAULT_LOCKSTEP_GRACE_S,
                    help="--lockstep: wall seconds a barrier may wait for a node before the run fails "
                         "naming it (default: %(default)s)")
@@ -171,6 +180,7 @@ class RunOptions:
     flags: dict                          # the parsed flags, for the recording's metadata
     lockstep: bool = False
     lockstep_grace_s: float = DEFAULT_LOCKSTEP_GRACE_S
+    planning_latency_s: float | None = None   # lockstep: passed to the planner (None: its default)
 
 
 def select_nodes(nodes_arg: str | None) -> list[NodeSpec]:
@@ -235,6 +245,11 @@ def resolve_options(ns: argparse.Namespace, now: datetime | None = None):
         raise UsageError(f"--rtf must be > 0, got {ns.rtf}")
     if not (math.isfinite(ns.lockstep_grace) and ns.lockstep_grace > 0.0):
         raise UsageError(f"--lockstep-grace must be > 0 wall seconds, got {ns.lockstep_grace}")
+    latency = ns.planning_latency
+    if latency is not None and not (math.isfinite(latency) and 0.0 <= latency <= 60.0):
+        raise UsageError(f"--planning-latency must be in 0..60 sim seconds, got {latency}")
+    if ns.lockstep and latency is None:
+        latency = default_planning_latency_s()
     timeout_s = scenario.timeout_s if ns.timeout is None else ns.timeout
     if not (math.isfinite(timeout_s) and timeout_s > 0.0):
         raise UsageError(f"--timeout must be > 0 sim seconds, got {timeout_s}")
@@ -259,7 +274,8 @@ def resolve_options(ns: argparse.Namespace, now: datetime | None = None):
                       record=record, domain_id=ns.domain_id, mavlink_port=ns.mavlink_port,
                       predict=ns.predict, planner=ns.planner, viewer=ns.viewer, out_dir=out_dir,
                       start_timeout_s=ns.start_timeout, max_restarts=ns.max_restarts, flags=flags,
-                      lockstep=ns.lockstep, lockstep_grace_s=ns.lockstep_grace)
+                      lockstep=ns.lockstep, lockstep_grace_s=ns.lockstep_grace,
+                      planning_latency_s=latency if ns.lockstep else None)
     return opts, scenario
 
 
@@ -309,9 +325,13 @@ def add_lockstep_overrides(table: dict[str, dict[str, Any]], opts: RunOptions) -
     names = lockstep_participants(opts)
     for name in names:
         table[name]["lockstep"] = True
+        table[name]["start_type_description_service"] = False     # a cheaper executor wait
+    if "global_planner" in names and opts.planning_latency_s is not None:
+        table["global_planner"]["planning_latency_s"] = float(opts.planning_latency_s)
     table["sim_node"].pop("rtf", None)
     table["sim_node"].update({
-        "lockstep": True, "lockstep_hold": True, "lockstep_max_rtf": float(opts.rtf),
+        "lockstep": True, "lockstep_gates": [MONITOR_NODE], "lockstep_max_rtf": float(opts.rtf),
+        "start_type_description_service": False,
         "lockstep_mavlink_clients": 1 if "mavlink_bridge" in names else 0})
     if names:
         table["sim_node"]["lockstep_participants"] = ["/" + n for n in names]
@@ -573,7 +593,7 @@ class Monitor:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node("run_all", context=self.context)
+        self.node = rclpy.create_node(MONITOR_NODE.lstrip("/"), context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.status: dict | None = None
@@ -586,8 +606,16 @@ class Monitor:
         self._stalled: tuple[int, float, list[str], float] | None = None   # (barrier, t [s], waiting, wall)
         if lockstep:
             from asv_common import lockstep as ls
-            from asv_uav_msgs.msg import LockstepTick
+            from asv_uav_msgs.msg import LockstepReady, LockstepTick
             self.node.create_subscription(LockstepTick, ls.STALLED_TOPIC, self._on_stalled, ls.READER_QOS)
+            self._gate = (self.node.create_publisher(LockstepReady, ls.READY_TOPIC, ls.READY_QOS),
+                          ls.gate_registration(LockstepReady, MONITOR_NODE))
+
+    def release_lockstep(self) -> None:
+        """Register as the lockstep gate: sim_node starts once every participant registered too
+        (transient local: a restarted sim_node gets it again)."""
+        publisher, msg = self._gate
+        publisher.publish(msg)
 
     def _on_stalled(self, msg) -> None:
         self._stalled = (int(msg.barrier), msg.stamp.sec + msg.stamp.nanosec * 1e-9, list(msg.due), time.monotonic())
@@ -646,29 +674,6 @@ class Monitor:
         finally:
             self.node.destroy_client(client)
 
-    def get_parameter(self, node_name: str, name: str, timeout_s: float,
-                      abort: Callable[[], bool] = lambda: False):
-        """A parameter's value from another node's get_parameters service (None if unavailable)."""
-        from rcl_interfaces.srv import GetParameters
-        from rclpy.parameter import parameter_value_to_python
-
-        client = self.node.create_client(GetParameters, f"/{node_name}/get_parameters")
-        try:
-            deadline = time.monotonic() + timeout_s
-            while not client.service_is_ready():
-                if time.monotonic() > deadline or abort():
-                    return None
-                self.spin_once(0.05)
-            future = client.call_async(GetParameters.Request(names=[name]))
-            while not future.done():
-                if time.monotonic() > deadline or abort():
-                    return None
-                self.spin_once(0.05)
-            values = future.result().values
-            return parameter_value_to_python(values[0]) if values else None
-        finally:
-            self.node.destroy_client(client)
-
     def unrecorded_topics(self, recorder: str = "recorder") -> list[str]:
         """Topics with a publisher (other than the recorder's) that the recorder does not subscribe to."""
         try:
@@ -717,7 +722,7 @@ class Run:
         self._sim_run_cmd: list[str] | None = None
         self.startup_wall_s: float | None = None
         self.latency_rule = ("real time: compute takes wall time, i.e. rtf x that in sim time"
-                             if not opts.lockstep else LOCKSTEP_LATENCY_RULE.format(latency="?"))
+                             if not opts.lockstep else LOCKSTEP_LATENCY_RULE.format(latency=opts.planning_latency_s))
 
     # messages -------------------------------------------------------------------------------
     def say(self, msg: str) -> None:
@@ -764,7 +769,7 @@ class Run:
         for spec in self.opts.nodes:
             cmd = node_command(spec, overrides.get(spec.name, {}))
             if spec.name == "sim_node" and self.opts.lockstep:
-                self._sim_run_cmd = node_command(spec, {**overrides[spec.name], "lockstep_hold": False})
+                self._sim_run_cmd = cmd                       # the start waits for our registration
             elif spec.name == "sim_node" and self.opts.rtf > HOLD_RTF:
                 self._sim_run_cmd = cmd                       # what a restart after the release uses
                 cmd = node_command(spec, {**overrides[spec.name], "rtf": HOLD_RTF})
@@ -796,28 +801,19 @@ class Run:
         HOLD_RTF during the start); lockstep, lift its hold (it was not stepping)."""
         sim = next(c for c in self.children if c.name == "sim_node")
         if self.opts.lockstep:
-            self._lockstep_latency()
             self._wait_recorder()
-            values, what = {"lockstep_hold": False}, "lockstep hold lifted"
+            self.monitor.release_lockstep()
+            what = "the orchestrator registered (lockstep gate)"
         else:
-            values, what = {"rtf": float(self.opts.rtf)}, f"rtf {HOLD_RTF} -> {self.opts.rtf}"
-        reason = self.monitor.set_parameters("sim_node", values, self.opts.start_timeout_s,
-                                             abort=lambda: self.interrupted)
-        if reason is not None and not self.interrupted:
-            raise StartError(f"could not release sim_node ({what}): {reason}")
+            what = f"rtf {HOLD_RTF} -> {self.opts.rtf}"
+            reason = self.monitor.set_parameters("sim_node", {"rtf": float(self.opts.rtf)}, self.opts.start_timeout_s,
+                                                 abort=lambda: self.interrupted)
+            if reason is not None and not self.interrupted:
+                raise StartError(f"could not release sim_node ({what}): {reason}")
         sim.cmd = self._sim_run_cmd
         self.monitor.clock_first = None          # the achieved rtf is measured from here
         t = self.monitor.clock_s
         self.say(f"simulator released: {what} at sim t = " + (f"{t:.2f} s" if t is not None else "?"))
-
-    def _lockstep_latency(self) -> None:
-        """The planner's planning_latency_s, for the summary's statement of the latency rule."""
-        if not any(c.name == "global_planner" for c in self.children):
-            self.latency_rule = LOCKSTEP_LATENCY_RULE.format(latency="- (no planner)")
-            return
-        value = self.monitor.get_parameter("global_planner", "planning_latency_s", self.opts.start_timeout_s,
-                                           abort=lambda: self.interrupted)
-        self.latency_rule = LOCKSTEP_LATENCY_RULE.format(latency=value if value is not None else "?")
 
     def _wait_recorder(self, timeout_s: float = 5.0) -> None:
         """Before a lockstep mission (it runs many times faster than real time), let the recorder

@@ -43,6 +43,18 @@ def test_barriers_start_when_every_expected_node_registered():
     assert b.complete()
 
 
+def test_barriers_gate_releases_the_start_and_is_never_due():
+    b = Barriers(["/a"], gates=["/run_all"])
+    b.on_ready(ready("/a", registering=True, next_due_s=0.1))
+    assert b.missing() == ["/run_all"]
+    b.on_ready(ready("/run_all", registering=True))
+    assert b.missing() == []
+    first = b.open(0)
+    assert first.due == ("/a",)                      # the gate is not a participant
+    b.on_ready(ready("/run_all", registering=True))  # a repeat (transient local) changes nothing
+    assert b.waiting_for() == ["/a"]
+
+
 @pytest.mark.parametrize("t_s, due", [(0.05, ()), (0.1, ("/a",)), (0.2, ("/a",)), (0.25, ("/a", "/b"))])
 def test_barriers_due_by_next_due_time(t_s, due):
     b = Barriers(["/a", "/b"])

@@ -148,9 +148,11 @@ def test_lockstep_overrides(tmp_path):
     participants = [n.name for n in orch.STACK if n.name != "sim_node"]
     for name in participants:
         assert ov[name]["lockstep"] is True, name
+        assert ov[name]["start_type_description_service"] is False, name
+    assert ov["global_planner"]["planning_latency_s"] == orch.default_planning_latency_s() > 0.0
     sim = ov["sim_node"]
     assert "rtf" not in sim
-    assert sim["lockstep"] is True and sim["lockstep_hold"] is True and sim["lockstep_max_rtf"] == 0.0
+    assert sim["lockstep"] is True and sim["lockstep_gates"] == ["/run_all"] and sim["lockstep_max_rtf"] == 0.0
     assert sim["lockstep_participants"] == ["/" + n for n in participants]
     assert sim["lockstep_mavlink_clients"] == 1
     assert "lockstep" not in ov["recorder"]                  # the recorder only listens
@@ -167,7 +169,8 @@ def test_lockstep_overrides(tmp_path):
     assert not opts3.lockstep and opts3.rtf == orch.DEFAULT_RTF
 
 
-@pytest.mark.parametrize("flag, value", [("--lockstep-grace", "0"), ("--lockstep-grace", "nan"), ("--rtf", "-1")])
+@pytest.mark.parametrize("flag, value", [("--lockstep-grace", "0"), ("--lockstep-grace", "nan"), ("--rtf", "-1"),
+                                         ("--planning-latency", "-0.1"), ("--planning-latency", "inf")])
 def test_lockstep_flags_are_checked(tmp_path, flag, value):
     with pytest.raises(orch.UsageError, match=flag):
         _opts(tmp_path, DEFAULT_SCENARIO, "--lockstep", flag, value)
@@ -623,6 +626,6 @@ def test_lockstep_run_names_the_node_that_holds_a_barrier(orchestrator):
     s = run.summary()
     assert rc == 1 and s["outcome"] == "failed", run.output()[-3000:]
     assert "lockstep: sim time stuck" in s["failure"] and "/mavlink_bridge" in s["failure"], s["failure"]
-    assert s["lockstep"] is True and "planning_latency_s" in s["latency_rule"]
+    assert s["lockstep"] is True and "planning_latency_s = 0.3 s" in s["latency_rule"]
     assert s["sim_duration_s"] > 0.0                       # it did run until the bridge stopped
     assert not [p.pid for p in run.seen.values() if _alive(p)], "orphaned child processes"

@@ -151,10 +151,14 @@ class _Peer:
 class Barriers:
     """Who is due, who answered, what has been announced: the simulator's bookkeeping.
 
-    ``expected`` nodes must register before the first barrier; others may join later."""
+    ``expected`` nodes must register before the first barrier; others may join later. ``gates``
+    (the orchestrator) must register too but are never due: their registration only releases the
+    start."""
 
-    def __init__(self, expected: Iterable[str]) -> None:
+    def __init__(self, expected: Iterable[str], gates: Iterable[str] = ()) -> None:
         self.expected = tuple(expected)
+        self.gates = tuple(gates)
+        self.gates_open: set[str] = set()
         self.peers: dict[str, _Peer] = {}
         self.announced: dict[str, int] = {}
         self.owner: dict[str, str] = {}           # topic -> the node that announced it
@@ -172,6 +176,9 @@ class Barriers:
         self.announced[topic] = int(count)
 
     def on_ready(self, r: ReadyInfo) -> None:
+        if r.node in self.gates:
+            self.gates_open.add(r.node)
+            return
         peer = self.peers.get(r.node)
         if r.registering or peer is None:
             peer = self.peers[r.node] = _Peer()
@@ -186,8 +193,8 @@ class Barriers:
 
     # --- queries ----------------------------------------------------------------------------
     def missing(self) -> list[str]:
-        """Expected nodes that have not registered yet."""
-        return [n for n in self.expected if n not in self.peers]
+        """Expected nodes and gates that have not registered yet."""
+        return [n for n in self.expected if n not in self.peers] + [g for g in self.gates if g not in self.gates_open]
 
     def waiting_for(self) -> list[str]:
         if self.current is None:
@@ -575,6 +582,26 @@ class _Participant:
         return out
 
 
+def drop_parameter_services(node: Node) -> None:
+    """In lockstep a node's parameters are fixed for the run (a change mid-mission would land at a
+    machine-dependent moment): its six parameter services go. Every entity in a node's wait set
+    costs every executor wait."""
+    prefix = node.get_fully_qualified_name().rstrip("/") + "/"
+    names = {prefix + n for n in ("describe_parameters", "get_parameter_types", "get_parameters",
+                                  "list_parameters", "set_parameters", "set_parameters_atomically")}
+    for srv in list(node.services):
+        if srv.srv_name in names:
+            node.destroy_service(srv)
+
+
+def gate_registration(msg_type, node_name: str):
+    """The LockstepReady by which a gate (the orchestrator) releases the start."""
+    r = msg_type()
+    r.node = node_name
+    r.registering = True
+    return r
+
+
 class LockstepNode(Node):
     """An rclpy Node that takes part in lockstep time when its ``lockstep`` parameter is true.
 
@@ -593,7 +620,11 @@ class LockstepNode(Node):
             read_only=True)).value
         if enabled:
             from asv_uav_msgs.msg import LockstepReady, LockstepTick
+            self._drop_parameter_services()
             self._lockstep = _Participant(self, (LockstepTick, LockstepReady))
+
+    def _drop_parameter_services(self) -> None:
+        drop_parameter_services(self)
 
     # --- queries ------------------------------------------------------------------------------
     @property

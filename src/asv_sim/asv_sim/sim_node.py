@@ -18,7 +18,8 @@ barriers (asv_common.lockstep): it steps the physics one step at a time, publish
 the new time, sends each MAVLink client its frame ending in a TIMESYNC marker, and when some node
 in ``lockstep_participants`` is due there, publishes /lockstep/tick and waits for every due node's
 /lockstep/ready (and for the bridge's TIMESYNC answer) before the next step. It waits for every
-participant to register and, while ``lockstep_hold`` is true, for the orchestrator's release;
+participant to register, and for the orchestrator's registration (``lockstep_gates``: it releases
+the start and is never due); its parameters are fixed for the run (no parameter services);
 ``lockstep_max_rtf`` > 0 caps the pace (sim s per wall s). It stops stepping when the mission ends.
 
 A bad scenario (or bad parameters) logs a clear error and exits with status 2.
@@ -75,7 +76,9 @@ class SimSettings:
     lockstep: bool = field(default=False, metadata=spec("lockstep time: step only when every due node is done (asv_common.lockstep)", read_only=True))
     lockstep_participants: tuple[str, ...] = field(default=(), metadata=spec(
         "lockstep: fully qualified names of the nodes that must register before the first step", read_only=True))
-    lockstep_hold: bool = field(default=False, metadata=spec("lockstep: do not step yet (the orchestrator releases the mission)"))
+    lockstep_gates: tuple[str, ...] = field(default=(), metadata=spec(
+        "lockstep: nodes whose registration releases the start and that are never due (the orchestrator, /run_all)",
+        read_only=True))
     lockstep_mavlink_clients: int = field(default=0, metadata=spec(
         "lockstep: MAVLink clients that must be connected before the first step", 0, 64, read_only=True))
     lockstep_max_rtf: float = field(default=0.0, metadata=spec(
@@ -99,8 +102,9 @@ class SimSettings:
             v = getattr(self, name)
             if not (math.isfinite(v) and ok):
                 raise ValueError(f"{name}: out of range, got {v!r}")
-        if any(not n.startswith("/") for n in self.lockstep_participants):
-            raise ValueError(f"lockstep_participants: fully qualified node names (/name), got {self.lockstep_participants!r}")
+        for name in ("lockstep_participants", "lockstep_gates"):
+            if any(not n.startswith("/") for n in getattr(self, name)):
+                raise ValueError(f"{name}: fully qualified node names (/name), got {getattr(self, name)!r}")
 
 
 class _Every:
@@ -137,7 +141,7 @@ class SimNode(Node):
         port = self.autopilot.start()
 
         self._pub_clock = self.create_publisher(Clock, "/clock", qos.CLOCK)
-        self._barriers = lockstep.Barriers(s.lockstep_participants) if s.lockstep else None
+        self._barriers = lockstep.Barriers(s.lockstep_participants, s.lockstep_gates) if s.lockstep else None
         self._pub_odom = self._data_publisher(Odometry, "/sim/odom", qos.STATE)
         self._pub_floaters = self._data_publisher(FloaterTrackArray, "/sim/floaters", qos.STATE)
         self._pub_obstacles = self._data_publisher(DynamicObstacleArray, "/sim/obstacles", qos.STATE)
@@ -225,6 +229,7 @@ class SimNode(Node):
                                     self._barriers, self.get_fully_qualified_name())
 
     def _lockstep_init(self) -> None:
+        lockstep.drop_parameter_services(self)
         self._pub_ticks: dict[str, object] = {}                # node -> its tick publisher
         self.create_subscription(LockstepReady, lockstep.READY_TOPIC, self._on_ready, lockstep.READER_QOS)
         self._ls_started = False
@@ -290,9 +295,8 @@ class SimNode(Node):
         if not self._ls_started:
             self.autopilot.read(w.t_s)          # accept the clients (the bridge) before the start
             self._clock_only(w.t_s)
-            if s.lockstep_hold or b.missing() or len(self.autopilot.clients) < s.lockstep_mavlink_clients:
-                self._log_wait("start: " + ("held by the orchestrator" if s.lockstep_hold else
-                                            f"waiting for {', '.join(b.missing()) or 'MAVLink clients'}"))
+            if b.missing() or len(self.autopilot.clients) < s.lockstep_mavlink_clients:
+                self._log_wait(f"start: waiting for {', '.join(b.missing()) or 'MAVLink clients'}")
                 return False
             self._ls_started = True
             self._ls_start.cancel()
