@@ -197,3 +197,35 @@ def test_settings_reject_bad_values_naming_the_field(kwargs, name):
 def test_samples_reject_non_finite_values():
     with pytest.raises(ValueError, match="velocity"):
         FlowSamples([1.0], [[1.0, 1.0]], [[math.nan, 0.0]], [[0.01, 0.01]], [3.0])
+
+
+def _bilinear_fn(pts):
+    """Two columns in span{1, x, y, xy}: a bilinear table reproduces them exactly."""
+    x, y = pts[:, 0], pts[:, 1]
+    return np.column_stack([0.3 + 0.02 * x - 0.05 * y + 0.004 * x * y, -0.1 + 0.01 * x * y])
+
+
+@pytest.mark.parametrize("far_known", [False, True])
+def test_table_is_bilinear_inside_and_far_or_exact_outside(far_known):
+    from drift_predictor.field import _Table
+    far = np.array([7.0, -7.0])
+    tol = np.full(2, np.inf if far_known else 0.0)           # inf: the border counts as far-field
+    tab = _Table((-1.0, 2.0), (5.0, 6.0), 0.25, _bilinear_fn, far, tol)
+    assert (tab.far is not None) == far_known
+    sp = tab.spec
+    lo = np.array([sp.origin_x, sp.origin_y]) + 0.5 * sp.resolution_m      # first and last cell centres
+    hi = lo + (np.array([sp.width, sp.height]) - 1) * sp.resolution_m
+    rng = np.random.default_rng(4)
+    inside = rng.uniform(lo, hi, (40, 2))
+    border = np.array([lo, hi, [lo[0], hi[1]], [hi[0], lo[1]], [hi[0], 0.5 * (lo[1] + hi[1])]])
+    outside = np.array([[lo[0] - 1e-9, 3.0], [hi[0] + 0.1, 3.0], [2.0, lo[1] - 5.0], [2.0, hi[1] + 1e-6],
+                        [np.nan, 3.0], [40.0, 40.0]])
+    for pts in (inside, border, outside, np.vstack([inside, outside, border])[rng.permutation(51)], inside[:1],
+                np.zeros((0, 2))):
+        got = tab(pts)
+        assert got.shape == (len(pts), 2)
+        g = (pts - lo) / sp.resolution_m
+        is_in = np.all((g >= 0.0) & (g <= np.array([sp.width, sp.height]) - 1), axis=1)
+        np.testing.assert_allclose(got[is_in], _bilinear_fn(pts[is_in]), rtol=0.0, atol=1e-12)
+        want_out = np.tile(far, (int(np.sum(~is_in)), 1)) if far_known else _bilinear_fn(pts[~is_in])
+        np.testing.assert_array_equal(got[~is_in], want_out)

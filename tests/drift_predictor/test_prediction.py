@@ -186,3 +186,80 @@ def test_only_confirmed_tracks_and_the_time_grid():
 def test_settings_reject_bad_values_naming_the_field(kwargs, name):
     with pytest.raises(ValueError, match=name):
         PredictionSettings(**kwargs)
+
+
+def reference_field_prediction(tr: TrackState, flow, times: np.ndarray, q2: float):
+    """The field mode restated one track and one sigma point at a time (the docstring of
+    prediction._integrate_field, written out plainly): the vectorised integration must match it."""
+    _, b0 = flow.error_basis(tr.xy[None], float(times[0]))
+    d = b0.shape[2]
+    chol = np.linalg.cholesky(tr.position_cov + 1e-12 * np.eye(2))
+    start = [tr.xy.copy()] + [tr.xy + s * 2.0 * chol[:, a] for a in range(2) for s in (1.0, -1.0)]
+    z = [np.zeros(d)] * 5 + [s * 2.0 * np.eye(d)[c] for c in range(d) for s in (1.0, -1.0)]
+    members = start + [tr.xy.copy() for _ in range(2 * d)]
+    xy, cov = [], []
+    for i, t_i in enumerate(times):
+        if i > 0:
+            t, dt = float(times[i - 1]), float(t_i - times[i - 1])
+            _, basis = flow.error_basis(members[0][None], t)
+            moved = []
+            for x, zj in zip(members, z):
+                push = basis[0] @ zj
+
+                def v(p, tt):
+                    return flow.mean(p[None], tt)[0] + push
+                k1 = v(x, t)
+                k2 = v(x + 0.5 * dt * k1, t + 0.5 * dt)
+                k3 = v(x + 0.5 * dt * k2, t + 0.5 * dt)
+                k4 = v(x + dt * k3, t + dt)
+                moved.append(x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
+            members = moved
+        dev = np.array(members[1:]) - members[0]
+        xy.append(members[0])
+        cov.append(dev.T @ dev / 8.0 + q2 * (t_i - times[0]) * np.eye(2))
+    return np.array(xy), np.array(cov)
+
+
+def random_fit(seed: int, *, trend: bool = False):
+    """A field estimate from seeded readings over the lower half of a 10 m pond (vortex + drift),
+    so tracks elsewhere start outside the estimate's tables and drift into them."""
+    rng = np.random.default_rng(seed)
+    flow = FlowModel((UniformFlow((0.02, 0.06)), VortexFlow((4.0, 2.5), 1.0, 0.8)))
+    n = 30
+    xy = rng.uniform((0.5, 0.5), (9.5, 4.5), (n, 2))
+    t = np.arange(1, n + 1) * 3.7
+    v = flow.velocity(xy, 0.0) + 0.01 * rng.standard_normal((n, 2))
+    if trend:
+        v[:, 1] += 0.002 * t
+    return fit_field(FlowSamples(t, xy, v, np.full((n, 2), 0.01), np.full(n, 3.0))), float(t[-1])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("trend", [False, True])
+def test_field_mode_matches_the_per_track_per_sigma_point_reference(seed, trend):
+    est, t0 = random_fit(seed, trend=trend)
+    rng = np.random.default_rng(100 + seed)
+    starts = np.vstack([rng.uniform(0.5, 9.5, (4, 2)), [[30.0, 30.0]]])      # the last far outside
+    tracks = []
+    for i, p in enumerate(starts):
+        a = rng.normal(size=(4, 4)) * 0.1
+        tracks.append(TrackState(i + 1, p, (0.0, 0.0), a @ a.T + 0.01 * np.eye(4)))
+    s = PredictionSettings(horizon_s=40.0, step_s=1.0)
+    preds = predict(tracks, est, s, t0)
+    times = prediction_times(t0, t0 + s.horizon_s, s)
+    for tr, p in zip(tracks, preds):
+        xy, cov = reference_field_prediction(tr, est, times, s.diffusion_std_m_per_sqrt_s ** 2)
+        assert p.t_s == pytest.approx(times, abs=0.0)
+        np.testing.assert_allclose(p.xy, xy, rtol=0.0, atol=1e-9)
+        np.testing.assert_allclose(p.cov, cov, rtol=1e-9, atol=1e-12)
+
+
+def test_field_mode_of_many_tracks_equals_each_track_alone():
+    est, t0 = random_fit(3)
+    rng = np.random.default_rng(7)
+    tracks = [track(i, p, std=0.1 + 0.05 * i) for i, p in enumerate(rng.uniform(-2.0, 12.0, (6, 2)))]
+    together = predict(tracks, est, PredictionSettings(), t0)
+    for tr, p in zip(tracks, together):
+        alone = predict([tr], est, PredictionSettings(), t0)[0]
+        np.testing.assert_allclose(p.xy, alone.xy, rtol=0.0, atol=1e-12)
+        np.testing.assert_allclose(p.cov, alone.cov, rtol=1e-12, atol=1e-15)

@@ -465,33 +465,54 @@ class _Table:
         border = np.concatenate([v[0], v[-1], v[:, 0], v[:, -1]])
         self.far = far if np.all(np.abs(border - far) <= tol) else None
         self.exact = exact
+        w, h = self.spec.width, self.spec.height
+        self._origin = np.array([self.spec.origin_x, self.spec.origin_y])
+        self._upper = np.array([w - 1.0, h - 1.0])              # the last cell centres
+        self._last_cell = np.array([w - 2, h - 2])               # lower-left corner of the last cell
+        self._strides = np.array([1, w])                         # flat index of cell (i, j): i + j w
+        self._corner_offsets = np.array([[0], [1], [w], [w + 1]])
+        self._far_row = None if self.far is None else np.asarray(self.far, dtype=float).reshape(1, -1)
 
     def __call__(self, pts: np.ndarray) -> np.ndarray:
+        # Called four times per RK4 step on a few dozen points, most of them often outside the
+        # table (floaters far from the readings so far): the number of numpy operations is what
+        # costs. Points outside are moved onto the table and then replaced by ``far``.
         sp = self.spec
-        w = sp.width
-        gx = (pts[:, 0] - sp.origin_x) / sp.resolution_m - 0.5
-        gy = (pts[:, 1] - sp.origin_y) / sp.resolution_m - 0.5
-        inside = (gx >= 0.0) & (gx <= w - 1) & (gy >= 0.0) & (gy <= sp.height - 1)
-        every = bool(inside.all())
-        gxi, gyi = (gx, gy) if every else (gx[inside], gy[inside])
-        i0 = np.minimum(gxi.astype(int), w - 2)
-        j0 = np.minimum(gyi.astype(int), sp.height - 2)
-        fx = (gxi - i0)[:, None]
-        fy = (gyi - j0)[:, None]
-        k = j0 * w + i0
-        tab = self.values
-        val = (1 - fy) * ((1 - fx) * tab[k] + fx * tab[k + 1]) + fy * ((1 - fx) * tab[k + w] + fx * tab[k + w + 1])
-        if every:
-            return val
-        out = np.empty((len(pts), tab.shape[1]))
-        out[inside] = val
-        out[~inside] = self.far if self.far is not None else self.exact(pts[~inside])
+        g = (pts - self._origin) / sp.resolution_m - 0.5                   # (N, 2) grid coordinates
+        gx, gy = g[:, 0], g[:, 1]
+        inside = (gx >= 0.0) & (gx <= self._upper[0]) & (gy >= 0.0) & (gy <= self._upper[1])   # NaN: outside
+        n_inside = np.count_nonzero(inside)
+        every = n_inside == len(pts)
+        if not every:
+            if self.far is None:
+                return self._with_exact_outside(pts, g, inside)
+            if n_inside == 0:
+                return self._far_row.repeat(len(pts), axis=0)
+            g = np.where(inside[:, None], g, 0.0)                        # any cell will do
+        val = self._bilinear(g)
+        return val if every else np.where(inside[:, None], val, self.far)
+
+    def _bilinear(self, g: np.ndarray) -> np.ndarray:
+        """Values at grid coordinates g (N, 2), every point within the table."""
+        i = np.minimum(g.astype(int), self._last_cell)                    # (N, 2) lower-left cell
+        f = g - i
+        fx, fy = f[:, :1], f[:, 1:]
+        c = self.values.take(self._corner_offsets + i @ self._strides, axis=0)   # (4, N, C)
+        ex = 1 - fx
+        return (1 - fy) * (ex * c[0] + fx * c[1]) + fy * (ex * c[2] + fx * c[3])
+
+    def _with_exact_outside(self, pts: np.ndarray, g: np.ndarray, inside: np.ndarray) -> np.ndarray:
+        out = np.empty((len(pts), self.values.shape[1]))
+        if inside.any():
+            out[inside] = self._bilinear(g[inside])
+        out[~inside] = self.exact(pts[~inside])
         return out
 
 
 class FlowEstimate:
     """A fitted field: GP (RBF) in space + common-mode temporal basis. See the module docstring."""
     state = ESTIMATED
+    _TEMPORAL_MEMO_SIZE = 1024
 
     def __init__(self, xy: np.ndarray, length_scale_m: float, signal_std_mps: float,
                  micro_scale_std_mps: float, temporal: TemporalModel, comps: tuple[_ComponentFit, _ComponentFit],
@@ -509,6 +530,7 @@ class FlowEstimate:
         self.log_likelihood = float(log_likelihood)
         self._q = float(unmodelled_change)
         self._cache: tuple[_Table, _Table] | None = None
+        self._temporal_memo: dict[float, np.ndarray] = {}
         micro = f",micro={self.micro_scale_std_mps:g}mps" if self.micro_scale_std_mps > 0.0 else ""
         self.model = (f"gp(rbf,l={self.length_scale_m:g}m,sf={self.signal_std_mps:g}mps{micro})"
                       + temporal.describe())
@@ -570,8 +592,18 @@ class FlowEstimate:
 
     def mean(self, xy, t_s: float) -> np.ndarray:
         """Mean (N, 2) [m/s] at xy (N, 2) and time t_s."""
-        h = self.temporal.basis_at(float(t_s))
-        return self._tables()[0](_points(xy)) + np.array([h @ c.beta for c in self._comps])
+        return self._tables()[0](_points(xy)) + self._temporal_mean(float(t_s))
+
+    def _temporal_mean(self, t: float) -> np.ndarray:
+        """(2,) h(t)^T beta of each component; remembered per t (an RK4 step asks for each of
+        its times twice or more)."""
+        v = self._temporal_memo.get(t)
+        if v is None:
+            if len(self._temporal_memo) >= self._TEMPORAL_MEMO_SIZE:
+                self._temporal_memo.clear()
+            h = self.temporal.basis_at(t)
+            v = self._temporal_memo[t] = np.array([h @ c.beta for c in self._comps])
+        return v
 
     @property
     def error_dim(self) -> int:

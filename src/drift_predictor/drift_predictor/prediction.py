@@ -175,30 +175,32 @@ def _integrate_field(x0: np.ndarray, p0: np.ndarray, flow: FlowEstimateLike, tim
         z[5 + 2 * c, c] = _UT_SCALE
         z[6 + 2 * c, c] = -_UT_SCALE
     x = (x0[:, None, :] + off_x).reshape(-1, 2)
-    xy = np.empty((n, k, 2))
-    cov = np.empty((n, k, 2, 2))
-    tau = times - times[0]
-    eye = np.eye(2)
-    for i in range(k):
-        if i > 0:
-            t = float(times[i - 1])
-            dt = float(times[i] - times[i - 1])
-            _, basis = flow.error_basis(x.reshape(n, m, 2)[:, 0], t)       # (N, 2, D) at the centres
-            push = np.einsum("ncd,md->nmc", basis, z).reshape(-1, 2)        # held over the step
+    traj = np.empty((k, n * m, 2))                          # every member at every time
+    traj[0] = x
+    for i in range(1, k):
+        t = float(times[i - 1])
+        dt = float(times[i] - times[i - 1])
+        x = traj[i] = _rk4_step(flow, x, t, dt, _push(flow, x[::m], t, z))
+    pts = traj.reshape(k, n, m, 2)
+    dev = pts[:, :, 1:] - pts[:, :, :1]                    # (K, N, M - 1, 2) about the centres
+    cov = np.einsum("knmi,knmj->knij", dev, dev) / (2.0 * _UT_SCALE ** 2) \
+        + q2 * (times - times[0])[:, None, None, None] * np.eye(2)
+    return np.ascontiguousarray(pts[:, :, 0].transpose(1, 0, 2)), np.ascontiguousarray(cov.transpose(1, 0, 2, 3))
 
-            def vel(pts: np.ndarray, tt: float) -> np.ndarray:
-                return flow.mean(pts, tt) + push
 
-            k1 = vel(x, t)
-            k2 = vel(x + 0.5 * dt * k1, t + 0.5 * dt)
-            k3 = vel(x + 0.5 * dt * k2, t + 0.5 * dt)
-            k4 = vel(x + dt * k3, t + dt)
-            x = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        pts = x.reshape(n, m, 2)
-        dev = pts[:, 1:] - pts[:, :1]
-        xy[:, i] = pts[:, 0]
-        cov[:, i] = np.einsum("nmi,nmj->nij", dev, dev) / (2.0 * _UT_SCALE ** 2) + q2 * tau[i] * eye
-    return xy, cov
+def _push(flow: FlowEstimateLike, centres: np.ndarray, t: float, z: np.ndarray) -> np.ndarray:
+    """(N M, 2) each member's field error B(centre, t) z_j, held over the step."""
+    _, basis = flow.error_basis(centres, t)                               # (N, 2, D)
+    return np.einsum("ncd,md->nmc", basis, z).reshape(-1, 2)
+
+
+def _rk4_step(flow: FlowEstimateLike, x: np.ndarray, t: float, dt: float, push: np.ndarray) -> np.ndarray:
+    """One classical RK4 step of every member through mean(x, t) + push."""
+    k1 = flow.mean(x, t) + push
+    k2 = flow.mean(x + 0.5 * dt * k1, t + 0.5 * dt) + push
+    k3 = flow.mean(x + 0.5 * dt * k2, t + 0.5 * dt) + push
+    k4 = flow.mean(x + dt * k3, t + dt) + push
+    return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
 def confirmed(tracks: list[TrackState]) -> list[TrackState]:
