@@ -280,6 +280,8 @@ class FlowEstimateLike(Protocol):
 
     def error_basis(self, xy, t_s: float) -> tuple[np.ndarray, np.ndarray]: ...
 
+    # optional: error_columns(xy, t_s) -> error_basis(xy, t_s)[1] without computing the mean
+
 
 
 def _points(xy) -> np.ndarray:
@@ -335,8 +337,10 @@ class UniformEstimate:
 
     def error_basis(self, xy, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Mean (N, 2) and error basis (N, 2, 2): one constant-sign error per component."""
-        n = len(_points(xy))
-        return np.tile(self.mean_mps, (n, 1)), np.tile(np.diag(self.std_mps), (n, 1, 1))
+        return self.mean(xy, t_s), self.error_columns(xy, t_s)
+
+    def error_columns(self, xy, t_s: float) -> np.ndarray:
+        return np.tile(np.diag(self.std_mps), (len(_points(xy)), 1, 1))
 
 
 def fit_uniform(samples: FlowSamples, settings: FieldSettings | None = None,
@@ -479,8 +483,8 @@ class _Table:
         # costs. Points outside are moved onto the table and then replaced by ``far``.
         sp = self.spec
         g = (pts - self._origin) / sp.resolution_m - 0.5                   # (N, 2) grid coordinates
-        gx, gy = g[:, 0], g[:, 1]
-        inside = (gx >= 0.0) & (gx <= self._upper[0]) & (gy >= 0.0) & (gy <= self._upper[1])   # NaN: outside
+        ok = (g >= 0.0) & (g <= self._upper)                               # NaN: outside
+        inside = ok[:, 0] & ok[:, 1]
         n_inside = np.count_nonzero(inside)
         every = n_inside == len(pts)
         if not every:
@@ -496,10 +500,10 @@ class _Table:
         """Values at grid coordinates g (N, 2), every point within the table."""
         i = np.minimum(g.astype(int), self._last_cell)                    # (N, 2) lower-left cell
         f = g - i
-        fx, fy = f[:, :1], f[:, 1:]
+        e = 1 - f
+        fx, fy, ex, ey = f[:, :1], f[:, 1:], e[:, :1], e[:, 1:]
         c = self.values.take(self._corner_offsets + i @ self._strides, axis=0)   # (4, N, C)
-        ex = 1 - fx
-        return (1 - fy) * (ex * c[0] + fx * c[1]) + fy * (ex * c[2] + fx * c[3])
+        return ey * (ex * c[0] + fx * c[1]) + fy * (ex * c[2] + fx * c[3])
 
     def _with_exact_outside(self, pts: np.ndarray, g: np.ndarray, inside: np.ndarray) -> np.ndarray:
         out = np.empty((len(pts), self.values.shape[1]))
@@ -621,10 +625,14 @@ class FlowEstimate:
         variance of component c, so the columns are a square root of the full covariance.
         """
         pts = _points(xy)
+        return self.mean(pts, t_s), self.error_columns(pts, t_s)
+
+    def error_columns(self, xy, t_s: float) -> np.ndarray:
+        """B of :meth:`error_basis` alone (N, 2, D)."""
+        pts = _points(xy)
         t = float(t_s)
         h = self.temporal.basis_at(t)
         p = len(h)
-        mean = self.mean(pts, t)
         err = self._tables()[1](pts)
         b = np.zeros((len(pts), 2, self.error_dim))
         outside = max(0.0, t - self.t_last_s) + max(0.0, self.t_first_s - t)
@@ -633,7 +641,7 @@ class FlowEstimate:
             b[:, j, 2 + j * p: 2 + (j + 1) * p] = (h[None, :] - err[:, 2 + j * p: 2 + (j + 1) * p]) @ c.a_inv_sqrt
             if self.temporal.period_s is not None:
                 b[:, j, -1] = self._period_sigma(c, t)
-        return mean, b
+        return b
 
     def velocity(self, xy, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Mean and 1-sigma (N, 2) [m/s] of the surface velocity at xy (N, 2) and time t_s."""

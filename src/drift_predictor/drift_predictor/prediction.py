@@ -190,7 +190,8 @@ def _integrate_field(x0: np.ndarray, p0: np.ndarray, flow: FlowEstimateLike, tim
 
 def _push(flow: FlowEstimateLike, centres: np.ndarray, t: float, z: np.ndarray) -> np.ndarray:
     """(N M, 2) each member's field error B(centre, t) z_j, held over the step."""
-    _, basis = flow.error_basis(centres, t)                               # (N, 2, D)
+    columns = getattr(flow, "error_columns", None)                        # without the mean
+    basis = columns(centres, t) if columns is not None else flow.error_basis(centres, t)[1]   # (N, 2, D)
     return np.einsum("ncd,md->nmc", basis, z).reshape(-1, 2)
 
 
