@@ -21,6 +21,10 @@ ellipse (Mahalanobis d^2 <= chi2_2(0.95) = 5.991), pooled over the horizons.
 ``--json PATH`` writes {case: {mode: {"median_error_m": {"10": e, ...}, "p95_error_m": {...},
 "coverage_95": c}}} (null where no floater remained).
 
+Also printed per case: the CPU of one field fit and of one field-mode prediction of 5 tracks over
+the default horizon (what drift_predictor publishes twice a sim second), thread CPU time, median
+over the seeds.
+
     python3 bench/prediction.py [--seeds 5] [--floaters 40] [--cases uniform_0p10 vortex] [--json out.json]
 """
 import os
@@ -117,7 +121,7 @@ def run_case(name: str, seeds: int, n_floaters: int, field_settings: FieldSettin
     sc = load_scenario(resolve_scenario(name))
     errs = {m: {h: [] for h in HORIZONS_S} for m in MODES}
     inside = {m: [] for m in MODES}
-    info = {"fit_ms": [], "models": [], "samples": []}
+    info = {"fit_ms": [], "models": [], "samples": [], "predict5_ms": []}
     for seed in range(seeds):
         rng = np.random.default_rng([seed, zlib.crc32(name.encode())])
         samples, t_p = survey_samples(sc, rng, float(rng.uniform(0.0, survey_start_max_s)))
@@ -126,9 +130,13 @@ def run_case(name: str, seeds: int, n_floaters: int, field_settings: FieldSettin
         est_xy = xy0 + CAMERA_STD_M * rng.standard_normal(xy0.shape)
         cov = np.diag([CAMERA_STD_M ** 2] * 2 + [0.01, 0.01])
         tracks = [TrackState(i, est_xy[i], np.zeros(2), cov) for i in range(n_floaters)]
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         field_est = fit_field(samples, field_settings, t_p)
-        info["fit_ms"].append(1e3 * (time.perf_counter() - t0))
+        info["fit_ms"].append(1e3 * (time.thread_time() - t0))
+        predict(tracks[:5], field_est, pred_settings, t_p, mode="field")         # the tables, once per fit
+        t0 = time.thread_time()
+        predict(tracks[:5], field_est, pred_settings, t_p, mode="field")
+        info["predict5_ms"].append(1e3 * (time.thread_time() - t0))
         info["models"].append(field_est.model)
         info["samples"].append(len(samples))
         flows = {"none": field_est, "uniform": fit_uniform(samples, field_settings, t_p), "field": field_est}
@@ -156,7 +164,8 @@ def _f(v, fmt="{:6.3f}") -> str:
 
 def print_table(name: str, result: dict, info: dict) -> None:
     print(f"\n== {name}: {info['samples'][0]}-{max(info['samples'])} readings/survey, "
-          f"fit {np.median(info['fit_ms']):.0f} ms (median), field models: "
+          f"fit {np.median(info['fit_ms']):.0f} ms, 5-track prediction {np.median(info['predict5_ms']):.0f} ms "
+          f"(CPU, median), field models: "
           + ", ".join(sorted(set(m.split(')', 1)[1] or 'const' for m in info['models']))))
     print("n per horizon: " + "  ".join(f"{h}s:{info['n'][str(h)]}" for h in HORIZONS_S))
     hdr = " ".join(f"med@{h:<4d}" for h in HORIZONS_S) + " " + " ".join(f"p95@{h:<4d}" for h in HORIZONS_S)
