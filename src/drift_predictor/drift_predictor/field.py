@@ -474,7 +474,7 @@ class _Table:
         self._upper = np.array([w - 1.0, h - 1.0])              # the last cell centres
         self._last_cell = np.array([w - 2, h - 2])               # lower-left corner of the last cell
         self._strides = np.array([1, w])                         # flat index of cell (i, j): i + j w
-        self._corner_offsets = np.array([[0], [1], [w], [w + 1]])
+        self._corner_offsets = np.array([[0], [w], [1], [w + 1]])   # (i, j), (i, j+1), (i+1, j), (i+1, j+1)
         self._far_row = None if self.far is None else np.asarray(self.far, dtype=float).reshape(1, -1)
 
     def __call__(self, pts: np.ndarray) -> np.ndarray:
@@ -501,9 +501,9 @@ class _Table:
         i = np.minimum(g.astype(int), self._last_cell)                    # (N, 2) lower-left cell
         f = g - i
         e = 1 - f
-        fx, fy, ex, ey = f[:, :1], f[:, 1:], e[:, :1], e[:, 1:]
         c = self.values.take(self._corner_offsets + i @ self._strides, axis=0)   # (4, N, C)
-        return ey * (ex * c[0] + fx * c[1]) + fy * (ex * c[2] + fx * c[3])
+        along_x = e[:, :1] * c[:2] + f[:, :1] * c[2:]       # the lower and the upper row at x, at once
+        return e[:, 1:] * along_x[0] + f[:, 1:] * along_x[1]
 
     def _with_exact_outside(self, pts: np.ndarray, g: np.ndarray, inside: np.ndarray) -> np.ndarray:
         out = np.empty((len(pts), self.values.shape[1]))
