@@ -51,11 +51,13 @@ from typing import Callable, Iterable, Iterator
 import numpy as np
 
 from asv_bringup import bag as bagmod
+from asv_common import geometry
+from asv_common.status import MISSION_STATE_NAMES, MissionState, TrackStatus
 
 LEAD_S = 10.0
-STATE_NAMES = {0: "STARTING", 1: "RUNNING", 2: "COMPLETED", 3: "TIMEOUT"}
-STATE_COMPLETED, STATE_TIMEOUT = 2, 3
-TRACK_COLLECTED = 3            # FloaterTrack.STATUS_COLLECTED
+STATE_NAMES = MISSION_STATE_NAMES
+STATE_COMPLETED, STATE_TIMEOUT = MissionState.COMPLETED, MissionState.TIMEOUT
+TRACK_COLLECTED = TrackStatus.COLLECTED
 DEFAULT_HULL_RADIUS_M = 0.25
 
 EVAL_TOPICS = ("/sim/odom", "/asv/odom", "/sim/mission_status", "/sim/floaters", "/sim/obstacles",
@@ -280,22 +282,12 @@ def load_run(bag_path: Path, *, scenario=None) -> RunData:
 # ---------------------------------------------------------------------------------------------
 
 def point_polyline_distance(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """Distance of each point (M, 2) to the polyline (N, 2) (one point: to that point)."""
+    """Distance of each point (M, 2) to the polyline (N, 2) (one point: to that point; none: NaN)."""
     points = np.asarray(points, float).reshape(-1, 2)
     poly = np.asarray(poly, float).reshape(-1, 2)
     if len(poly) == 0:
         return np.full(len(points), np.nan)
-    if len(poly) == 1:
-        return np.hypot(*(points - poly[0]).T)
-    a, b = poly[:-1], poly[1:]                       # (S, 2)
-    ab = b - a
-    len2 = np.einsum("ij,ij->i", ab, ab)
-    ap = points[:, None, :] - a[None, :, :]           # (M, S, 2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        u = np.where(len2 > 0, np.einsum("msk,sk->ms", ap, ab) / np.where(len2 > 0, len2, 1.0), 0.0)
-    u = np.clip(u, 0.0, 1.0)
-    closest = a[None] + u[..., None] * ab[None]
-    return np.min(np.linalg.norm(points[:, None, :] - closest, axis=2), axis=1)
+    return geometry.point_polyline_distance(points, poly)
 
 
 def cross_track_errors(t: np.ndarray, xy: np.ndarray, paths: list, t_end: float | None = None) -> np.ndarray:

@@ -11,11 +11,13 @@ import os
 from pathlib import Path
 from typing import Any, Mapping
 
+from asv_common.status import MISSION_STATE_NAMES, MissionState
+
 OUTCOMES = ("completed", "timeout", "interrupted", "failed")
 
-# MissionStatus.state constants (asv_uav_msgs/MissionStatus), mirrored for the pure side.
-STATE_NAMES = {0: "STARTING", 1: "RUNNING", 2: "COMPLETED", 3: "TIMEOUT"}
-STATE_COMPLETED, STATE_TIMEOUT = 2, 3
+# MissionStatus.state constants (asv_uav_msgs/MissionStatus), for the pure side.
+STATE_NAMES = MISSION_STATE_NAMES
+STATE_COMPLETED, STATE_TIMEOUT = MissionState.COMPLETED, MissionState.TIMEOUT
 
 # MissionStatus field -> summary key, for the fields copied as they are.
 _STATUS_FIELDS = {

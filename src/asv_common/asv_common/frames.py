@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 
+from .geometry import wrap_angle
+
 EARTH_RADIUS_M = 6378137.0
 
 
@@ -30,11 +32,7 @@ def body_to_world(yaw: float, vx_body: float, vy_body: float) -> tuple[float, fl
     return (c * vx_body - s * vy_body, s * vx_body + c * vy_body)
 
 
-
-
-def wrap_pi(a: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+wrap_pi = wrap_angle   # angle wrapped to [-pi, pi) (asv_common.geometry)
 
 
 def enu_to_ned(x_e: float, y_n: float, z_u: float = 0.0) -> tuple[float, float, float]:

@@ -49,7 +49,7 @@ from asv_uav_msgs.msg import (DynamicObstacle, DynamicObstacleArray, FloaterColl
 from .autopilot import Autopilot, AutopilotSettings, AutopilotTelemetry
 from asv_common.frames import world_to_body, yaw_to_quaternion
 from .scenario import ScenarioError, load_scenario, resolve_scenario
-from .world import ACTIVE, COLLECTED, World
+from .world import ACTIVE, World
 
 EXIT_BAD_CONFIG = 2
 
@@ -465,8 +465,7 @@ class SimNode(Node):
             st = int(w.floater_status[i])
             tr = FloaterTrack()
             tr.id = i
-            tr.status = (FloaterTrack.STATUS_CONFIRMED if st == ACTIVE else
-                         FloaterTrack.STATUS_COLLECTED if st == COLLECTED else FloaterTrack.STATUS_LOST)
+            tr.status = st                      # the world keeps the message's numbers
             tr.position = Point(x=float(w.floater_xy[i, 0]), y=float(w.floater_xy[i, 1]), z=0.0)
             tr.velocity = Vector3(x=float(w.floater_velocity[i, 0]), y=float(w.floater_velocity[i, 1]), z=0.0)
             tr.last_update = stamp if st == ACTIVE else from_sec(float(w.floater_event_t[i]))

@@ -25,13 +25,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from asv_common.geometry import wrap_angle
+
 
 def _clamp(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else hi if x > hi else x
-
-
-def _wrap_pi(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True)
@@ -178,7 +176,7 @@ class Vessel:
         c, sn = math.cos(yaw), math.sin(yaw)
         s.x += dt * (c * u_n - sn * v_n + float(current_enu[0]))
         s.y += dt * (sn * u_n + c * v_n + float(current_enu[1]))
-        s.yaw = _wrap_pi(yaw)
+        s.yaw = wrap_angle(yaw)
         s.u, s.v, s.r = u_n, v_n, r_n
 
     def step_velocity_setpoint(self, u_ref_mps: float, r_ref_radps: float, current_enu, dt: float) -> None:

@@ -27,13 +27,16 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from asv_common.status import MissionState, TrackStatus
+
 from .scenario import Scenario
 from .vessel import Vessel, VesselParams, VesselState
 
-# floater status in the world (the sim node maps them to asv_uav_msgs/FloaterTrack statuses)
-ACTIVE, COLLECTED, LOST = 0, 1, 2
-# mission state: the numbers of asv_uav_msgs/MissionStatus
-STARTING, RUNNING, COMPLETED, TIMEOUT = 0, 1, 2, 3
+# floater status in the world: asv_uav_msgs/FloaterTrack's numbers (an active floater is CONFIRMED)
+ACTIVE, COLLECTED, LOST = TrackStatus.CONFIRMED, TrackStatus.COLLECTED, TrackStatus.LOST
+# mission state: asv_uav_msgs/MissionStatus's numbers
+STARTING, RUNNING, COMPLETED, TIMEOUT = (MissionState.STARTING, MissionState.RUNNING, MissionState.COMPLETED,
+                                         MissionState.TIMEOUT)
 
 
 @dataclass(frozen=True)
@@ -166,7 +169,7 @@ class World:
         self.t_s = 0.0
 
         self.floater_xy = np.array(scenario.floaters, dtype=float).reshape(-1, 2)
-        self.floater_status = np.zeros(len(self.floater_xy), dtype=np.int8)
+        self.floater_status = np.full(len(self.floater_xy), ACTIVE, dtype=np.int8)
         self.floater_velocity = np.zeros_like(self.floater_xy)  # ground velocity over the last step
         self.floater_event_t = np.full(len(self.floater_xy), np.nan)
         self._rw_sigma = scenario.floater_random_walk_std * math.sqrt(self.dt_s)

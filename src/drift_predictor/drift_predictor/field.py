@@ -50,6 +50,7 @@ invents a flow (zero mean, large 1-sigma, empty grid).
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -58,6 +59,7 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve, solve_triangular
 from scipy.optimize import minimize_scalar
 
+from asv_common.geometry import BilinearGrid
 from asv_common.spec import require, spec
 
 NO_ESTIMATE = 0          # = FlowField.STATE_NO_ESTIMATE = DriftPredictionArray.FLOW_NONE
@@ -472,9 +474,7 @@ class _Table:
         w, h = self.spec.width, self.spec.height
         self._origin = np.array([self.spec.origin_x, self.spec.origin_y])
         self._upper = np.array([w - 1.0, h - 1.0])              # the last cell centres
-        self._last_cell = np.array([w - 2, h - 2])               # lower-left corner of the last cell
-        self._strides = np.array([1, w])                         # flat index of cell (i, j): i + j w
-        self._corner_offsets = np.array([[0], [w], [1], [w + 1]])   # (i, j), (i, j+1), (i+1, j), (i+1, j+1)
+        self._grid = BilinearGrid(self._origin, self.spec.resolution_m, v, offset=0.5)
         self._far_row = None if self.far is None else np.asarray(self.far, dtype=float).reshape(1, -1)
 
     def __call__(self, pts: np.ndarray) -> np.ndarray:
@@ -498,12 +498,7 @@ class _Table:
 
     def _bilinear(self, g: np.ndarray) -> np.ndarray:
         """Values at grid coordinates g (N, 2), every point within the table."""
-        i = np.minimum(g.astype(int), self._last_cell)                    # (N, 2) lower-left cell
-        f = g - i
-        e = 1 - f
-        c = self.values.take(self._corner_offsets + i @ self._strides, axis=0)   # (4, N, C)
-        along_x = e[:, :1] * c[:2] + f[:, :1] * c[2:]       # the lower and the upper row at x, at once
-        return e[:, 1:] * along_x[0] + f[:, 1:] * along_x[1]
+        return self._grid.at_nodes(g)
 
     def _with_exact_outside(self, pts: np.ndarray, g: np.ndarray, inside: np.ndarray) -> np.ndarray:
         out = np.empty((len(pts), self.values.shape[1]))
@@ -916,20 +911,11 @@ class GridField:
         pts = _points(xy)
         if self.state != ESTIMATED or self.u_mean.size == 0:
             return np.zeros((len(pts), 2)), np.full((len(pts), 2), np.inf)
+        v = self._grid(pts)                                                # (N, 4)
+        return v[:, :2], v[:, 2:]
+
+    @functools.cached_property
+    def _grid(self) -> BilinearGrid:
         sp = self.spec
-        gx = np.clip((pts[:, 0] - sp.origin_x) / sp.resolution_m - 0.5, 0.0, sp.width - 1)
-        gy = np.clip((pts[:, 1] - sp.origin_y) / sp.resolution_m - 0.5, 0.0, sp.height - 1)
-        i0 = np.minimum(np.floor(gx).astype(int), max(sp.width - 2, 0))
-        j0 = np.minimum(np.floor(gy).astype(int), max(sp.height - 2, 0))
-        i1 = np.minimum(i0 + 1, sp.width - 1)
-        j1 = np.minimum(j0 + 1, sp.height - 1)
-        fx = gx - i0
-        fy = gy - j0
-
-        def interp(a: np.ndarray) -> np.ndarray:
-            return ((1 - fx) * (1 - fy) * a[j0, i0] + fx * (1 - fy) * a[j0, i1]
-                    + (1 - fx) * fy * a[j1, i0] + fx * fy * a[j1, i1])
-
-        mean = np.column_stack([interp(self.u_mean), interp(self.v_mean)])
-        std = np.column_stack([interp(self.u_std), interp(self.v_std)])
-        return mean, std
+        return BilinearGrid((sp.origin_x, sp.origin_y), sp.resolution_m,
+                            np.stack([self.u_mean, self.v_mean, self.u_std, self.v_std], axis=-1), offset=0.5)

@@ -38,12 +38,13 @@ import numpy as np
 
 from asv_common.spec import require, spec
 
+from asv_common.status import TrackStatus
+
 from .field import NO_ESTIMATE, FlowEstimateLike
 from .query import TrackPrediction
 
 MODE_NONE, MODE_UNIFORM, MODE_FIELD = 0, 1, 2          # = DriftPredictionArray.MODE_*
 MODES = {"none": MODE_NONE, "uniform": MODE_UNIFORM, "field": MODE_FIELD}
-TRACK_CONFIRMED = 1                                    # = FloaterTrack.STATUS_CONFIRMED
 
 
 @dataclass(frozen=True)
@@ -79,7 +80,7 @@ class TrackState:
     xy: np.ndarray              # (2,) [m]
     velocity: np.ndarray        # (2,) [m/s]
     cov: np.ndarray             # (4, 4) covariance of [x, y, vx, vy]
-    status: int = TRACK_CONFIRMED
+    status: int = TrackStatus.CONFIRMED
 
     def __post_init__(self) -> None:
         xy = np.asarray(self.xy, dtype=float).reshape(2)
@@ -205,4 +206,4 @@ def _rk4_step(flow: FlowEstimateLike, x: np.ndarray, t: float, dt: float, push: 
 
 
 def confirmed(tracks: list[TrackState]) -> list[TrackState]:
-    return [t for t in tracks if t.status == TRACK_CONFIRMED]
+    return [t for t in tracks if t.status == TrackStatus.CONFIRMED]

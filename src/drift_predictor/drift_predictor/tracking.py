@@ -45,7 +45,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from enum import IntEnum
 
 import numpy as np
 import shapely
@@ -53,16 +52,10 @@ from scipy.optimize import linear_sum_assignment
 from shapely.geometry import Polygon
 
 from asv_common.spec import require, spec
+from asv_common.status import TrackStatus
 
 FlowFn = Callable[[np.ndarray], "tuple[np.ndarray, np.ndarray] | None"]
 _INFEASIBLE = 1e12
-
-
-class TrackStatus(IntEnum):          # the values of asv_uav_msgs/FloaterTrack.STATUS_*
-    TENTATIVE = 0
-    CONFIRMED = 1
-    LOST = 2
-    COLLECTED = 3
 
 
 @dataclass(frozen=True)

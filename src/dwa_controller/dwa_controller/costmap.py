@@ -22,34 +22,7 @@ import shapely
 from shapely.geometry import Polygon, box
 from shapely.ops import unary_union
 
-
-def _pad2(grid: np.ndarray) -> np.ndarray:
-    """At least 2 x 2 nodes (edge values repeated), so the bilinear stencil always fits."""
-    if grid.shape[0] < 2:
-        grid = np.concatenate([grid, grid], axis=0)
-    if grid.shape[1] < 2:
-        grid = np.concatenate([grid, grid], axis=1)
-    return np.ascontiguousarray(grid, dtype=float)
-
-
-def _stencil(fx: np.ndarray, fy: np.ndarray, h: int, w: int):
-    """Flat index of the lower-left node and the fractions, for grids of h x w >= 2 x 2 nodes,
-    clamped to the grid."""
-    fx = np.minimum(np.maximum(fx, 0.0), w - 1.0)
-    fy = np.minimum(np.maximum(fy, 0.0), h - 1.0)
-    i0 = np.minimum(fx.astype(np.intp), w - 2)
-    j0 = np.minimum(fy.astype(np.intp), h - 2)
-    return j0 * w + i0, fx - i0, fy - j0
-
-
-def _gather(flat: np.ndarray, idx: np.ndarray, tx: np.ndarray, ty: np.ndarray, w: int) -> np.ndarray:
-    g00 = flat.take(idx)
-    g10 = flat.take(idx + 1)
-    g01 = flat.take(idx + w)
-    g11 = flat.take(idx + (w + 1))
-    a = g00 + tx * (g10 - g00)
-    b = g01 + tx * (g11 - g01)
-    return a + ty * (b - a)
+from asv_common.geometry import BilinearGrid
 
 
 @dataclass(frozen=True)
@@ -61,30 +34,28 @@ class DistanceField:
     values: np.ndarray   # (height, width) [m], node (j, i); at least 2 x 2
 
     def __post_init__(self) -> None:
-        v = _pad2(np.asarray(self.values, dtype=float))
+        v = np.asarray(self.values, dtype=float)
         if not np.all(np.isfinite(v)):
             raise ValueError("values: must be finite")
-        if not (math.isfinite(self.resolution_m) and self.resolution_m > 0.0):
-            raise ValueError(f"resolution_m: must be > 0, got {self.resolution_m}")
+        grid = BilinearGrid((self.origin_x, self.origin_y), self.resolution_m, v)   # nodes at the corners
         object.__setattr__(self, "values", v)
-        object.__setattr__(self, "_flat", v.ravel())
+        object.__setattr__(self, "_grid", grid)
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.values.shape
+        return self._grid.height, self._grid.width
 
     def lookup(self, xy: np.ndarray) -> np.ndarray:
         """Signed distance at points xy (..., 2) -> (...). Beyond the grid the edge value minus the
         distance to the grid (conservative: outside the grid is outside the water map)."""
+        g = self._grid
         xy = np.asarray(xy, dtype=float)
         inv = 1.0 / self.resolution_m
         fx = (xy[..., 0] - self.origin_x) * inv
         fy = (xy[..., 1] - self.origin_y) * inv
-        h, w = self.values.shape
-        idx, tx, ty = _stencil(fx, fy, h, w)
-        d = _gather(self._flat, idx, tx, ty, w)
-        ox = np.maximum(0.0, np.maximum(-fx, fx - (w - 1)))
-        oy = np.maximum(0.0, np.maximum(-fy, fy - (h - 1)))
+        d = g.at(fx, fy)[0]
+        ox = np.maximum(0.0, np.maximum(-fx, fx - g.upper[0]))
+        oy = np.maximum(0.0, np.maximum(-fy, fy - g.upper[1]))
         return d - np.sqrt(ox * ox + oy * oy) * self.resolution_m
 
     def segment_clearance(self, a, b) -> float:
@@ -153,18 +124,16 @@ class GridCurrent:
     v: np.ndarray    # (height, width) north [m/s]
 
     def __post_init__(self) -> None:
-        u = _pad2(np.asarray(self.u, dtype=float))
-        v = _pad2(np.asarray(self.v, dtype=float))
+        u = np.asarray(self.u, dtype=float)
+        v = np.asarray(self.v, dtype=float)
         if u.shape != v.shape:
             raise ValueError(f"u/v: shapes differ {u.shape} vs {v.shape}")
         if not (np.all(np.isfinite(u)) and np.all(np.isfinite(v))):
             raise ValueError("u/v: must be finite")
-        if not (math.isfinite(self.resolution_m) and self.resolution_m > 0.0):
-            raise ValueError(f"resolution_m: must be > 0, got {self.resolution_m}")
+        grid = BilinearGrid((self.origin_x, self.origin_y), self.resolution_m, np.stack([u, v], axis=-1), offset=0.5)
         object.__setattr__(self, "u", u)
         object.__setattr__(self, "v", v)
-        object.__setattr__(self, "_fu", u.ravel())
-        object.__setattr__(self, "_fv", v.ravel())
+        object.__setattr__(self, "_grid", grid)
         object.__setattr__(self, "_uniform", bool(np.ptp(u) == 0.0 and np.ptp(v) == 0.0))
 
     @classmethod
@@ -185,16 +154,9 @@ class GridCurrent:
     def __call__(self, xy: np.ndarray) -> np.ndarray:
         """Current (..., 2) [m/s ENU] at points xy (..., 2)."""
         xy = np.asarray(xy, dtype=float)
-        out = np.empty(xy.shape[:-1] + (2,))
         if self._uniform:
-            out[..., 0] = self._fu[0]
-            out[..., 1] = self._fv[0]
+            out = np.empty(xy.shape[:-1] + (2,))
+            out[..., 0] = self.u.flat[0]
+            out[..., 1] = self.v.flat[0]
             return out
-        inv = 1.0 / self.resolution_m
-        fx = (xy[..., 0] - self.origin_x) * inv - 0.5
-        fy = (xy[..., 1] - self.origin_y) * inv - 0.5
-        h, w = self.u.shape
-        idx, tx, ty = _stencil(fx, fy, h, w)
-        out[..., 0] = _gather(self._fu, idx, tx, ty, w)
-        out[..., 1] = _gather(self._fv, idx, tx, ty, w)
-        return out
+        return self._grid(xy)

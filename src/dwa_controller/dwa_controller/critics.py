@@ -38,6 +38,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
+from asv_common.geometry import point_polyline_distance, wrap_angle  # noqa: F401 - point_polyline_distance: part of this module's API
 from asv_common.spec import require as _require
 from asv_common.spec import spec as _spec
 
@@ -311,7 +312,7 @@ class HeadingCritic(_WeightedCritic):
             # says nothing about where it points, so score the bow heading then
             moving = (r.surge[:, -1] >= self.settings.course_min_surge_mps) & (gs > 0.05)
             heading = np.where(moving, course, heading)
-        diff = np.abs((bearing - heading + np.pi) % (2.0 * np.pi) - np.pi)
+        diff = np.abs(wrap_angle(bearing - heading))
         cost = diff / np.pi
         fade = self.settings.fade_distance_m
         if fade > 0.0:
@@ -431,27 +432,6 @@ class PathSettings:
         _finite_nonneg(self.weight, "weight")
         _positive(self.scale_m, "scale_m")
         _require(self.points >= 1, "points", f"must be >= 1, got {self.points}")
-
-
-def point_polyline_distance(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """Distance of points (..., 2) to the polyline poly (P, 2) (P >= 1) -> (...)."""
-    pts = np.asarray(pts, dtype=float)
-    poly = np.asarray(poly, dtype=float)
-    px, py = pts[..., 0], pts[..., 1]
-    if len(poly) == 1:
-        return np.sqrt((px - poly[0, 0]) ** 2 + (py - poly[0, 1]) ** 2)
-    best = None
-    for (ax, ay), (bx, by) in zip(poly[:-1], poly[1:]):   # few segments: loop, vectorise the points
-        ex, ey = bx - ax, by - ay
-        L2 = ex * ex + ey * ey
-        dx, dy = px - ax, py - ay
-        if L2 > 1e-12:
-            t = np.minimum(np.maximum((dx * ex + dy * ey) * (1.0 / L2), 0.0), 1.0)
-            dx = dx - t * ex
-            dy = dy - t * ey
-        d2 = dx * dx + dy * dy
-        best = d2 if best is None else np.minimum(best, d2)
-    return np.sqrt(best)
 
 
 def crop_polyline(poly: np.ndarray, center, radius_m: float) -> np.ndarray:

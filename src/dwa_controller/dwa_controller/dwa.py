@@ -40,6 +40,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .costmap import DistanceField
+from asv_common.geometry import wrap_angle
 from asv_common.spec import require as _require
 from asv_common.spec import spec as _spec
 
@@ -189,7 +190,7 @@ def turn_speed_cap(s: DwaSettings, state: BoatState, goal_xy) -> float | None:
     dx, dy = float(goal_xy[0]) - state.x, float(goal_xy[1]) - state.y
     if math.hypot(dx, dy) < 0.5:
         return None
-    err = abs((math.atan2(dy, dx) - state.yaw + math.pi) % (2.0 * math.pi) - math.pi)
+    err = abs(wrap_angle(math.atan2(dy, dx) - state.yaw))
     f = (err - s.turn_slowdown_start_rad) / (s.turn_slowdown_full_rad - s.turn_slowdown_start_rad)
     f = min(max(f, 0.0), 1.0)
     if f <= 0.0:

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from asv_common.geometry import wrap_angle
 from asv_common.spec import require as _require
 from asv_common.spec import spec as _spec
 
@@ -157,7 +158,7 @@ class Recovery:
         if not self.active(t_s) or self.kind == self.STOP or goal_xy is None:
             return 0.0, 0.0
         d = np.asarray(goal_xy, dtype=float) - np.asarray(xy, dtype=float)
-        err = (math.atan2(d[1], d[0]) - yaw + math.pi) % (2.0 * math.pi) - math.pi
+        err = wrap_angle(math.atan2(d[1], d[0]) - yaw)
         if abs(err) < 0.1:
             return 0.0, 0.0
         return 0.0, math.copysign(self.settings.recovery_yaw_rate_radps, err)

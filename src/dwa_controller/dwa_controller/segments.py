@@ -35,8 +35,10 @@ import numpy as np
 
 from asv_common.spec import require as _require
 from asv_common.spec import spec as _spec
+from asv_common.status import TrackStatus
 
-TRACK_TENTATIVE, TRACK_CONFIRMED, TRACK_LOST, TRACK_COLLECTED = 0, 1, 2, 3
+TRACK_TENTATIVE, TRACK_CONFIRMED, TRACK_LOST, TRACK_COLLECTED = (TrackStatus.TENTATIVE, TrackStatus.CONFIRMED,
+                                                              TrackStatus.LOST, TrackStatus.COLLECTED)
 
 
 @dataclass(frozen=True)

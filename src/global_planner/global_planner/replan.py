@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from asv_common.geometry import point_polyline_distance
+
 from .collision import check
 from .ordering import OrderSettings
 from .planner import STATUS_PLANNED, MissionPlan, catch_reach_m
@@ -133,14 +135,8 @@ def survey_done_reason(status: str) -> str:
 
 
 def point_to_polyline_distance(p: np.ndarray, path: np.ndarray) -> float:
-    if len(path) == 0:
-        return math.inf
-    if len(path) == 1:
-        return float(np.hypot(*(p - path[0])))
-    a, b = path[:-1], path[1:]
-    d = b - a
-    t = np.clip(((p - a) * d).sum(axis=1) / np.maximum((d * d).sum(axis=1), 1e-18), 0.0, 1.0)
-    return float(np.min(np.linalg.norm(a + t[:, None] * d - p, axis=1)))
+    """The boat's distance to the plan's path (inf for an empty path)."""
+    return float(point_polyline_distance(p, path))
 
 
 @dataclass(frozen=True)
