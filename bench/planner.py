@@ -1,6 +1,10 @@
-"""Global planner benchmark: traditional vs improved RRT*, ablations, optimum, OMPL peers.
+"""Global planner benchmark: single legs (traditional vs improved RRT*, ablations, optimum, OMPL
+peers) and whole-mission plans (order + every leg + checks, as the node plans).
 
-    python3 bench/planner.py [--seeds 100] [--maps paper,channel,lake] [--ompl-runs 20] [--json out.json]
+    python3 bench/planner.py [--sections legs,missions] [--seeds 100] [--maps paper,channel,lake]
+                             [--ompl-runs 20] [--plans 12] [--mission-maps all] [--json out.json]
+
+Section ``legs``:
 
 Maps (start -> final target of each scenario file, no cleaning points):
   paper   bringup/scenarios/uniform_0p10.yaml   10 m x 10 m, 5 reefs, (1, 1) -> (9, 2)
@@ -23,7 +27,25 @@ validity = CollisionWorld, straight-motion check = CollisionWorld.segments_free,
 threshold = s) with the time budget = the median wall time of our improved variant on that map;
 --ompl-runs seeds each. Their length includes the straight last bit to the goal.
 
-Medians over the runs that solved. Progress goes to stderr; tables to stdout.
+Medians over the runs that solved.
+
+Section ``missions``: ``plan_mission`` exactly as the global planner node calls it (its settings:
+the dataclass defaults with the overrides of bringup/config/global_planner.yaml, variant improved,
+the orchestrator's boat values from the scenario, the RRT seed advancing with the plan number),
+on the 8 paper scenarios (bringup/scenarios/*.yaml without the bench_* maps) and on ``harbour``,
+a 20 m x 12 m harbour defined here (two piers from the banks, a breakwater, a rock; 7 floaters;
+a slow eastward current with a tidal swing). --plans plans per map, each a different moment of a
+mission: the floaters drifted with the scenario's true current for 8 s per plan (those that left
+the water dropped, and some collected: up to half of them by the last plan), their predictions
+integrated with the same current over 120 s at 1 s (RK4, covariance growing with time, as the
+predictor publishes them), the boat at the start for the first plan, else at a seeded free point
+(every fourth one inside the safety margin: the start escape), heading and yaw rate seeded, moving
+at the cruise speed, a lead time of 0.5-1.5 s; the target the previous plan headed for is
+``prefer_first``; the segment's final target. Timed with the thread's CPU time around the call
+(one core; the machine may be shared). Leg quality: each successful leg without key nodes against
+the visibility-graph optimum between its ends. Per map: median / p95 / max of the CPU time.
+
+Progress goes to stderr; tables to stdout.
 """
 import sys
 from pathlib import Path
@@ -34,15 +56,22 @@ import bootstrap  # noqa: E402
 bootstrap.enter()
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import os  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
+import shapely  # noqa: E402
+import yaml  # noqa: E402
 
-from asv_sim.scenario import load_scenario  # noqa: E402
+from asv_sim.scenario import load_scenario, parse_scenario  # noqa: E402
+from drift_predictor.query import PredictionQuery, TrackPrediction  # noqa: E402
 from global_planner.collision import CollisionSettings, CollisionWorld  # noqa: E402
+from global_planner.node import PlannerNodeSettings  # noqa: E402
+from global_planner.ordering import OrderSettings  # noqa: E402
+from global_planner.planner import BoatMotion, heading_target, plan_mission  # noqa: E402
 from global_planner.rrt import RrtSettings, plan_rrt  # noqa: E402
 from global_planner.visibility import VisibilityGraph  # noqa: E402
 
@@ -163,27 +192,223 @@ def run_ompl(world, start, goal, step: float, planner: str, budget_s: float, run
             "collision_free": all(r["free"] for r in good), "budget_s": budget_s}
 
 
+# ------------------------------------------------------------------ whole-mission plans
+SCENARIO_DIR = REPO / "bringup" / "scenarios"
+PAPER_SCENARIOS = tuple(sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml") if not p.stem.startswith("bench_")))
+HARBOUR = {
+    "name": "harbour",
+    "description": "bench: 20 m x 12 m harbour, two piers from the banks, a breakwater, a rock; 7 floaters; "
+                   "eastward current 0.05 m/s with a tidal swing",
+    "area": {"x_min": 0.0, "y_min": 0.0, "x_max": 20.0, "y_max": 12.0},
+    "reefs": [
+        {"name": "pier_west", "polygon": [[5.0, 0.0], [6.0, 0.0], [6.0, 5.0], [5.0, 5.0]]},
+        {"name": "pier_east", "polygon": [[12.0, 6.5], [13.0, 6.5], [13.0, 12.0], [12.0, 12.0]]},
+        {"name": "breakwater", "polygon": [[14.5, 3.0], [18.5, 2.2], [18.8, 3.2], [14.8, 4.0]]},
+        {"name": "rock", "polygon": [[9.4, 8.0], [8.95, 8.78], [8.05, 8.78], [7.6, 8.0], [8.05, 7.22], [8.95, 7.22]]},
+    ],
+    "boat": {"start": {"x": 1.5, "y": 1.5, "yaw_deg": 45.0}, "max_speed_mps": 0.8, "max_accel_mps2": 0.8,
+             "hull_radius_m": 0.25, "capture_radius_m": 0.35},
+    "mission": {"final_target": [18.5, 10.5], "arrive_radius_m": 0.4, "timeout_s": 400.0},
+    "floaters": {"positions": [[3.0, 6.0], [7.5, 2.5], [9.5, 5.5], [10.5, 9.5], [15.0, 6.0], [17.5, 8.5],
+                               [16.5, 1.2]]},
+    "flow": [{"type": "uniform", "velocity_mps": [0.05, 0.0]},
+             {"type": "periodic", "amplitude_mps": [0.0, 0.03], "period_s": 90.0}],
+}
+MISSION_MAPS = (*PAPER_SCENARIOS, "harbour")
+MOMENT_STEP_S = 8.0          # plan k is made at t = k * 8 s of drift
+PREDICTION_HORIZON_S = 120.0
+PREDICTION_STEP_S = 1.0
+
+
+def mission_scenario(name: str):
+    if name == "harbour":
+        return parse_scenario(HARBOUR, file="bench/planner.py:HARBOUR", name="harbour")
+    return load_scenario(SCENARIO_DIR / f"{name}.yaml")
+
+
+def node_config(sc):
+    """The node's settings as it runs on this scenario: dataclass defaults, the overrides of
+    bringup/config/global_planner.yaml, the orchestrator's boat values."""
+    doc = yaml.safe_load((REPO / "bringup" / "config" / "global_planner.yaml").read_text()) or {}
+    params = doc.get("global_planner", {}).get("ros__parameters", {}) or {}
+
+    def pick(cls):
+        names = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: v for k, v in params.items() if k in names})
+    node = dataclasses.replace(pick(PlannerNodeSettings), hull_radius_m=sc.hull_radius_m,
+                               capture_radius_m=sc.capture_radius_m, boat_speed_mps=sc.max_speed_mps)
+    return node, pick(RrtSettings), pick(OrderSettings)
+
+
+def drifted(sc, world: CollisionWorld, t_s: float) -> dict[int, np.ndarray]:
+    """Floater id -> true position after t_s of drift (RK4 at the prediction step), for those
+    still in the water (inside the area, outside every reef)."""
+    xy = np.array(sc.floaters, dtype=float).reshape(-1, 2)
+    t = 0.0
+    while t < t_s - 1e-9:
+        h = min(PREDICTION_STEP_S, t_s - t)
+        xy = sc.flow.advect_rk4(xy, t, h)
+        t += h
+    wet = [world.boundary.contains(shapely.Point(p)) and not any(r.contains(shapely.Point(p)) for r in world.reefs)
+           for p in xy]
+    return {i: xy[i] for i in range(len(xy)) if wet[i]}
+
+
+def drift_query(sc, floaters: dict[int, np.ndarray], t0_s: float) -> PredictionQuery | None:
+    """Predictions as the predictor publishes them: the current integrated over the horizon (RK4),
+    the covariance growing with the lead time; None without floaters."""
+    ids = sorted(floaters)
+    if not ids:
+        return None
+    times = t0_s + np.arange(0.0, PREDICTION_HORIZON_S + 1e-9, PREDICTION_STEP_S)
+    traj = np.empty((len(times), len(ids), 2))
+    traj[0] = [floaters[i] for i in ids]
+    for k in range(len(times) - 1):
+        traj[k + 1] = sc.flow.advect_rk4(traj[k], float(times[k]), PREDICTION_STEP_S)
+    tau = times - t0_s
+    var = 0.05 ** 2 + 0.006 ** 2 * tau + (0.01 * tau) ** 2
+    cov = var[:, None, None] * np.eye(2)
+    return PredictionQuery(TrackPrediction(tid, times, traj[:, j], cov) for j, tid in enumerate(ids))
+
+
+def margin_point(world: CollisionWorld, rng) -> np.ndarray:
+    """A point inside the safety margin of a reef or the bank but clear of the hull (where a boat
+    that caught a floater near a reef plans from)."""
+    hull = world.settings.hull_radius_m
+    inner = world.boundary.buffer(-(hull + 0.05))
+    x0, y0, x1, y1 = world.bounds
+    for _ in range(100000):
+        p = rng.uniform((x0, y0), (x1, y1))
+        pt = shapely.Point(p)
+        if world.point_free(p) or not inner.contains(pt):
+            continue
+        if all(r.distance(pt) >= hull + 0.05 for r in world.reefs):
+            return p
+    raise RuntimeError("no point inside the safety margin found")
+
+
+def free_point(world: CollisionWorld, rng) -> np.ndarray:
+    x0, y0, x1, y1 = world.bounds
+    while True:
+        p = rng.uniform((x0, y0), (x1, y1))
+        if world.point_free(p):
+            return p
+
+
+def mission_cases(sc, world: CollisionWorld, node: PlannerNodeSettings, plans: int, map_index: int):
+    """(k, t [s], boat xy, BoatMotion, floaters {id: xy}, final target) for each plan."""
+    finals = [np.asarray(s.final_target, dtype=float) for s in sc.segments]
+    cruise = node.boat_speed_mps * node.cruise_speed_fraction
+    for k in range(plans):
+        rng = np.random.default_rng([map_index, k])
+        t = MOMENT_STEP_S * k
+        floaters = drifted(sc, world, t)
+        n_gone = (k * len(sc.floaters)) // (2 * plans)
+        for tid in rng.permutation(sorted(floaters))[:n_gone]:
+            floaters.pop(int(tid))
+        if k == 0:
+            boat, yaw, speed = np.asarray(sc.start_xy, dtype=float), sc.start_yaw_rad, 0.0
+        else:
+            boat = margin_point(world, rng) if k % 4 == 3 else free_point(world, rng)
+            yaw, speed = float(rng.uniform(-math.pi, math.pi)), cruise
+        motion = BoatMotion(yaw, (speed * math.cos(yaw), speed * math.sin(yaw)),
+                            float(rng.uniform(-0.3, 0.3)) if k else 0.0,
+                            lead_time_s=min(float(rng.uniform(0.5, 1.5)) if k else 0.0, node.start_lead_max_s),
+                            turn_rate_radps=node.turn_rate_radps)
+        final = finals[min(len(finals) - 1, (k * len(finals)) // plans)]
+        yield k, t, boat, motion, floaters, final
+
+
+def node_plan(world, vis, node: PlannerNodeSettings, rrt_base: RrtSettings, order: OrderSettings,
+              boat, t_s: float, final, query, ids: list[int], previous, motion: BoatMotion, plan_id: int):
+    """GlobalPlannerNode._make_plan's call of plan_mission."""
+    rrt = rrt_base if node.variant == "custom" else RrtSettings.for_variant(node.variant, base=rrt_base)
+    rrt = dataclasses.replace(rrt, seed=(rrt_base.seed + plan_id) % (2**31))
+    speed = node.boat_speed_mps * node.cruise_speed_fraction
+    heading = heading_target(previous, ids)
+    return plan_mission(world, np.array(boat), t_s, final, query if ids else None, rrt, speed,
+                        vis=vis, track_ids=list(ids), order=order, allow_start_escape=node.allow_start_escape,
+                        reach_tolerance_m=node.reach_tolerance_m,
+                        prefer_first=heading.track_id if heading is not None else None,
+                        prefer_first_xy=heading.xy if heading is not None else None,
+                        sprint_speed_mps=node.boat_speed_mps if node.sprint else None, motion=motion)
+
+
+def leg_ratios(vis: VisibilityGraph, plan) -> list[float]:
+    """Length / visibility-graph optimum of each successful leg without key nodes."""
+    out = []
+    for leg in plan.legs:
+        if not leg.success or leg.key_points or len(leg.path) < 2:
+            continue
+        opt, _ = vis.shortest_path(leg.path[0], leg.path[-1])
+        if math.isfinite(opt) and opt > 1e-6:
+            out.append(leg.length_m / opt)
+    return out
+
+
+def pct(xs, q: float) -> float:
+    return float(np.percentile(xs, q)) if len(xs) else math.nan
+
+
+def run_missions(name: str, map_index: int, plans: int) -> dict:
+    sc = mission_scenario(name)
+    node, rrt_base, order = node_config(sc)
+    world = CollisionWorld.from_scenario(sc, CollisionSettings(hull_radius_m=node.hull_radius_m,
+                                                              safety_margin_m=node.safety_margin_m))
+    t = time.thread_time()
+    vis = VisibilityGraph(world)
+    vis_cpu = time.thread_time() - t
+    rows, previous = [], None
+    for k, t_s, boat, motion, floaters, final in mission_cases(sc, world, node, plans, map_index):
+        query = drift_query(sc, floaters, t_s)
+        ids = sorted(floaters)
+        c0, w0 = time.thread_time(), time.perf_counter()
+        plan = node_plan(world, vis, node, rrt_base, order, boat, t_s, final, query, ids, previous, motion, k)
+        cpu, wall = time.thread_time() - c0, time.perf_counter() - w0
+        if plan.success:
+            previous = plan
+        rows.append({"plan": k, "t_s": t_s, "targets": len(ids), "success": plan.success,
+                     "planned": plan.planned_count if plan.success else 0, "cpu_ms": 1e3 * cpu, "wall_ms": 1e3 * wall,
+                     "length_m": plan.length_m if plan.success else math.nan, "legs": len(plan.legs),
+                     "escaped": plan.start_escaped, "sprinted": plan.sprinted, "leg_ratios": leg_ratios(vis, plan),
+                     "failure": plan.failure_reason})
+        progress(f"[missions {name}] plan {k}: {len(ids)} targets, {'ok' if plan.success else 'FAILED'} "
+                 f"{rows[-1]['planned']} planned, {rows[-1]['cpu_ms']:.0f} ms cpu"
+                 + (f" ({plan.failure_reason})" if not plan.success else ""))
+    cpu = [r["cpu_ms"] for r in rows]
+    ratios = [x for r in rows for x in r["leg_ratios"]]
+    return {"plans": len(rows), "succeeded": sum(r["success"] for r in rows),
+            "targets": sum(r["targets"] for r in rows), "planned": sum(r["planned"] for r in rows),
+            "cpu_ms_median": median(cpu), "cpu_ms_p95": pct(cpu, 95.0), "cpu_ms_max": max(cpu),
+            "wall_ms_median": median([r["wall_ms"] for r in rows]),
+            "leg_ratio_median": median(ratios), "leg_ratio_max": max(ratios) if ratios else math.nan,
+            "legs_compared": len(ratios), "visibility_graph_cpu_ms": 1e3 * vis_cpu, "rows": rows}
+
+
+def print_missions(results: dict) -> None:
+    print("\n== whole-mission plans (plan_mission as the node calls it; CPU time of the thread, ms) ==")
+    print(f"{'map':14s} {'plans':>6s} {'ok':>4s} {'planned':>9s} {'median':>8s} {'p95':>8s} {'max':>8s} "
+          f"{'leg/opt med':>12s} {'leg/opt max':>12s}")
+    for name, r in results.items():
+        print(f"{name:14s} {r['plans']:>6d} {r['succeeded']:>4d} {r['planned']:>4d}/{r['targets']:<4d} "
+              f"{fmt(r['cpu_ms_median'], 0):>8s} {fmt(r['cpu_ms_p95'], 0):>8s} {fmt(r['cpu_ms_max'], 0):>8s} "
+              f"{fmt(r['leg_ratio_median'], 3):>12s} {fmt(r['leg_ratio_max'], 3):>12s}")
+    paper = [x["cpu_ms"] for n, r in results.items() if n != "harbour" for x in r["rows"]]
+    if paper:
+        print(f"{'paper maps':14s} {len(paper):>6d} {'':>4s} {'':>9s} {fmt(median(paper), 0):>8s} "
+              f"{fmt(pct(paper, 95.0), 0):>8s} {fmt(max(paper), 0):>8s}")
+
+
 def fmt(v, nd=1) -> str:
     return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{nd}f}"
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--seeds", type=int, default=100, help="seeds per map and variant (default 100)")
-    ap.add_argument("--maps", default="paper,channel,lake", help="comma-separated subset of paper,channel,lake")
-    ap.add_argument("--ompl-runs", type=int, default=20, help="runs per OMPL planner and map (0: skip OMPL)")
-    ap.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
-    a = ap.parse_args()
-    maps = [m.strip() for m in a.maps.split(",") if m.strip()]
-    for m in maps:
-        if m not in MAPS:
-            ap.error(f"unknown map {m!r} (choose from {', '.join(MAPS)})")
-    have_ompl = a.ompl_runs > 0 and ompl_available()
+def run_legs(maps: list[str], seeds: int, ompl_runs: int) -> dict:
+    have_ompl = ompl_runs > 0 and ompl_available()
     results: dict = {}
-    t_all = time.perf_counter()
     for m in maps:
         scen, step = MAPS[m]
-        sc = load_scenario(REPO / "bringup" / "scenarios" / f"{scen}.yaml")
+        sc = load_scenario(SCENARIO_DIR / f"{scen}.yaml")
         world = CollisionWorld.from_scenario(sc, CollisionSettings(hull_radius_m=0.25, safety_margin_m=0.5))
         t = time.perf_counter()
         opt, _ = VisibilityGraph(world).shortest_path(sc.start_xy, sc.final_target)
@@ -192,18 +417,21 @@ def main() -> int:
         results[m] = {}
         for name, (variant, over) in VARIANTS.items():
             t = time.perf_counter()
-            results[m][name] = run_ours(world, sc.start_xy, sc.final_target, base, variant, over, a.seeds, opt)
-            progress(f"[{m}] {name}: {results[m][name]['solved']}/{a.seeds} solved in {time.perf_counter() - t:.1f} s")
+            results[m][name] = run_ours(world, sc.start_xy, sc.final_target, base, variant, over, seeds, opt)
+            progress(f"[{m}] {name}: {results[m][name]['solved']}/{seeds} solved in {time.perf_counter() - t:.1f} s")
         if have_ompl:
             budget = results[m]["improved"]["wall_ms_median"] / 1e3
             for planner in ("RRTstar", "InformedRRTstar"):
                 t = time.perf_counter()
                 results[m][f"ompl_{planner}"] = run_ompl(world, sc.start_xy, sc.final_target, step, planner, budget,
-                                                         a.ompl_runs, opt)
+                                                         ompl_runs, opt)
                 progress(f"[{m}] ompl {planner}: {time.perf_counter() - t:.1f} s")
         results[m]["_optimum_m"] = opt
-    progress(f"total {time.perf_counter() - t_all:.1f} s")
+    return results
 
+
+def print_legs(results: dict) -> None:
+    maps = list(results)
     head = f"{'variant':22s} {'solved':>8s} {'iter1st':>9s} {'length':>10s} {'/opt':>7s} {'nodes':>8s} {'waypts':>7s} {'wall ms':>9s}"
     for m in maps:
         print(f"\n== {m}: optimum {results[m]['_optimum_m']:.3f} m (visibility graph), step {MAPS[m][1]} m ==")
@@ -214,7 +442,7 @@ def main() -> int:
             print(f"{name:22s} {r['solved']:>4d}/{r['runs']:<3d} {fmt(r['iterations_median'], 0):>9s} "
                   f"{fmt(r['path_length_median'], 3):>10s} {fmt(r['length_ratio_to_optimal_median'], 3):>7s} "
                   f"{fmt(r['nodes_median'], 0):>8s} {fmt(r['waypoints_median'], 0):>7s} {fmt(r['wall_ms_median'], 1):>9s}")
-        if have_ompl:
+        if "ompl_RRTstar" in results[m]:
             print(f"(OMPL: time budget {results[m]['ompl_RRTstar']['budget_s'] * 1e3:.0f} ms = median wall time of improved; "
                   f"iterations = OMPL's total, not to the first solution)")
     print("\n== improved vs rrt_star: % fewer (medians); paper section 3.2.2 claims in brackets ==")
@@ -225,11 +453,44 @@ def main() -> int:
         print(f"{m:10s} {fmt(red('iterations_median')):>9s} [{PAPER_CLAIMS['iterations']:>5.1f}]  "
               f"{fmt(red('path_length_median')):>9s} [{PAPER_CLAIMS['path_length']:>5.1f}]  "
               f"{fmt(red('nodes_median')):>9s} [{PAPER_CLAIMS['nodes']:>5.1f}]  {fmt(red('waypoints_median')):>14s}")
+
+
+def _names(ap, text: str, allowed, what: str) -> list[str]:
+    names = list(allowed) if text == "all" else [m.strip() for m in text.split(",") if m.strip()]
+    for m in names:
+        if m not in allowed:
+            ap.error(f"unknown {what} {m!r} (choose from {', '.join(allowed)})")
+    return names
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--sections", default="legs,missions", help="comma-separated subset of legs,missions")
+    ap.add_argument("--seeds", type=int, default=100, help="legs: seeds per map and variant (default 100)")
+    ap.add_argument("--maps", default="paper,channel,lake", help="legs: comma-separated subset of paper,channel,lake")
+    ap.add_argument("--ompl-runs", type=int, default=20, help="legs: runs per OMPL planner and map (0: skip OMPL)")
+    ap.add_argument("--plans", type=int, default=12, help="missions: plans per map (default 12)")
+    ap.add_argument("--mission-maps", default="all",
+                    help=f"missions: comma-separated subset of {','.join(MISSION_MAPS)} (default all)")
+    ap.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
+    a = ap.parse_args()
+    sections = _names(ap, a.sections, ("legs", "missions"), "section")
+    maps = _names(ap, a.maps, tuple(MAPS), "map") if "legs" in sections else []
+    mission_maps = _names(ap, a.mission_maps, MISSION_MAPS, "mission map") if "missions" in sections else []
+    t_all = time.perf_counter()
+    legs = run_legs(maps, a.seeds, a.ompl_runs) if maps else {}
+    missions = {m: run_missions(m, MISSION_MAPS.index(m), a.plans) for m in mission_maps}
+    progress(f"total {time.perf_counter() - t_all:.1f} s")
+    if legs:
+        print_legs(legs)
+    if missions:
+        print_missions(missions)
     if a.json:
         keys = ("runs", "solved", "iterations_median", "path_length_median", "nodes_median", "wall_ms_median",
                 "length_ratio_to_optimal_median")
-        out = {m: {name: {k: r[k] for k in keys} for name, r in results[m].items() if not name.startswith("_")}
-               for m in maps}
+        out = {"legs": {m: {name: {k: r[k] for k in keys} for name, r in legs[m].items() if not name.startswith("_")}
+                        for m in legs},
+               "missions": missions}
         a.json.write_text(json.dumps(out, indent=2, allow_nan=True))
         progress(f"wrote {a.json}")
     sys.stdout.flush()
