@@ -71,7 +71,7 @@ from drift_predictor.query import PredictionQuery, TrackPrediction  # noqa: E402
 from global_planner.collision import CollisionSettings, CollisionWorld  # noqa: E402
 from global_planner.node import PlannerNodeSettings  # noqa: E402
 from global_planner.ordering import OrderSettings  # noqa: E402
-from global_planner.planner import BoatMotion, heading_target, plan_mission  # noqa: E402
+from global_planner.planner import BoatMotion, PlanRequest, heading_target, plan_mission  # noqa: E402
 from global_planner.rrt import RrtSettings, plan_rrt  # noqa: E402
 from global_planner.visibility import VisibilityGraph  # noqa: E402
 
@@ -109,9 +109,9 @@ def run_ours(world, start, goal, base: dict, variant: str, overrides: dict, seed
         st = RrtSettings.for_variant(variant, **base, seed=seed, **overrides)
         r = plan_rrt(world, start, goal, st)
         if r.success:
-            ok, why = world.path_is_free(r.path)
-            if not ok:
-                raise SystemExit(f"BUG: returned path not collision-free: {why}")
+            check = world.path_is_free(r.path)
+            if not check.ok:
+                raise SystemExit(f"BUG: returned path not collision-free: {check.reason}")
         rows.append(r)
     good = [r for r in rows if r.success]
     return {"runs": len(rows), "solved": len(good),
@@ -182,7 +182,7 @@ def run_ompl(world, start, goal, step: float, planner: str, budget_s: float, run
         pd = ob.PlannerData(si)
         p.getPlannerData(pd)
         rows.append({"length": length, "nodes": pd.numVertices(), "iterations": p.numIterations(), "wall": wall,
-                     "free": world.path_is_free(pts)[0]})
+                     "free": world.path_is_free(pts).ok})
     good = [r for r in rows if r is not None]
     return {"runs": len(rows), "solved": len(good), "iterations_median": median([r["iterations"] for r in good]),
             "path_length_median": median([r["length"] for r in good]),
@@ -326,12 +326,13 @@ def node_plan(world, vis, node: PlannerNodeSettings, rrt_base: RrtSettings, orde
     rrt = dataclasses.replace(rrt, seed=(rrt_base.seed + plan_id) % (2**31))
     speed = node.boat_speed_mps * node.cruise_speed_fraction
     heading = heading_target(previous, ids)
-    return plan_mission(world, np.array(boat), t_s, final, query if ids else None, rrt, speed,
-                        vis=vis, track_ids=list(ids), order=order, allow_start_escape=node.allow_start_escape,
-                        reach_tolerance_m=node.reach_tolerance_m,
-                        prefer_first=heading.track_id if heading is not None else None,
-                        prefer_first_xy=heading.xy if heading is not None else None,
-                        sprint_speed_mps=node.boat_speed_mps if node.sprint else None, motion=motion)
+    return plan_mission(PlanRequest(world, np.array(boat), t_s, final, query if ids else None, rrt, speed,
+                                    vis=vis, track_ids=list(ids), order=order,
+                                    allow_start_escape=node.allow_start_escape,
+                                    reach_tolerance_m=node.reach_tolerance_m,
+                                    prefer_first=heading.track_id if heading is not None else None,
+                                    prefer_first_xy=heading.xy if heading is not None else None,
+                                    sprint_speed_mps=node.boat_speed_mps if node.sprint else None, motion=motion))
 
 
 def leg_ratios(vis: VisibilityGraph, plan) -> list[float]:
@@ -340,7 +341,7 @@ def leg_ratios(vis: VisibilityGraph, plan) -> list[float]:
     for leg in plan.legs:
         if not leg.success or leg.key_points or len(leg.path) < 2:
             continue
-        opt, _ = vis.shortest_path(leg.path[0], leg.path[-1])
+        opt = vis.shortest_path(leg.path[0], leg.path[-1]).length_m
         if math.isfinite(opt) and opt > 1e-6:
             out.append(leg.length_m / opt)
     return out
@@ -411,7 +412,7 @@ def run_legs(maps: list[str], seeds: int, ompl_runs: int) -> dict:
         sc = load_scenario(SCENARIO_DIR / f"{scen}.yaml")
         world = CollisionWorld.from_scenario(sc, CollisionSettings(hull_radius_m=0.25, safety_margin_m=0.5))
         t = time.perf_counter()
-        opt, _ = VisibilityGraph(world).shortest_path(sc.start_xy, sc.final_target)
+        opt = VisibilityGraph(world).shortest_path(sc.start_xy, sc.final_target).length_m
         progress(f"[{m}] {world.describe()}; visibility-graph optimum {opt:.3f} m ({time.perf_counter() - t:.1f} s)")
         base = map_settings(step, world.clearance_m)
         results[m] = {}

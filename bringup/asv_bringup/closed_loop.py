@@ -36,7 +36,7 @@ from dwa_controller.progress import OscillationChecker, ProgressChecker, Progres
 from dwa_controller.segments import (TRACK_CONFIRMED, CollectedEvent, PlanInput, SegmentManager,
                                      SegmentSettings, TrackInfo)
 from global_planner.collision import CollisionSettings, CollisionWorld
-from global_planner.planner import STATUS_PLANNED, BoatMotion, catch_reach_m, heading_target, plan_mission
+from global_planner.planner import STATUS_PLANNED, BoatMotion, PlanRequest, catch_reach_m, heading_target, plan_mission
 from global_planner.ordering import OrderSettings
 from global_planner.rrt import RrtSettings
 from global_planner.visibility import VisibilityGraph
@@ -187,15 +187,15 @@ class ClosedLoop:
         # planning takes no sim time here: no lead, but the escape counts the turn from the heading
         motion = BoatMotion(b.yaw, tuple(float(v) for v in w.boat_ground_velocity()), b.r,
                             turn_rate_radps=max(self.s.dwa.max_yaw_rate_radps, 1e-3))
-        plan = plan_mission(self.cworld, boat, t, self._final(), query, rrt,
-                            self.scenario.max_speed_mps * self.s.cruise_speed_fraction, vis=self.vis,
-                            track_ids=ids, order=self.s.order, allow_start_escape=True,
-                            prefer_first=heading.track_id if heading is not None else None,
-                            prefer_first_xy=heading.xy if heading is not None else None,
-                            reach_tolerance_m=catch_reach_m(self.scenario.capture_radius_m,
-                                                            self.s.safety_margin_m, self.s.catch_margin_m),
-                            sprint_speed_mps=self.scenario.max_speed_mps if self.s.sprint else None,
-                            motion=motion)
+        plan = plan_mission(PlanRequest(self.cworld, boat, t, self._final(), query, rrt,
+                                        self.scenario.max_speed_mps * self.s.cruise_speed_fraction, vis=self.vis,
+                                        track_ids=ids, order=self.s.order, allow_start_escape=True,
+                                        prefer_first=heading.track_id if heading is not None else None,
+                                        prefer_first_xy=heading.xy if heading is not None else None,
+                                        reach_tolerance_m=catch_reach_m(self.scenario.capture_radius_m,
+                                                                        self.s.safety_margin_m, self.s.catch_margin_m),
+                                        sprint_speed_mps=self.scenario.max_speed_mps if self.s.sprint else None,
+                                        motion=motion))
         self._last_plan_t = t
         self._replan = False
         if not plan.success:

@@ -41,13 +41,14 @@ def test_dp_matches_brute_force(seed, open_world):
     vis = VisibilityGraph(open_world)
     timer = RouteTimer(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), world=open_world, vis=vis)
     order = _exact(timer)
-    best, best_t = brute_force_order(timer)
-    assert len(order) == len(best)
-    assert timer.route(order)[0] == pytest.approx(best_t, abs=1e-9)
+    best = brute_force_order(timer)
+    best_t = best.final_time_s
+    assert len(order) == len(best.order)
+    assert timer.route(order).final_time_s == pytest.approx(best_t, abs=1e-9)
     # the heuristic is never better than the optimum, and finds it on these small cases or comes close
     h = _heuristic(timer, passes=4)
-    assert timer.route(h)[0] >= best_t - 1e-9
-    assert timer.route(h)[0] <= 1.1 * best_t
+    assert timer.route(h).final_time_s >= best_t - 1e-9
+    assert timer.route(h).final_time_s <= 1.1 * best_t
 
 
 def test_order_result_is_timed_and_uses_the_exact_method(open_world):
@@ -112,7 +113,7 @@ def test_a_floater_about_to_leave_is_caught_first_when_time_to_spare_is_asked(op
     assert open_world.point_free(q.position(1, leaving.t_s + spare_s)[0])
     # the DP is still exact with the check (it is a per-intercept feasibility test)
     timer = RouteTimer(q, (10.0, 24.0), 0.0, SPEED, (25.0, 28.0), world=open_world, vis=vis, spare_time_s=spare_s)
-    assert timer.route(_exact(timer))[0] == pytest.approx(brute_force_order(timer)[1], abs=1e-9)
+    assert timer.route(_exact(timer)).final_time_s == pytest.approx(brute_force_order(timer).final_time_s, abs=1e-9)
 
 
 def test_a_floater_with_no_time_to_spare_in_any_order_is_skipped_with_the_reason(open_world):
@@ -166,7 +167,7 @@ def test_leg_times_follow_the_detour_around_obstacles(open_world):
     vis = VisibilityGraph(open_world)
     q = PredictionQuery.static({1: (20.0, 15.0)}, 0.0)       # behind the wall seen from (10, 15)
     res = order_targets(q, (10.0, 15.0), 0.0, SPEED, (20.0, 16.0), world=open_world, vis=vis)
-    detour, _ = vis.shortest_path((10.0, 15.0), (20.0, 15.0))
+    detour = vis.shortest_path((10.0, 15.0), (20.0, 15.0)).length_m
     assert detour > 10.0 + 1.0
     assert res.visits[0].t_s == pytest.approx(detour / SPEED, rel=1e-6)
 
@@ -176,17 +177,18 @@ def test_visibility_graph_is_the_optimum_around_a_convex_obstacle(open_world):
     hull of the (buffered) obstacle, the start and the goal."""
     vis = VisibilityGraph(open_world)
     a, b = (10.0, 13.0), (20.0, 16.0)
-    length, path = vis.shortest_path(a, b)
-    assert open_world.path_is_free(path)[0]
+    sp = vis.shortest_path(a, b)
+    length, path = sp.length_m, sp.path
+    assert open_world.path_is_free(path).ok
     hull = MultiPoint([*open_world.buffered[0].exterior.coords, a, b]).convex_hull.exterior
     sa, sb = hull.project(Point(a)), hull.project(Point(b))
     one = abs(sb - sa)
     truth = min(one, hull.length - one)
     assert length == pytest.approx(truth, rel=2e-4)
     # no obstacle between: the straight line
-    assert vis.shortest_path((2.0, 2.0), (8.0, 9.0))[0] == pytest.approx(math.hypot(6.0, 7.0))
+    assert vis.shortest_path((2.0, 2.0), (8.0, 9.0)).length_m == pytest.approx(math.hypot(6.0, 7.0))
     # a point inside the reef: unreachable
-    assert vis.shortest_path((2.0, 2.0), (15.0, 15.0))[0] == math.inf
+    assert vis.shortest_path((2.0, 2.0), (15.0, 15.0)).length_m == math.inf
 
 
 def test_current_target_stays_first_unless_switching_clearly_pays(open_world):

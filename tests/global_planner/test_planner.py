@@ -9,8 +9,8 @@ from gp_testmaps import assert_path_clear
 from asv_sim.scenario import load_scenario
 from drift_predictor.query import PredictionQuery, TrackPrediction
 from global_planner.collision import CollisionWorld
-from global_planner.planner import (STATUS_PLANNED, STATUS_SKIPPED, BoatMotion, catch_reach_m, escape_point,
-                                   lead_start, onward_distance, plan_mission)
+from global_planner.planner import (STATUS_PLANNED, STATUS_SKIPPED, BoatMotion, PlanRequest, catch_reach_m,
+                                   escape_point, lead_start, leg_seed, onward_distance, plan_mission)
 from global_planner.rrt import RrtSettings
 from global_planner.visibility import VisibilityGraph
 from rostest_helpers import REPO
@@ -41,9 +41,9 @@ def drifting_floaters(t0: float = 0.0) -> PredictionQuery:
 @pytest.mark.parametrize("variant", ["rrt_star", "improved"])
 def test_mission_through_drifting_floaters(world, vis, variant):
     q = drifting_floaters()
-    plan = plan_mission(world, PAPER.start_xy, 0.0, PAPER.final_target, q,
-                        RrtSettings.for_variant(variant, refine_iterations=80, seed=2), SPEED, vis=vis,
-                        reach_tolerance_m=0.35)
+    plan = plan_mission(PlanRequest(world, PAPER.start_xy, 0.0, PAPER.final_target, q,
+                                    RrtSettings.for_variant(variant, refine_iterations=80, seed=2), SPEED, vis=vis,
+                                    reach_tolerance_m=0.35))
     assert plan.success, plan.failure_reason
     assert_path_clear(world, plan.path, PAPER.start_xy, PAPER.final_target)
     planned = [t for t in plan.targets if t.status == STATUS_PLANNED]
@@ -64,7 +64,7 @@ def test_mission_through_drifting_floaters(world, vis, variant):
 
 
 def test_mission_with_no_targets_goes_to_the_final_target(world, vis):
-    plan = plan_mission(world, PAPER.start_xy, 5.0, PAPER.final_target, None, RRT, SPEED, vis=vis)
+    plan = plan_mission(PlanRequest(world, PAPER.start_xy, 5.0, PAPER.final_target, None, RRT, SPEED, vis=vis))
     assert plan.success and plan.targets == ()
     assert_path_clear(world, plan.path, PAPER.start_xy, PAPER.final_target)
     assert plan.key_node_indices == (len(plan.path) - 1,)
@@ -73,7 +73,7 @@ def test_mission_with_no_targets_goes_to_the_final_target(world, vis):
 
 def test_target_in_a_reef_is_skipped_with_reason_others_planned(world, vis):
     q = PredictionQuery.static({1: (2.2, 2.8), 2: (3.5, 1.2), 3: (6.8, 4.2)}, 0.0)     # 2 is in reef_a
-    plan = plan_mission(world, PAPER.start_xy, 0.0, PAPER.final_target, q, RRT, SPEED, vis=vis)
+    plan = plan_mission(PlanRequest(world, PAPER.start_xy, 0.0, PAPER.final_target, q, RRT, SPEED, vis=vis))
     assert plan.success
     status = {t.track_id: t for t in plan.targets}
     assert status[2].status == STATUS_SKIPPED and "reef_a" in status[2].reason
@@ -87,15 +87,15 @@ def test_target_in_a_reef_is_skipped_with_reason_others_planned(world, vis):
     ((1.0, 1.0), (6.5, 3.2), "final target (6.50, 3.20) is 0.40 m from obstacle 'reef_b'"),
 ])
 def test_start_or_final_blocked_is_an_explicit_error(world, vis, start, final, fragment):
-    plan = plan_mission(world, start, 0.0, final, None, RRT, SPEED, vis=vis, allow_start_escape=True)
+    plan = plan_mission(PlanRequest(world, start, 0.0, final, None, RRT, SPEED, vis=vis, allow_start_escape=True))
     assert not plan.success and fragment in plan.failure_reason and len(plan.path) == 0
 
 
 def test_start_inside_the_safety_margin_escapes_only_when_allowed(world, vis):
     start = (2.75, 1.5)               # 0.25 m west of reef_a: inside the 0.75 m clearance, not the reef
-    plan = plan_mission(world, start, 0.0, PAPER.final_target, None, RRT, SPEED, vis=vis)
+    plan = plan_mission(PlanRequest(world, start, 0.0, PAPER.final_target, None, RRT, SPEED, vis=vis))
     assert not plan.success and "from obstacle 'reef_a'" in plan.failure_reason
-    plan = plan_mission(world, start, 0.0, PAPER.final_target, None, RRT, SPEED, vis=vis, allow_start_escape=True)
+    plan = plan_mission(PlanRequest(world, start, 0.0, PAPER.final_target, None, RRT, SPEED, vis=vis, allow_start_escape=True))
     assert plan.success and plan.start_escaped
     # with nothing to collect the escape heads for the final target (9, 2): east of reef_a's
     # west face the way on is round its north end, so north and not the nearest way out (west)
@@ -103,7 +103,7 @@ def test_start_inside_the_safety_margin_escapes_only_when_allowed(world, vis):
     assert np.array_equal(plan.path[0], start) and np.array_equal(plan.path[1], esc)
     nearest = escape_point(world, start)
     assert esc[1] > start[1] and nearest[0] < start[0]
-    assert world.path_is_free(plan.path[1:])[0]
+    assert world.path_is_free(plan.path[1:]).ok
     # the escape move itself keeps the hull off the reef
     from shapely.geometry import LineString
     assert min(r.distance(LineString(plan.path[:2])) for r in world.reefs) >= world.settings.hull_radius_m - 1e-9
@@ -128,12 +128,12 @@ def test_plan_from_the_gap_heading_north_escapes_north_and_is_shorter(world, vis
     goal = (9.0, 8.6)                                   # north of reef_e: the boat is on its way there
     q = PredictionQuery.static({1: goal}, 0.0)
     heading = BoatMotion(np.radians(128.0))
-    plans = {name: plan_mission(world, GAP, 0.0, PAPER.final_target, q, RRT, SPEED, vis=vis,
-                                allow_start_escape=True, motion=m, track_ids=[1])
+    plans = {name: plan_mission(PlanRequest(world, GAP, 0.0, PAPER.final_target, q, RRT, SPEED, vis=vis,
+                                            allow_start_escape=True, motion=m, track_ids=[1]))
              for name, m in (("heading", heading), ("nearest", None))}
     for p in plans.values():
         assert p.success and p.start_escaped and p.targets[0].status == STATUS_PLANNED
-        assert world.path_is_free(p.path[1:])[0]
+        assert world.path_is_free(p.path[1:]).ok
     # the escape counts the way on (visibility graph): north either way -- south of the gap the
     # way north leads round reef_c or reef_e
     assert plans["heading"].path[1][1] > GAP[1] and plans["nearest"].path[1][1] > GAP[1]
@@ -164,10 +164,10 @@ def test_escape_without_predictions_heads_for_the_final_target(world, vis):
     # track ids but no prediction query (nothing to place them with): no crash, the escape heads
     # for the final target, as with no targets at all
     start = (2.75, 1.5)
-    plan = plan_mission(world, start, 0.0, PAPER.final_target, None, RRT, SPEED, vis=vis,
-                        allow_start_escape=True, track_ids=[1, 2])
-    bare = plan_mission(world, start, 0.0, PAPER.final_target, None, RRT, SPEED, vis=vis,
-                        allow_start_escape=True)
+    plan = plan_mission(PlanRequest(world, start, 0.0, PAPER.final_target, None, RRT, SPEED, vis=vis,
+                                    allow_start_escape=True, track_ids=[1, 2]))
+    bare = plan_mission(PlanRequest(world, start, 0.0, PAPER.final_target, None, RRT, SPEED, vis=vis,
+                                    allow_start_escape=True))
     assert plan.success and plan.start_escaped and np.array_equal(plan.path[1], bare.path[1])
 
 
@@ -179,8 +179,8 @@ def test_plan_after_a_catch_in_the_gap_facing_south_escapes_north(world, vis):
     q = PredictionQuery.static({5: (9.0, 8.6)}, 0.0)
     h = np.radians(-40.0)
     m = BoatMotion(h, (0.43 * np.cos(h), 0.43 * np.sin(h)), lead_time_s=1.0)
-    plan = plan_mission(world, start, 0.0, PAPER.final_target, q, RRT, SPEED, vis=vis,
-                        allow_start_escape=True, motion=m, track_ids=[5])
+    plan = plan_mission(PlanRequest(world, start, 0.0, PAPER.final_target, q, RRT, SPEED, vis=vis,
+                                    allow_start_escape=True, motion=m, track_ids=[5]))
     assert plan.success and plan.start_escaped and plan.targets[0].status == STATUS_PLANNED
     k = plan.key_node_indices[0]
     leg = np.sum(np.hypot(*np.diff(plan.path[:k + 1], axis=0).T))
@@ -192,8 +192,8 @@ def test_plan_after_a_catch_in_the_gap_facing_south_escapes_north(world, vis):
 def test_the_target_heading_for_keeps_its_meeting_place_unless_it_costs_more_than_the_switch_gain(world, vis, keep, kept):
     # a floater drifting north at 0.1 m/s east of reef_b; the boat meets it first at about y 2.3
     q = drifting_from({1: (8.0, 2.0)}, (0.0, 0.1))
-    plan = plan_mission(world, (9.0, 3.0), 0.0, PAPER.final_target, q, RRT, SPEED, vis=vis, track_ids=[1],
-                        prefer_first=1, prefer_first_xy=keep)
+    plan = plan_mission(PlanRequest(world, (9.0, 3.0), 0.0, PAPER.final_target, q, RRT, SPEED, vis=vis, track_ids=[1],
+                                    prefer_first=1, prefer_first_xy=keep))
     assert plan.success and plan.targets[0].status == STATUS_PLANNED
     tg = plan.targets[0]
     if kept:       # where the floater passes closest to the old place, it waits there (switch gain 5 s)
@@ -215,9 +215,9 @@ def drifting_from(start: dict, vel) -> PredictionQuery:
     ((0.0, 1.0), -np.pi, 1.0, (2 / np.pi, 0.0)),                # half a circle, clockwise
 ])
 def test_boat_motion_follows_the_constant_turn_arc(v, w, t, expect):
-    d, heading = BoatMotion(0.3, v, w).after(t)
-    assert d == pytest.approx(expect, abs=1e-9)
-    assert heading == pytest.approx(0.3 + w * t)
+    pose = BoatMotion(0.3, v, w).after(t)
+    assert pose.displacement_m == pytest.approx(expect, abs=1e-9)
+    assert pose.heading_rad == pytest.approx(0.3 + w * t)
 
 
 @pytest.mark.parametrize("kwargs, name", [
@@ -231,25 +231,25 @@ def test_boat_motion_rejects_bad_values(kwargs, name):
 
 def test_lead_start_moves_along_the_track_and_stops_short_of_a_reef(world):
     free = lead_start(world, (1.0, 3.0), BoatMotion(0.0, (0.5, 0.0), lead_time_s=2.0))
-    assert free[0] == pytest.approx((2.0, 3.0)) and free[2] == 2.0
+    assert free.xy == pytest.approx((2.0, 3.0)) and free.lead_s == 2.0
     # towards reef_a (x 3..4, y 0.5..2) from 1.0 m west of it at 0.6 m/s for 2 s: 1.2 m would hit it
     short = lead_start(world, (2.0, 1.2), BoatMotion(0.0, (0.6, 0.0), lead_time_s=2.0))
-    assert short[2] == pytest.approx(1.0) and short[0] == pytest.approx((2.6, 1.2))
-    assert world.reefs[0].distance(Point(short[0])) >= world.settings.hull_radius_m
+    assert short.lead_s == pytest.approx(1.0) and short.xy == pytest.approx((2.6, 1.2))
+    assert world.reefs[0].distance(Point(short.xy)) >= world.settings.hull_radius_m
     # standing still: no lead
-    assert lead_start(world, (1.0, 3.0), BoatMotion(0.0, lead_time_s=2.0))[2] == 0.0
+    assert lead_start(world, (1.0, 3.0), BoatMotion(0.0, lead_time_s=2.0)).lead_s == 0.0
 
 
 def test_plan_starts_where_the_boat_will_be_when_it_lands(world, vis):
     motion = BoatMotion(0.0, (0.5, 0.0), lead_time_s=2.0)
-    plan = plan_mission(world, (1.0, 3.0), 10.0, PAPER.final_target, None, RRT, SPEED, vis=vis, motion=motion)
+    plan = plan_mission(PlanRequest(world, (1.0, 3.0), 10.0, PAPER.final_target, None, RRT, SPEED, vis=vis, motion=motion))
     assert plan.success and plan.lead_time_s == 2.0 and not plan.start_escaped
     assert plan.path[0] == pytest.approx((1.0, 3.0)) and plan.path[1] == pytest.approx((2.0, 3.0))
-    assert world.path_is_free(plan.path[1:])[0]
+    assert world.path_is_free(plan.path[1:]).ok
     # the timing starts at the lead point 2 s later
     rest = float(np.sum(np.linalg.norm(np.diff(plan.path[1:], axis=0), axis=1)))
     assert plan.eta_final_s == pytest.approx(12.0 + rest / SPEED)
-    assert plan_mission(world, (1.0, 3.0), 10.0, PAPER.final_target, None, RRT, SPEED, vis=vis).lead_time_s == 0.0
+    assert plan_mission(PlanRequest(world, (1.0, 3.0), 10.0, PAPER.final_target, None, RRT, SPEED, vis=vis)).lead_time_s == 0.0
 
 
 def test_a_lead_into_a_channel_with_no_way_out_plans_from_where_the_boat_is():
@@ -257,9 +257,9 @@ def test_a_lead_into_a_channel_with_no_way_out_plans_from_where_the_boat_is():
     # a 0.8 m channel (hull fits, clearance does not), 10 m long; the boat at its west mouth heading in
     w = CollisionWorld(box(0, 0, 20, 10), [box(5, 0, 15, 4.6), box(5, 5.4, 15, 10)])
     start, motion = (4.5, 5.0), BoatMotion(0.0, (0.5, 0.0), lead_time_s=4.0)
-    assert lead_start(w, start, motion)[2] == 4.0 and escape_point(w, (6.5, 5.0)) is None
-    plan = plan_mission(w, start, 0.0, (1.0, 9.0), None, RRT, SPEED, vis=VisibilityGraph(w),
-                        allow_start_escape=True, motion=motion)
+    assert lead_start(w, start, motion).lead_s == 4.0 and escape_point(w, (6.5, 5.0)) is None
+    plan = plan_mission(PlanRequest(w, start, 0.0, (1.0, 9.0), None, RRT, SPEED, vis=VisibilityGraph(w),
+                                    allow_start_escape=True, motion=motion))
     assert plan.success, plan.failure_reason
     assert plan.lead_time_s == 0.0 and plan.start_escaped and np.array_equal(plan.path[0], start)
     assert plan.path[1][0] < 4.5                                    # out of the mouth, westwards
@@ -270,7 +270,7 @@ def test_unreachable_target_is_skipped_not_fatal():
     ring = box(3, 3, 7, 7).difference(box(4.0, 4.0, 6.0, 6.0))          # a lagoon with no way in
     w = CollisionWorld(box(0, 0, 10, 10), [ring])
     q = PredictionQuery.static({1: (5.0, 5.0), 2: (1.5, 8.5)}, 0.0)
-    plan = plan_mission(w, (1.0, 1.0), 0.0, (9.0, 9.0), q, RRT, SPEED, vis=VisibilityGraph(w))
+    plan = plan_mission(PlanRequest(w, (1.0, 1.0), 0.0, (9.0, 9.0), q, RRT, SPEED, vis=VisibilityGraph(w)))
     assert plan.success
     st = {t.track_id: t for t in plan.targets}
     assert st[2].status == STATUS_PLANNED
@@ -282,12 +282,12 @@ def test_leg_falls_back_to_the_visibility_graph_when_the_rrt_finds_nothing(world
     # an RRT with a budget of 3 samples cannot route around reef_a; the visibility graph can
     starved = RrtSettings.for_variant("improved", max_iterations=3, seed=1)
     static = PredictionQuery.static({1: (5.0, 1.0)}, 0.0)
-    plan = plan_mission(world, (1.0, 1.0), 0.0, PAPER.final_target, static, starved, SPEED, vis=vis)
+    plan = plan_mission(PlanRequest(world, (1.0, 1.0), 0.0, PAPER.final_target, static, starved, SPEED, vis=vis))
     assert plan.success
     assert any(lg.failure_reason.startswith("rrt failed") for lg in plan.legs)
-    ok, why = world.path_is_free(plan.path)
-    assert ok, why
-    without = plan_mission(world, (1.0, 1.0), 0.0, PAPER.final_target, static, starved, SPEED)
+    check = world.path_is_free(plan.path)
+    assert check.ok, check.reason
+    without = plan_mission(PlanRequest(world, (1.0, 1.0), 0.0, PAPER.final_target, static, starved, SPEED))
     assert not without.success                      # no graph to fall back on
 
 
@@ -298,8 +298,8 @@ def test_target_in_a_sealed_pocket_is_skipped_without_searching():
             [(3.0, 3.0), (3.6, 3.0), (3.6, 7.0), (3.0, 7.0)], [(6.4, 3.0), (7.0, 3.0), (7.0, 7.0), (6.4, 7.0)]]
     w = CollisionWorld([(0, 0), (10, 0), (10, 10), (0, 10)], ring)
     v = VisibilityGraph(w)
-    plan = plan_mission(w, (1.0, 1.0), 0.0, (9.0, 9.0), PredictionQuery.static({1: (5.0, 5.0)}, 0.0),
-                        RRT, SPEED, vis=v)
+    plan = plan_mission(PlanRequest(w, (1.0, 1.0), 0.0, (9.0, 9.0), PredictionQuery.static({1: (5.0, 5.0)}, 0.0),
+                                    RRT, SPEED, vis=v))
     assert plan.success
     (tg,) = plan.targets
     assert tg.status == STATUS_SKIPPED
@@ -314,10 +314,10 @@ def test_a_floater_leaving_the_area_is_planned_at_sprint_speed_when_cruise_speed
     q = PredictionQuery([TrackPrediction(1, t, np.array([3.5, 8.6]) + np.outer(t, (0.0, 0.15)),
                                          np.tile(np.eye(2) * 0.01, (len(t), 1, 1)))])
     start, final = (3.5, 5.6), PAPER.final_target
-    cruise = plan_mission(world, start, 0.0, final, q, RRT, 0.45, vis=vis, reach_tolerance_m=0.35)
+    cruise = plan_mission(PlanRequest(world, start, 0.0, final, q, RRT, 0.45, vis=vis, reach_tolerance_m=0.35))
     assert cruise.success and not cruise.sprinted
     assert [t.status for t in cruise.targets] == [STATUS_SKIPPED] and "outside the area" in cruise.targets[0].reason
-    fast = plan_mission(world, start, 0.0, final, q, RRT, 0.45, vis=vis, reach_tolerance_m=0.35, sprint_speed_mps=0.8)
+    fast = plan_mission(PlanRequest(world, start, 0.0, final, q, RRT, 0.45, vis=vis, reach_tolerance_m=0.35, sprint_speed_mps=0.8))
     assert fast.success and fast.sprinted and fast.planned_count == 1
     (tg,) = fast.targets
     assert tg.status == STATUS_PLANNED and tg.xy[1] < 10.0 - 0.75 + 0.35
@@ -325,7 +325,7 @@ def test_a_floater_leaving_the_area_is_planned_at_sprint_speed_when_cruise_speed
     # nothing skipped: one attempt only
     near = PredictionQuery([TrackPrediction(1, t, np.array([3.5, 7.0]) + np.outer(t, (0.0, 0.05)),
                                             np.tile(np.eye(2) * 0.01, (len(t), 1, 1)))])
-    one = plan_mission(world, start, 0.0, final, near, RRT, 0.45, vis=vis, reach_tolerance_m=0.35, sprint_speed_mps=0.8)
+    one = plan_mission(PlanRequest(world, start, 0.0, final, near, RRT, 0.45, vis=vis, reach_tolerance_m=0.35, sprint_speed_mps=0.8))
     assert one.success and not one.sprinted and one.planned_count == 1
 
 
@@ -350,11 +350,11 @@ def test_a_floater_drifting_along_the_bank_is_planned_at_the_homing_clearance(wo
     q = PredictionQuery([TrackPrediction(1, t, np.tile([4.0, 9.7], (len(t), 1)),
                                          np.tile(np.eye(2) * 0.01, (len(t), 1, 1)))])
     start, final = (4.0, 7.8), PAPER.final_target
-    strict = plan_mission(world, start, 0.0, final, q, RRT, SPEED, vis=vis, reach_tolerance_m=0.35)
+    strict = plan_mission(PlanRequest(world, start, 0.0, final, q, RRT, SPEED, vis=vis, reach_tolerance_m=0.35))
     assert strict.success and [t.status for t in strict.targets] == [STATUS_SKIPPED]
     assert "area boundary" in strict.targets[0].reason
     reach = catch_reach_m(0.35, 0.5, 0.3)
-    plan = plan_mission(world, start, 0.0, final, q, RRT, SPEED, vis=vis, reach_tolerance_m=reach)
+    plan = plan_mission(PlanRequest(world, start, 0.0, final, q, RRT, SPEED, vis=vis, reach_tolerance_m=reach))
     assert plan.success and plan.planned_count == 1
     (tg,) = plan.targets
     # the key node lies in the free water, within the reach of the floater
@@ -373,7 +373,7 @@ def test_visibility_graph_paths_pass_the_exact_check(world, vis):
     pts = rng.uniform(0.0, 10.0, (800, 2))
     pts = pts[world.points_free(pts)][:300]
     for p in pts:
-        length, path = vis.shortest_path(p, PAPER.final_target)
-        assert np.isfinite(length)
-        ok, why = world.path_is_free(path)
-        assert ok, (p, why)
+        sp = vis.shortest_path(p, PAPER.final_target)
+        assert np.isfinite(sp.length_m)
+        check = world.path_is_free(sp.path)
+        assert check.ok, (p, check.reason)

@@ -91,7 +91,7 @@ def test_random_maps_paths_clear_and_never_shorter_than_optimum():
         start, goal = random_free_point(w, rng), random_free_point(w, rng)
         variant = "improved" if seed % 2 else "rrt_star"
         res = plan_rrt(w, start, goal, RrtSettings.for_variant(variant, seed=seed, **FAST))
-        opt, _ = VisibilityGraph(w).shortest_path(start, goal)
+        opt = VisibilityGraph(w).shortest_path(start, goal).length_m
         if math.isfinite(opt):
             reachable += 1
         if res.success:
@@ -218,10 +218,10 @@ def test_cleaning_point_near_the_path_becomes_a_key_node():
 def test_shortcut_never_lengthens_and_keeps_key_nodes(paper_world):
     res = plan_rrt(paper_world, PAPER.start_xy, PAPER.final_target, RrtSettings.for_variant("rrt_star", seed=5, **CHEAP))
     keep = (len(res.path) // 2,)
-    short, kept = shortcut_path(paper_world, res.path, keep)
-    assert polyline_length(short) <= res.length_m + 1e-9
-    assert np.array_equal(short[kept[0]], res.path[keep[0]])
-    assert paper_world.path_is_free(short)[0]
+    short = shortcut_path(paper_world, res.path, keep)
+    assert polyline_length(short.path) <= res.length_m + 1e-9
+    assert np.array_equal(short.path[short.keep[0]], res.path[keep[0]])
+    assert paper_world.path_is_free(short.path).ok
 
 
 @pytest.mark.parametrize("field,value", [("step_size_m", 0.0), ("goal_bias", 1.5), ("max_iterations", 0),

@@ -15,8 +15,13 @@ such chords passed 0.7495 m from the reef and failed the exact check). The area 
 mitre joins for the same reason (it is never smaller than the exact inset).
 
 Point and segment checks are vectorised against one prepared shapely geometry (``blocked``:
-the buffered reefs plus everything outside the inset area). ``path_is_free`` is the final check of
-every returned path with freshly built exact geometry and true distances to the raw reefs.
+the buffered reefs plus everything outside the inset area). A segment check first tries the
+clearance grid (``ClearanceGrid``: exact distances to ``blocked`` at the nodes of a grid over the
+area, built once per world): a segment whose ends are farther from ``blocked``, together, than
+the segment is long lies in the union of the two free discs round its ends, so it is free without
+asking shapely; the other segments get the exact test. The answer is the exact test's either way.
+``path_is_free`` is the final check of every returned path with freshly built exact geometry and
+true distances to the raw reefs.
 """
 from __future__ import annotations
 
@@ -34,6 +39,13 @@ def check(cond: bool, field_name: str, message: str) -> None:
     """Raise ValueError naming the field (used by the settings dataclasses of this package)."""
     if not cond:
         raise ValueError(f"{field_name}: {message}")
+
+
+@dataclass(frozen=True)
+class PathCheck:
+    """Result of CollisionWorld.path_is_free."""
+    ok: bool
+    reason: str = ""              # why not ('' when ok)
 
 
 @dataclass(frozen=True)
@@ -84,8 +96,46 @@ def circumscribing_distance(reefs: Sequence[Polygon], clearance_m: float, quad_s
     return d
 
 
+class ClearanceGrid:
+    """Exact distances to a blocked region at the nodes of a square grid over bounds; anywhere a
+    lower bound of the true distance: the nearest node's distance minus the way to that node (the
+    distance is 1-Lipschitz). Nodes inside the region hold 0."""
+
+    def __init__(self, blocked: BaseGeometry, bounds: tuple[float, float, float, float], cells: int) -> None:
+        x0, y0, x1, y1 = bounds
+        self.h = max(x1 - x0, y1 - y0) / cells
+        self.x0, self.y0 = x0, y0
+        self.nx = int(math.ceil((x1 - x0) / self.h)) + 1
+        self.ny = int(math.ceil((y1 - y0) / self.h)) + 1
+        gx = x0 + self.h * np.arange(self.nx)
+        gy = y0 + self.h * np.arange(self.ny)
+        xx, yy = np.meshgrid(gx, gy)                                 # (ny, nx)
+        self.d = shapely.distance(blocked, shapely.points(xx.ravel(), yy.ravel())).reshape(self.ny, self.nx)
+        self._d_list = self.d.tolist()                               # for the scalar lookup
+
+    def lower_bound(self, xy: np.ndarray) -> np.ndarray:
+        """(N,) lower bounds of the distance to the region at the points (N, 2) [m] (may be < 0)."""
+        ix = np.clip(np.rint((xy[:, 0] - self.x0) / self.h), 0, self.nx - 1).astype(np.intp)
+        iy = np.clip(np.rint((xy[:, 1] - self.y0) / self.h), 0, self.ny - 1).astype(np.intp)
+        gx = self.x0 + self.h * ix
+        gy = self.y0 + self.h * iy
+        return self.d[iy, ix] - np.hypot(xy[:, 0] - gx, xy[:, 1] - gy)
+
+    def lower_bound_at(self, x: float, y: float) -> float:
+        """lower_bound for one point, with Python floats (the RRT's inner loop)."""
+        ix = min(max(int(round((x - self.x0) / self.h)), 0), self.nx - 1)
+        iy = min(max(int(round((y - self.y0) / self.h)), 0), self.ny - 1)
+        return self._d_list[iy][ix] - math.hypot(x - (self.x0 + self.h * ix), y - (self.y0 + self.h * iy))
+
+
+# a segment is accepted by the grid only with this much to spare [m] (rounding of the distances)
+_GRID_SLACK_M = 1e-9
+
+
 class CollisionWorld:
     """Static obstacles (reefs) and the navigable area, buffered for the boat."""
+
+    grid_cells = 64          # clearance grid nodes along the longer side of the area
 
     def __init__(self, boundary, obstacles: Iterable = (), settings: CollisionSettings = CollisionSettings(),
                  names: Sequence[str] | None = None) -> None:
@@ -127,9 +177,15 @@ class CollisionWorld:
         self._edge_len2 = np.maximum((self._edge_d ** 2).sum(axis=1), 1e-18)
         self._edge_owner = np.concatenate(owner)
         self._group_start = np.flatnonzero(np.r_[True, np.diff(self._edge_owner) != 0])
-        self._group_end = np.r_[self._group_start[1:], len(self._edge_owner)]
-        self._owner_box = np.array([g.bounds for g in [*self.reefs, self.boundary]], dtype=float)
         self.obstacle_count = len(self.reefs) + 1          # reefs + the boundary
+        self._grid: ClearanceGrid | None = None
+
+    @property
+    def clearance_grid(self) -> ClearanceGrid:
+        """Distances to ``blocked`` on a grid over the area (built on first use)."""
+        if self._grid is None:
+            self._grid = ClearanceGrid(self.blocked, self.bounds, self.grid_cells)
+        return self._grid
 
     @classmethod
     def from_scenario(cls, scenario, settings: CollisionSettings | None = None) -> "CollisionWorld":
@@ -164,10 +220,29 @@ class CollisionWorld:
         coords[:, 0] = a
         coords[:, 1] = b
         inside = ((coords >= self._box_lo) & (coords <= self._box_hi)).all(axis=(1, 2))
-        return inside & ~shapely.intersects(self.blocked, shapely.linestrings(coords))
+        grid = self.clearance_grid
+        span = np.hypot(coords[:, 1, 0] - coords[:, 0, 0], coords[:, 1, 1] - coords[:, 0, 1])
+        sure = grid.lower_bound(coords[:, 0]) + grid.lower_bound(coords[:, 1]) > span + _GRID_SLACK_M
+        out = inside & sure
+        ask = np.flatnonzero(inside & ~sure)
+        if len(ask):
+            out[ask] = ~shapely.intersects(self.blocked, shapely.linestrings(coords[ask]))
+        return out
 
     def segment_free(self, a, b) -> bool:
-        return bool(self.segments_free(a, b)[0])
+        return self.segment_free_xy(float(a[0]), float(a[1]), float(b[0]), float(b[1]))
+
+    def segment_free_xy(self, ax: float, ay: float, bx: float, by: float, clear_a: float | None = None) -> bool:
+        """segment_free for one segment given by Python floats; clear_a: the grid's lower bound at
+        a when the caller has it (the RRT keeps it per tree node)."""
+        x0, y0, x1, y1 = self.bounds
+        if not (x0 <= ax <= x1 and y0 <= ay <= y1 and x0 <= bx <= x1 and y0 <= by <= y1):
+            return False
+        grid = self.clearance_grid
+        ca = grid.lower_bound_at(ax, ay) if clear_a is None else clear_a
+        if ca + grid.lower_bound_at(bx, by) > math.hypot(bx - ax, by - ay) + _GRID_SLACK_M:
+            return True
+        return not self.blocked.intersects(LineString([(ax, ay), (bx, by)]))
 
     def where_blocked(self, xy) -> str:
         """Human-readable reason why a point is not free ('' when it is)."""
@@ -221,52 +296,39 @@ class CollisionWorld:
         return None
 
     # ---------------------------------------------------------------- exact final check
-    def path_is_free(self, path) -> tuple[bool, str]:
-        """Exact check of a whole polyline with fresh shapely geometry; (ok, reason)."""
+    def path_is_free(self, path) -> PathCheck:
+        """Exact check of a whole polyline with fresh shapely geometry."""
         path = np.asarray(path, dtype=float)
         if path.ndim != 2 or path.shape[1] != 2 or len(path) < 1:
-            return False, "path is not an (N, 2) array with N >= 1"
+            return PathCheck(False, "path is not an (N, 2) array with N >= 1")
         if not np.all(np.isfinite(path)):
-            return False, "path has non-finite coordinates"
+            return PathCheck(False, "path has non-finite coordinates")
         geom = LineString(path) if len(path) >= 2 and np.any(path[1:] != path[:-1]) else Point(path[0])
         if not self.inset.covers(geom):
-            return False, "path leaves the area (inset by the clearance)"
+            return PathCheck(False, "path leaves the area (inset by the clearance)")
         for name, r, buf in zip(self.names, self.reefs, self.buffered):
             if buf.intersects(geom):
-                return False, f"path enters the buffered obstacle '{name}'"
+                return PathCheck(False, f"path enters the buffered obstacle '{name}'")
             d = r.distance(geom)
             if d < self.clearance_m * (1.0 - 1e-9):
-                return False, f"path passes {d:.3f} m from obstacle '{name}' (< {self.clearance_m:.3f} m)"
-        return True, ""
+                return PathCheck(False, f"path passes {d:.3f} m from obstacle '{name}' (< {self.clearance_m:.3f} m)")
+        return PathCheck(True)
 
     # ---------------------------------------------------------------- nearest obstacle points (APF)
     def nearest_obstacle_points(self, q, within_m: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
         """For one point q: the nearest point of each raw obstacle (reefs, then the area boundary)
-        closer than within_m, as ((K, 2) points, (K,) distances [m])."""
+        closer than within_m, as ((K, 2) points, (K,) distances [m]). One pass over every edge;
+        per obstacle the first of its nearest edges."""
         q = np.asarray(q, dtype=float)
-        if math.isfinite(within_m):
-            # broad phase: obstacles whose bounding box is within reach (the boundary ring always is
-            # a candidate: q is inside it)
-            lo, hi = self._owner_box[:, :2], self._owner_box[:, 2:]
-            gap = np.maximum(np.maximum(lo - q, q - hi), 0.0)
-            cand = (gap ** 2).sum(axis=1) < within_m * within_m
-            cand[-1] = True
-            if not cand.any():
-                return np.zeros((0, 2)), np.zeros(0)
-        else:
-            cand = np.ones(self.obstacle_count, dtype=bool)
-        pts, dists = [], []
-        for g in np.flatnonzero(cand):
-            a, b = self._group_start[g], self._group_end[g]
-            ea, ed = self._edge_a[a:b], self._edge_d[a:b]
-            t = np.clip(((q - ea) * ed).sum(axis=1) / self._edge_len2[a:b], 0.0, 1.0)
-            p = ea + t[:, None] * ed
-            d2 = ((p - q) ** 2).sum(axis=1)
-            k = int(np.argmin(d2))
-            if d2[k] < within_m * within_m:
-                pts.append(p[k])
-                dists.append(math.sqrt(float(d2[k])))
-        return np.asarray(pts, dtype=float).reshape(-1, 2), np.asarray(dists, dtype=float)
+        ea, ed = self._edge_a, self._edge_d
+        t = np.clip(((q - ea) * ed).sum(axis=1) / self._edge_len2, 0.0, 1.0)
+        p = ea + t[:, None] * ed
+        d2 = ((p - q) ** 2).sum(axis=1)
+        best = np.minimum.reduceat(d2, self._group_start)                 # (obstacles,)
+        at_min = np.flatnonzero(d2 == best[self._edge_owner])
+        first = at_min[np.r_[True, np.diff(self._edge_owner[at_min]) != 0]]   # first nearest edge per obstacle
+        keep = first[d2[first] < within_m * within_m]
+        return p[keep].reshape(-1, 2), np.sqrt(d2[keep])
 
     def describe(self) -> str:
         return (f"{len(self.reefs)} obstacles, clearance {self.clearance_m:.2f} m, "

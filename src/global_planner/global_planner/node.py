@@ -48,7 +48,7 @@ from asv_uav_msgs.msg import (CleaningPlan, CleaningTarget, DriftPredictionArray
 
 from .collision import CollisionSettings, CollisionWorld, check
 from .ordering import OrderSettings
-from .planner import STATUS_PLANNED, BoatMotion, MissionPlan, catch_reach_m, heading_target, plan_mission
+from .planner import STATUS_PLANNED, BoatMotion, MissionPlan, PlanRequest, catch_reach_m, heading_target, plan_mission
 from .rrt import RrtSettings, VARIANTS
 from .visibility import VisibilityGraph
 
@@ -394,7 +394,7 @@ class GlobalPlannerNode(Node):
 
         def work() -> None:
             try:
-                plan = plan_mission(*args, **kwargs)
+                plan = plan_mission(PlanRequest(*args, **kwargs))
             except Exception as exc:  # noqa: BLE001 - reported and retried by the timer, never lost
                 plan = exc
             self._worker_result = (plan, now, list(ids), reason)

@@ -37,6 +37,7 @@ import numpy as np
 from drift_predictor.query import Intercept
 
 from .collision import CollisionWorld, check
+from .tracks import TrackTable
 
 
 @dataclass(frozen=True)
@@ -87,6 +88,29 @@ class Skipped:
 
 
 @dataclass(frozen=True)
+class Route:
+    """RouteTimer.route: a timed order."""
+    final_time_s: float                # arrival at the final target [s] (inf when infeasible)
+    intercepts: tuple                  # the intercepts up to the first infeasible leg
+
+
+@dataclass(frozen=True)
+class Retimed:
+    """RouteTimer.retime: an order timed with detour ratios between the actual points."""
+    final_time_s: float
+    visits: tuple[Visit, ...]
+    skipped: tuple[Skipped, ...]
+
+
+@dataclass(frozen=True)
+class ScoredOrder:
+    """The best order of the exact search, with its size and final arrival time."""
+    order: tuple[int, ...]             # target indices (into RouteTimer.ids)
+    size: int
+    final_time_s: float
+
+
+@dataclass(frozen=True)
 class OrderResult:
     visits: tuple[Visit, ...]          # in visiting order
     skipped: tuple[Skipped, ...]
@@ -114,6 +138,7 @@ class RouteTimer:
         self.wait_step_s = float(wait_step_s)
         self.max_wait_s = float(max_wait_s)
         self.spare_time_s = float(spare_time_s)
+        self.tracks = TrackTable(query)
         ids = list(query.track_ids()) if track_ids is None else [int(i) for i in track_ids]
         self.skipped: list[Skipped] = []
         self.ids: list[int] = []
@@ -131,6 +156,8 @@ class RouteTimer:
         self.sites = sites
         self.ratio = self._ratios(sites)
         self.last_reason: dict[int, str] = {}
+        self._legs: dict[tuple, tuple] = {}      # leg() memo: (site, k, t, x, y) -> (intercept, reason)
+        self._intercepts: dict[tuple, object] = {}   # intercept() memo: (tid, t, x, y, ratio) -> intercept
 
     # ------------------------------------------------------------------ detour ratios
     def _ratios(self, pts: np.ndarray) -> np.ndarray:
@@ -200,7 +227,7 @@ class RouteTimer:
         ts = float(ic.t_s) + self.wait_step_s * np.arange(1, int((limit - float(ic.t_s)) / self.wait_step_s) + 1)
         if ts.size == 0:
             return ic
-        pts = np.array([self.query.position(tid, float(t))[0] for t in ts], dtype=float).reshape(-1, 2)
+        pts = self.tracks.positions(tid, ts)
         good = self.world.points_usable(pts, self.reach_tolerance_m) & \
             (np.hypot(pts[:, 0] - from_xy[0], pts[:, 1] - from_xy[1]) <= speed * (ts - t_s) + 1e-9)
         hit = np.flatnonzero(good)
@@ -218,13 +245,29 @@ class RouteTimer:
         return bool(self.world.points_usable(np.asarray(xy, dtype=float).reshape(1, 2), self.reach_tolerance_m)[0])
 
     def intercept(self, tid: int, from_xy, t_s: float, ratio: float):
-        """Earliest usable meeting with the boat at speed / ratio, or None."""
-        speed = self.speed / ratio
-        ic = self.query.earliest_intercept(tid, from_xy, speed, t_s)
-        return self._reachable_free(tid, ic, from_xy, t_s, speed)
+        """Earliest usable meeting with the boat at speed / ratio, or None (memoised)."""
+        key = (tid, float(t_s), float(from_xy[0]), float(from_xy[1]), float(ratio))
+        if key not in self._intercepts:
+            speed = self.speed / ratio
+            ic = self.query.earliest_intercept(tid, from_xy, speed, t_s)
+            self._intercepts[key] = self._reachable_free(tid, ic, from_xy, t_s, speed)
+        return self._intercepts[key]
 
     def leg(self, from_site: int, from_xy, t_s: float, k: int):
-        """Intercept of target index k (into self.ids) from a site, or None (reason in last_reason)."""
+        """Intercept of target index k (into self.ids) from a site, or None (reason in last_reason).
+        Memoised: the same leg asked again (orders sharing a prefix) is answered from the memo."""
+        tid = self.ids[k]
+        key = (from_site, k, float(t_s), float(from_xy[0]), float(from_xy[1]))
+        hit = self._legs.get(key)
+        if hit is None:
+            ic = self._leg(from_site, from_xy, t_s, k)
+            hit = (ic, None if ic is not None else self.last_reason.get(tid))
+            self._legs[key] = hit
+        elif hit[1] is not None:
+            self.last_reason[tid] = hit[1]
+        return hit[0]
+
+    def _leg(self, from_site: int, from_xy, t_s: float, k: int):
         tid = self.ids[k]
         r = self.ratio[from_site, k + 1]
         if not math.isfinite(r):
@@ -233,21 +276,27 @@ class RouteTimer:
         ic = self.intercept(tid, from_xy, t_s, r)
         return ic if self._feasible(tid, ic) else None
 
+    def earliest_possible_s(self, from_site: int, from_xy, t_s: float, k: int) -> float:
+        """A lower bound of leg(...).t_s: the boat needs at least the way to the box round the
+        target's whole prediction, at the leg's speed (inf when the leg is not reachable)."""
+        r = self.ratio[from_site, k + 1]
+        return t_s + r * self.tracks.distance_lower_bound(self.ids[k], from_xy) / self.speed
+
     def final_time(self, from_site: int, from_xy, t_s: float) -> float:
         r = self.ratio[from_site, len(self.ids) + 1]
         return t_s + r * float(np.hypot(*(self.final_xy - np.asarray(from_xy)))) / self.speed
 
-    def route(self, order: Sequence[int]) -> tuple[float, list]:
+    def route(self, order: Sequence[int]) -> Route:
         """Final arrival time and intercepts for target indices in this order (inf if infeasible)."""
         site, xy, t = 0, self.boat_xy, self.t0_s
         out = []
         for k in order:
             ic = self.leg(site, xy, t, k)
             if ic is None:
-                return math.inf, out
+                return Route(math.inf, tuple(out))
             out.append(ic)
             site, xy, t = k + 1, np.asarray(ic.xy, dtype=float), float(ic.t_s)
-        return self.final_time(site, xy, t), out
+        return Route(self.final_time(site, xy, t), tuple(out))
 
     def detour_intercept(self, tid: int, from_xy, t_s: float):
         """Intercept with the detour ratio measured between from_xy and the intercept itself (two
@@ -276,7 +325,7 @@ class RouteTimer:
         if not (math.isfinite(r) and math.isfinite(limit)) or limit <= t_s:
             return None
         ts = t_s + self.wait_step_s * np.arange(0, int((limit - t_s) / self.wait_step_s) + 1)
-        pts = np.array([self.query.position(tid, float(t))[0] for t in ts], dtype=float).reshape(-1, 2)
+        pts = self.tracks.positions(tid, ts)
         reach = np.hypot(pts[:, 0] - from_xy[0], pts[:, 1] - from_xy[1]) * r <= self.speed * (ts - t_s) + 1e-9
         gap = np.hypot(pts[:, 0] - near_xy[0], pts[:, 1] - near_xy[1])
         good = reach & (gap <= radius_m)
@@ -289,7 +338,7 @@ class RouteTimer:
         ic = Intercept(tid, float(ts[k]), np.asarray(xy, dtype=float), np.asarray(cov, dtype=float))
         return ic if self._feasible(tid, ic) else None
 
-    def retime(self, order: Sequence[int]) -> tuple[float, list[Visit], list[Skipped]]:
+    def retime(self, order: Sequence[int]) -> Retimed:
         """Time the order again with detour ratios measured between the actual points (two fixed-
         point passes per leg); targets that became infeasible are skipped with the reason."""
         xy, t = self.boat_xy, self.t0_s
@@ -303,20 +352,20 @@ class RouteTimer:
             visits.append(Visit(tid, float(ic.t_s), np.asarray(ic.xy, dtype=float), np.asarray(ic.cov, dtype=float)))
             xy, t = np.asarray(ic.xy, dtype=float), float(ic.t_s)
         r = self.detour_ratio(xy, self.final_xy)
-        return t + r * float(np.hypot(*(self.final_xy - xy))) / self.speed, visits, skipped
+        return Retimed(t + r * float(np.hypot(*(self.final_xy - xy))) / self.speed, tuple(visits), tuple(skipped))
 
 
 def _exact(timer: RouteTimer, first: int | None = None) -> list[int]:
     """Held-Karp on earliest arrival: the largest collectable set, then the earliest finish
     (orders starting with target index ``first`` only, when given)."""
-    return _exact_scored(timer, first)[0]
+    return list(_exact_scored(timer, first).order)
 
 
-def _exact_scored(timer: RouteTimer, first: int | None = None) -> tuple[list[int], int, float]:
+def _exact_scored(timer: RouteTimer, first: int | None = None) -> ScoredOrder:
     """_exact with the best order's size and final arrival time."""
     n = len(timer.ids)
     if n == 0:
-        return [], 0, math.inf
+        return ScoredOrder((), 0, math.inf)
     full = 1 << n
     t_at = np.full((full, n), math.inf)
     xy_at = np.zeros((full, n, 2))
@@ -327,22 +376,42 @@ def _exact_scored(timer: RouteTimer, first: int | None = None) -> tuple[list[int
             t_at[1 << k, k] = ic.t_s
             xy_at[1 << k, k] = ic.xy
     for mask in range(1, full):
-        for j in range(n):
-            if not (mask >> j) & 1 or not math.isfinite(t_at[mask, j]):
+        _extend_mask(timer, mask, t_at, xy_at, prev)
+    return _best_final(timer, t_at, xy_at, prev)
+
+
+def _extend_mask(timer: RouteTimer, mask: int, t_at: np.ndarray, xy_at: np.ndarray, prev: np.ndarray) -> None:
+    """Held-Karp step: every target k outside mask is met next from the best last target j of
+    mask (earliest meeting; ties to the lowest j). The states are tried earliest departure first
+    and a state whose earliest possible meeting (RouteTimer.earliest_possible_s) is later than the
+    best one found is not tried: the result is that of trying them all."""
+    n = len(timer.ids)
+    js = [j for j in range(n) if (mask >> j) & 1 and math.isfinite(t_at[mask, j])]
+    if not js:
+        return
+    js.sort(key=lambda j: (t_at[mask, j], j))
+    for k in range(n):
+        if (mask >> k) & 1:
+            continue
+        best_t, best_j, best_xy = math.inf, -1, None
+        for j in js:
+            if timer.earliest_possible_s(j + 1, xy_at[mask, j], t_at[mask, j], k) > best_t + 1e-6:
                 continue
-            for k in range(n):
-                if (mask >> k) & 1:
-                    continue
-                ic = timer.leg(j + 1, xy_at[mask, j], t_at[mask, j], k)
-                if ic is None:
-                    continue
-                m2 = mask | (1 << k)
-                if ic.t_s < t_at[m2, k]:
-                    t_at[m2, k] = ic.t_s
-                    xy_at[m2, k] = ic.xy
-                    prev[m2, k] = j
+            ic = timer.leg(j + 1, xy_at[mask, j], t_at[mask, j], k)
+            if ic is not None and (ic.t_s < best_t or (ic.t_s == best_t and j < best_j)):
+                best_t, best_j, best_xy = ic.t_s, j, ic.xy
+        if best_j >= 0:
+            m2 = mask | (1 << k)
+            t_at[m2, k] = best_t
+            xy_at[m2, k] = best_xy
+            prev[m2, k] = best_j
+
+
+def _best_final(timer: RouteTimer, t_at: np.ndarray, xy_at: np.ndarray, prev: np.ndarray) -> ScoredOrder:
+    """The state with the most targets, then the earliest arrival at the final target, and its order."""
+    n = len(timer.ids)
     best = (-1, math.inf, 0, -1)       # (size, final time, mask, last)
-    for mask in range(1, full):
+    for mask in range(1, 1 << n):
         size = bin(mask).count("1")
         for j in range(n):
             if not math.isfinite(t_at[mask, j]):
@@ -351,7 +420,7 @@ def _exact_scored(timer: RouteTimer, first: int | None = None) -> tuple[list[int
             if size > best[0] or (size == best[0] and tf < best[1]):
                 best = (size, tf, mask, j)
     if best[0] < 0:
-        return [], 0, math.inf
+        return ScoredOrder((), 0, math.inf)
     order = []
     mask, j = best[2], best[3]
     while j >= 0:
@@ -359,7 +428,7 @@ def _exact_scored(timer: RouteTimer, first: int | None = None) -> tuple[list[int
         pj = int(prev[mask, j])
         mask &= ~(1 << j)
         j = pj
-    return order[::-1], best[0], best[1]
+    return ScoredOrder(tuple(order[::-1]), best[0], best[1])
 
 
 def _heuristic(timer: RouteTimer, passes: int) -> list[int]:
@@ -383,19 +452,19 @@ def _heuristic(timer: RouteTimer, passes: int) -> list[int]:
         best_c, best_o = math.inf, None
         for i in range(len(order) + 1):
             cand = order[:i] + [k] + order[i:]
-            c = timer.route(cand)[0]
+            c = timer.route(cand).final_time_s
             if c < best_c:
                 best_c, best_o = c, cand
         if best_o is not None:
             order = best_o
-    cost = timer.route(order)[0]
+    cost = timer.route(order).final_time_s
     for _ in range(passes):
         improved = False
         m = len(order)
         for i in range(m - 1):                    # 2-opt: reverse order[i..j]
             for j in range(i + 1, m):
                 cand = order[:i] + order[i:j + 1][::-1] + order[j + 1:]
-                c = timer.route(cand)[0]
+                c = timer.route(cand).final_time_s
                 if c < cost - 1e-9:
                     order, cost, improved = cand, c, True
         for i in range(m):                        # or-opt: move one target elsewhere
@@ -404,13 +473,13 @@ def _heuristic(timer: RouteTimer, passes: int) -> list[int]:
                     continue
                 cand = order[:i] + order[i + 1:]
                 cand.insert(j, order[i])
-                c = timer.route(cand)[0]
+                c = timer.route(cand).final_time_s
                 if c < cost - 1e-9:
                     order, cost, improved = cand, c, True
         for k in [x for x in range(n) if x not in order]:   # swap in a target the order left out
             for i in range(m):
                 cand = order[:i] + [k] + order[i + 1:]
-                c = timer.route(cand)[0]
+                c = timer.route(cand).final_time_s
                 if c < cost - 1e-9:
                     order, cost, improved = cand, c, True
                     break
@@ -429,17 +498,22 @@ def order_targets(query, boat_xy, t0_s: float, speed_mps: float, final_xy, *,
     heading for (hysteresis, see the module docstring)."""
     timer = RouteTimer(query, boat_xy, t0_s, speed_mps, final_xy, world=world, vis=vis, track_ids=track_ids,
                        reach_tolerance_m=reach_tolerance_m, spare_time_s=settings.spare_time_s)
+    return order_with(timer, settings, prefer_first)
+
+
+def order_with(timer: RouteTimer, settings: OrderSettings = OrderSettings(),
+               prefer_first: int | None = None) -> OrderResult:
+    """order_targets with a RouteTimer the caller keeps (its memo serves the legs planned next)."""
     n = len(timer.ids)
     if n == 0:
-        tf, _, _ = timer.retime([])
-        return OrderResult((), tuple(timer.skipped), tf, "none")
+        return OrderResult((), tuple(timer.skipped), timer.retime([]).final_time_s, "none")
     if n <= settings.exact_max_targets:
-        order, size, tf = _exact_scored(timer)
-        method = "exact"
+        best = _exact_scored(timer)
+        order, method = list(best.order), "exact"
         if prefer_first is not None and prefer_first in timer.ids and order and timer.ids[order[0]] != prefer_first:
-            kept, size_k, tf_k = _exact_scored(timer, timer.ids.index(prefer_first))
-            if kept and size_k >= size and tf_k <= tf + settings.switch_gain_s:
-                order, method = kept, "exact, current target kept"
+            kept = _exact_scored(timer, timer.ids.index(prefer_first))
+            if kept.order and kept.size >= best.size and kept.final_time_s <= best.final_time_s + settings.switch_gain_s:
+                order, method = list(kept.order), "exact, current target kept"
     else:
         order, method = _heuristic(timer, settings.improve_passes), "heuristic"
     skipped = list(timer.skipped)
@@ -448,20 +522,20 @@ def order_targets(query, boat_xy, t0_s: float, speed_mps: float, final_xy, *,
             tid = timer.ids[k]
             why = timer.last_reason.get(tid, "not reachable in any order")
             skipped.append(Skipped(tid, f"not collectable in any order: {why}"))
-    tf, visits, late = timer.retime(order)
-    return OrderResult(tuple(visits), tuple(skipped + late), tf, method)
+    rt = timer.retime(order)
+    return OrderResult(rt.visits, tuple(skipped) + rt.skipped, rt.final_time_s, method)
 
 
-def brute_force_order(timer: RouteTimer) -> tuple[list[int], float]:
+def brute_force_order(timer: RouteTimer) -> ScoredOrder:
     """Reference for tests: the best order over all permutations of all subsets (most targets,
     then earliest finish), with the same timing as the DP."""
     n = len(timer.ids)
-    best, best_key = [], (0, timer.route([])[0])
+    best, best_key = [], (0, timer.route([]).final_time_s)
     for size in range(n, 0, -1):
         for perm in permutations(range(n), size):
-            c = timer.route(list(perm))[0]
+            c = timer.route(list(perm)).final_time_s
             if math.isfinite(c) and (size > best_key[0] or (size == best_key[0] and c < best_key[1])):
                 best, best_key = list(perm), (size, c)
         if best and len(best) == size:
             break
-    return best, best_key[1]
+    return ScoredOrder(tuple(best), len(best), best_key[1])

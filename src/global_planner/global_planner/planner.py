@@ -1,6 +1,6 @@
 """Whole cleaning mission: start -> ordered intercepts (cleaning points / key nodes) -> final target.
 
-``plan_mission(world, start_xy, t0_s, final_xy, query, rrt, speed_mps, ...) -> MissionPlan``
+``plan_mission(PlanRequest(world, start_xy, t0_s, final_xy, query, rrt, speed_mps, ...)) -> MissionPlan``
 
 1. The start and the final target are checked first: inside an obstacle (or outside the area) is
    an explicit error. With ``motion`` (``BoatMotion``: heading, velocity, yaw rate, planning
@@ -12,7 +12,7 @@
    reef: the quickest one, counting the turn from the boat's heading when ``motion`` gives it
    (without: the shortest). A boat going north through a gap narrower than the clearance
    escapes north, not back south behind it.
-2. ``ordering.order_targets`` orders the targets (obstacle-aware earliest intercepts). An
+2. ``ordering.order_with`` orders the targets (obstacle-aware earliest intercepts). An
    intercept inside the clearance is moved to the nearest free point within
    ``reach_tolerance_m`` (``catch_reach_m``: the capture radius plus the part of the safety margin
    the controller gives up while homing), else the target is skipped with the reason. The target
@@ -25,17 +25,24 @@
    puts the floater more than ``intercept_tolerance_m`` away from the point at the boat's arrival,
    the intercept is solved again with the leg's detour ratio and the leg planned once more. Cleaning points the leg
    passes (key nodes, Figure 4) count as collected there. A target whose leg finds no path is
-   skipped with the RRT*'s reason; the mission goes on from the same point.
+   skipped with the RRT*'s reason; the mission goes on from the same point. Leg k of a plan uses
+   the RRT seed ``leg_seed(rrt.seed, k)``.
 4. The final leg ends at the final target; when it fails the mission fails (with the reason).
-The concatenated path is checked again with exact geometry. Never a path through a reef.
+   The concatenated path is checked again with exact geometry. Never a path through a reef.
 5. Sprint (``sprint_speed_mps``): a plan that skips a target is made once more with intercepts
    timed at the boat's top speed instead of the cruise speed and without the order's
-   ``spare_time_s``, and taken when it collects more (the last resort for a floater about to leave).
+   ``spare_time_s``, and taken when it collects more (the last resort for a floater about to
+   leave). Its legs are planned only when its order visits more targets than the first plan
+   collected (else it cannot collect more).
+
+The same request gives the same plan (the RRT is seeded, no decision depends on the clock);
+``planning_time_s`` only reports the wall time.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import time
 from dataclasses import dataclass
 
@@ -43,7 +50,7 @@ import numpy as np
 from shapely.geometry import LineString, Point
 
 from .collision import CollisionWorld, polyline_length
-from .ordering import OrderSettings, RouteTimer, Visit, order_targets
+from .ordering import OrderResult, OrderSettings, RouteTimer, Visit, order_with
 from .rrt import CleaningPoints, RrtResult, RrtSettings, plan_rrt
 
 STATUS_PLANNED = 0
@@ -88,6 +95,13 @@ class MissionPlan:
 
 
 @dataclass(frozen=True)
+class ArcPose:
+    """BoatMotion.after: where the boat is on its arc, relative to now."""
+    displacement_m: np.ndarray       # (2,) map ENU [m]
+    heading_rad: float
+
+
+@dataclass(frozen=True)
 class BoatMotion:
     """How the boat moves when planning starts (map ENU)."""
     heading_rad: float                               # bow direction, ENU yaw [rad]
@@ -105,41 +119,126 @@ class BoatMotion:
         if self.turn_rate_radps <= 0.0:
             raise ValueError(f"BoatMotion.turn_rate_radps: must be > 0, got {self.turn_rate_radps}")
 
-    def after(self, t_s: float) -> tuple[np.ndarray, float]:
-        """(displacement (2,) [m], heading [rad]) after t_s on the constant-turn arc: the ground
-        velocity turns with the yaw rate."""
+    def after(self, t_s: float) -> ArcPose:
+        """The pose after t_s on the constant-turn arc: the ground velocity turns with the yaw rate."""
         v = np.asarray(self.velocity_mps, dtype=float)
         a = self.yaw_rate_radps * t_s
         if abs(a) < 1e-6:
-            return v * t_s, self.heading_rad
+            return ArcPose(v * t_s, self.heading_rad)
         w = self.yaw_rate_radps
         sa, ca = math.sin(a), math.cos(a)
         rot = np.array([[sa, -(1.0 - ca)], [1.0 - ca, sa]]) / w
-        return rot @ v, self.heading_rad + a
+        return ArcPose(rot @ v, self.heading_rad + a)
 
 
+def _finite_xy(name: str, v) -> np.ndarray:
+    a = np.asarray(v, dtype=float).reshape(-1)
+    if a.shape != (2,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"PlanRequest.{name}: needs a finite (x, y), got {v!r}")
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class PlanRequest:
+    """Everything one mission plan needs (plan_mission). Checked when built: a non-finite point,
+    time or tolerance, a speed <= 0 raise ValueError naming the field."""
+    world: CollisionWorld
+    start_xy: np.ndarray                 # the boat at planning time, map ENU [m]
+    t0_s: float                          # planning time [s]
+    final_xy: np.ndarray                 # the segment's final target [m]
+    query: object | None                 # drift_predictor PredictionQuery of the targets (None: no targets)
+    rrt: RrtSettings
+    speed_mps: float                     # intercepts and legs are timed at this speed [m/s]
+    vis: object | None = None            # VisibilityGraph of the world: distances, connectivity, fallback legs
+    track_ids: tuple[int, ...] | None = None   # the targets (None: every track of the query)
+    order: OrderSettings = OrderSettings()
+    allow_start_escape: bool = False
+    intercept_tolerance_m: float = 0.2   # re-plan a leg when the floater is farther than this from its end [m]
+    reach_tolerance_m: float = 0.0       # an intercept this close to free water counts (catch_reach_m) [m]
+    prefer_first: int | None = None      # the track the boat is heading for (hysteresis)
+    sprint_speed_mps: float | None = None    # top speed for the sprint plan (None or <= speed_mps: none)
+    motion: BoatMotion | None = None
+    prefer_first_xy: np.ndarray | None = None  # its previous meeting place [m]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "start_xy", _finite_xy("start_xy", self.start_xy))
+        object.__setattr__(self, "final_xy", _finite_xy("final_xy", self.final_xy))
+        if self.prefer_first_xy is not None:
+            object.__setattr__(self, "prefer_first_xy", _finite_xy("prefer_first_xy", self.prefer_first_xy))
+        if self.track_ids is not None:
+            object.__setattr__(self, "track_ids", tuple(int(i) for i in self.track_ids))
+        if self.prefer_first is not None:
+            object.__setattr__(self, "prefer_first", int(self.prefer_first))
+        for name in ("t0_s", "speed_mps", "intercept_tolerance_m", "reach_tolerance_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, numbers.Real) and math.isfinite(v)):
+                raise ValueError(f"PlanRequest.{name}: must be a finite number, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        if self.speed_mps <= 0.0:
+            raise ValueError(f"PlanRequest.speed_mps: must be > 0, got {self.speed_mps}")
+        for name in ("intercept_tolerance_m", "reach_tolerance_m"):
+            if getattr(self, name) < 0.0:
+                raise ValueError(f"PlanRequest.{name}: must be >= 0, got {getattr(self, name)}")
+        if self.sprint_speed_mps is not None:
+            if not (isinstance(self.sprint_speed_mps, numbers.Real) and math.isfinite(self.sprint_speed_mps)):
+                raise ValueError(f"PlanRequest.sprint_speed_mps: must be None or finite, got {self.sprint_speed_mps!r}")
+            object.__setattr__(self, "sprint_speed_mps", float(self.sprint_speed_mps))
+
+    @property
+    def target_ids(self) -> list[int]:
+        """The tracks to collect: track_ids, or every track of the query."""
+        if self.track_ids is not None:
+            return list(self.track_ids)
+        return list(self.query.track_ids()) if self.query is not None else []
+
+    @property
+    def sprints(self) -> bool:
+        return self.sprint_speed_mps is not None and self.sprint_speed_mps > self.speed_mps
+
+    def sprinting(self) -> "PlanRequest":
+        """The sprint request: intercepts timed at the top speed, no time to spare asked for."""
+        return dataclasses.replace(self, speed_mps=self.sprint_speed_mps, sprint_speed_mps=None,
+                                   order=dataclasses.replace(self.order, spare_time_s=0.0))
+
+    def without_lead(self) -> "PlanRequest":
+        return dataclasses.replace(self, motion=dataclasses.replace(self.motion, lead_time_s=0.0))
+
+
+def leg_seed(seed: int, leg_index: int) -> int:
+    """The RRT seed of a plan's leg leg_index (0, 1, ... in the order the legs are planned)."""
+    return (seed + 7919 * leg_index) % (2**31)
+
+
+# ---------------------------------------------------------------------------------- the start
 def _hull_clear(world: CollisionWorld, line: LineString, inner) -> bool:
     hull = world.settings.hull_radius_m
     return inner.covers(line) and all(rf.distance(line) >= hull for rf in world.reefs)
 
 
-def lead_start(world: CollisionWorld, xy, motion: BoatMotion) -> tuple[np.ndarray, float, float]:
-    """(point, heading [rad], lead used [s]): where the boat will be after motion.lead_time_s,
-    the time halved (up to three times, then 0) while the arc there comes closer than the hull
-    to a reef or the bank."""
+@dataclass(frozen=True)
+class LeadStart:
+    """lead_start: where the boat will be when the plan lands."""
+    xy: np.ndarray                   # (2,) [m]
+    heading_rad: float
+    lead_s: float                    # the lead used (0: none) [s]
+
+
+def lead_start(world: CollisionWorld, xy, motion: BoatMotion) -> LeadStart:
+    """Where the boat will be after motion.lead_time_s, the time halved (up to three times, then
+    0) while the arc there comes closer than the hull to a reef or the bank."""
     xy = np.asarray(xy, dtype=float)
     inner = world.boundary.buffer(-world.settings.hull_radius_m)
     t = motion.lead_time_s
     for _ in range(4):
         if t <= 0.0:
             break
-        pts = [xy] + [xy + motion.after(t * f)[0] for f in (0.25, 0.5, 0.75, 1.0)]
+        pts = [xy] + [xy + motion.after(t * f).displacement_m for f in (0.25, 0.5, 0.75, 1.0)]
         if float(np.hypot(*(pts[-1] - xy))) < 1e-6:
             break                                    # not moving: nothing to lead
         if _hull_clear(world, LineString(pts), inner):
-            return pts[-1], motion.after(t)[1], t
+            return LeadStart(pts[-1], motion.after(t).heading_rad, t)
         t *= 0.5
-    return xy, motion.heading_rad, 0.0
+    return LeadStart(xy, motion.heading_rad, 0.0)
 
 
 def escape_point(world: CollisionWorld, xy, max_distance_m: float | None = None, *,
@@ -206,7 +305,7 @@ def catch_reach_m(capture_radius_m: float, safety_margin_m: float, catch_margin_
     """How far outside the planning free space (hull + safety_margin_m from every reef and bank)
     an intercept may lie and still be collected: the controller homes on a floater at a hull
     clearance down to catch_margin_m (its homing clearance), and the boat picks up what is
-    within capture_radius_m of its centre. The reach_tolerance_m of plan_mission [m]."""
+    within capture_radius_m of its centre. The reach_tolerance_m of PlanRequest [m]."""
     for name, v in (("capture_radius_m", capture_radius_m), ("safety_margin_m", safety_margin_m),
                     ("catch_margin_m", catch_margin_m)):
         if not (math.isfinite(v) and v >= 0.0):
@@ -222,22 +321,258 @@ def heading_target(plan: MissionPlan | None, ids) -> PlannedTarget | None:
     return next((tg for tg in plan.targets if tg.status == STATUS_PLANNED and tg.track_id in ids), None)
 
 
-def _escape_goals(world: CollisionWorld, query, track_ids, t_s: float, final_xy, reach_tolerance_m: float) -> list:
+def _escape_goals(req: PlanRequest) -> list:
     """Where a plan may go first after an escape: the targets where they are now (moved into free
     water within reach_tolerance_m; dropped when that is not possible); the final target when
     there are none (it comes last)."""
-    if query is None:
-        ids = []
-    else:
-        ids = list(query.track_ids()) if track_ids is None else list(track_ids)
+    world = req.world
+    ids = req.target_ids if req.query is not None else []
     goals = []
     for tid in ids:
-        g = world.snap_to_free(query.position(tid, t_s)[0], reach_tolerance_m)
+        g = world.snap_to_free(req.query.position(tid, req.t0_s)[0], req.reach_tolerance_m)
         if g is not None:
             goals.append(np.asarray(g, dtype=float))
-    if not goals and not world.where_blocked(final_xy):
-        goals.append(np.asarray(final_xy, dtype=float))
+    if not goals and not world.where_blocked(req.final_xy):
+        goals.append(np.asarray(req.final_xy, dtype=float))
     return goals
+
+
+@dataclass(frozen=True)
+class StartPoint:
+    """Where the planned path really starts (after the lead and the escape moves)."""
+    xy: np.ndarray                   # (2,) the first point the RRT plans from [m]
+    prefix: tuple[np.ndarray, ...]   # the moves before it: the boat now, the lead point (checked against the hull)
+    escaped: bool
+    lead_s: float                    # [s]
+    moves_s: float                   # time of the lead and escape moves [s]
+
+
+def _resolve_start(req: PlanRequest) -> StartPoint | str:
+    """The lead along the boat's arc, then the escape from the safety margin; a reason (str)
+    when the start is blocked and cannot escape. No way out from where the boat will be: from
+    where it is."""
+    world, start, motion = req.world, req.start_xy, req.motion
+    prefix: list[np.ndarray] = []
+    lead_s, heading = 0.0, None
+    if motion is not None:
+        lead = lead_start(world, start, motion)
+        lead_s, heading = lead.lead_s, lead.heading_rad
+        if lead_s > 0.0 and world.where_blocked(lead.xy) and not world.where_blocked(start):
+            lead_s, heading = 0.0, motion.heading_rad      # no escape where none is needed
+        if lead_s > 0.0:
+            prefix, start = [start], lead.xy
+    why = world.where_blocked(start)
+    if not why:
+        return StartPoint(start, tuple(prefix), False, lead_s, lead_s)
+    inside = any(r.covers(Point(start)) for r in world.reefs) or not world.boundary.contains(Point(start))
+    esc = None
+    if req.allow_start_escape and not inside:
+        esc = escape_point(world, start, heading_rad=heading, speed_mps=req.speed_mps,
+                           turn_rate_radps=motion.turn_rate_radps if motion is not None else 1.0,
+                           onward=onward_distance(req.vis, _escape_goals(req)))
+    if esc is None and lead_s > 0.0:
+        return _resolve_start(req.without_lead())
+    if esc is None:
+        return f"start {why}"
+    moves_s = lead_s + float(np.hypot(*(esc - start))) / req.speed_mps
+    return StartPoint(esc, (*prefix, start), True, lead_s, moves_s)
+
+
+# ---------------------------------------------------------------------------------- the legs
+def _velocity(query, tid: int, t_s: float) -> np.ndarray:
+    a, _ = query.position(tid, t_s)
+    b, _ = query.position(tid, t_s + 1.0)
+    return np.asarray(b, dtype=float) - np.asarray(a, dtype=float)
+
+
+def _connected(vis, a, b) -> bool:
+    """a and b are connected in free water (always, without a visibility graph)."""
+    return vis is None or vis.shortest_path(a, b).connected
+
+
+def plan_leg(world: CollisionWorld, a, b, rrt: RrtSettings, cleaning=None, vis=None) -> RrtResult:
+    """One leg by RRT*; should the RRT find nothing within its budget (a goal in a sliver of free
+    water the samples hardly hit), the visibility graph's shortest path, when it passes the exact
+    collision check, stands in for it (reported with failure_reason "rrt failed: ...")."""
+    leg = plan_rrt(world, a, b, rrt, cleaning)
+    if leg.success or vis is None:
+        return leg
+    sp = vis.shortest_path(a, b)
+    if not sp.connected or len(sp.path) < 2 or not world.path_is_free(sp.path).ok:
+        return leg
+    return dataclasses.replace(leg, success=True, path=sp.path, length_m=float(sp.length_m),
+                               failure_reason=f"rrt failed ({leg.failure_reason}): visibility-graph path",
+                               key_points=(), key_node_indices=(), key_times_s=(), first_length_m=float(sp.length_m))
+
+
+@dataclass(frozen=True)
+class Meeting:
+    """A target's meeting place for its leg."""
+    intercept: object                # drift_predictor Intercept: where the prediction puts the floater, when
+    goal: np.ndarray                 # (2,) the leg's end: the intercept moved into free water [m]
+
+
+@dataclass(frozen=True)
+class TargetLeg:
+    """The leg to a target and the meeting it ends at."""
+    meeting: Meeting
+    leg: RrtResult
+
+
+def _skipped(tid: int, reason: str, ic=None, xy=None) -> PlannedTarget:
+    if ic is None:
+        return PlannedTarget(tid, STATUS_SKIPPED, np.full(2, np.nan), math.nan, math.nan, reason)
+    where = np.asarray(ic.xy if xy is None else xy, dtype=float)
+    return PlannedTarget(tid, STATUS_SKIPPED, where, float(ic.t_s), Visit(tid, ic.t_s, ic.xy, ic.cov).std_m, reason)
+
+
+class _Mission:
+    """The plan being built: the path so far, the legs, the targets collected and skipped, where
+    and when the boat is."""
+
+    def __init__(self, req: PlanRequest, start: StartPoint, timer: RouteTimer | None) -> None:
+        self.req = req
+        self.timer = timer
+        self.pieces: list[np.ndarray] = [np.asarray(start.prefix).reshape(-1, 2)] if start.prefix else []
+        self.n_path = len(start.prefix)
+        self.key_pos: list[int] = []           # index into the concatenated path, per collected target
+        self.done: list[PlannedTarget] = []
+        self.skipped: list[PlannedTarget] = []
+        self.legs: list[RrtResult] = []
+        self.cur = start.xy
+        self.t = req.t0_s + start.moves_s
+
+    # ------------------------------------------------------------------ steps
+    def append_path(self, path: np.ndarray) -> int:
+        """Append a leg's path (dropping its first point when it repeats the last one); returns
+        the concatenated index of the leg's last point (the leg's point i is at that - (len - 1) + i)."""
+        repeat = self.n_path > 0 and np.array_equal(self.pieces[-1][-1], path[0])
+        p = path[1:] if repeat else path
+        self.pieces.append(p)
+        self.n_path += len(p)
+        return self.n_path - 1
+
+    def plan_leg(self, goal, cleaning) -> RrtResult:
+        rrt = dataclasses.replace(self.req.rrt, seed=leg_seed(self.req.rrt.seed, len(self.legs)))
+        leg = plan_leg(self.req.world, self.cur, goal, rrt, cleaning, self.req.vis)
+        self.legs.append(leg)
+        return leg
+
+    def meeting(self, tid: int, first: bool) -> Meeting | PlannedTarget:
+        """The target's intercept from where and when the boat is (the kept meeting place for the
+        target it is heading for), moved into free water and connected; or why it is skipped."""
+        req, timer = self.req, self.timer
+        ic = timer.detour_intercept(tid, self.cur, self.t)   # detour-aware, from where the boat really is
+        if first and tid == req.prefer_first and req.prefer_first_xy is not None and req.order.keep_radius_m > 0.0:
+            kept = timer.near_intercept(tid, self.cur, self.t, req.prefer_first_xy, req.order.keep_radius_m)
+            if kept is not None and (ic is None or kept.t_s <= ic.t_s + req.order.switch_gain_s):
+                ic = kept                                     # the boat keeps its meeting place (hysteresis)
+        if ic is None:
+            return _skipped(tid, "no intercept from the boat's arrival at the previous point")
+        goal = req.world.snap_to_free(ic.xy, req.reach_tolerance_m)
+        if goal is None:
+            return _skipped(tid, f"intercept {req.world.where_blocked(ic.xy)}", ic)
+        if not _connected(req.vis, self.cur, goal):
+            # no collision-free connection at all (e.g. a pocket narrower than the clearance):
+            # the RRT would spend its whole iteration budget finding nothing
+            return _skipped(tid, "intercept not connected to the boat's position (visibility graph)", ic, goal)
+        return Meeting(ic, np.asarray(goal, dtype=float))
+
+    def arrival_s(self, leg: RrtResult, ic) -> float:
+        """When the boat is at the leg's end: its length at the speed, waiting when early."""
+        return max(self.t + leg.length_m / self.req.speed_mps, float(ic.t_s))
+
+    def retimed(self, tid: int, planned: TargetLeg, cleaning) -> TargetLeg:
+        """When the leg's real length puts the floater more than intercept_tolerance_m from the
+        leg's end at the boat's arrival: the intercept with the leg's detour ratio and the leg
+        once more (kept when it succeeds)."""
+        req, m, leg = self.req, planned.meeting, planned.leg
+        if float(np.hypot(*(req.query.position(tid, self.arrival_s(leg, m.intercept))[0] - m.goal))) \
+                <= req.intercept_tolerance_m:
+            return planned
+        straight = float(np.hypot(*(np.asarray(m.intercept.xy) - self.cur)))
+        ratio = leg.length_m / straight if straight > 1e-9 else 1.0
+        ic2 = self.timer.intercept(tid, self.cur, self.t, max(ratio, 1.0))
+        goal2 = req.world.snap_to_free(ic2.xy, req.reach_tolerance_m) if ic2 is not None else None
+        if goal2 is None or not _connected(req.vis, self.cur, goal2):
+            return planned
+        leg2 = self.plan_leg(goal2, cleaning)
+        return TargetLeg(Meeting(ic2, np.asarray(goal2, dtype=float)), leg2) if leg2.success else planned
+
+    def cleaning_points(self, remaining: list[int]) -> CleaningPoints | None:
+        """The targets still to come as moving cleaning points (key nodes, Figure 4)."""
+        req = self.req
+        if not (req.rrt.use_key_nodes and remaining):
+            return None
+        return CleaningPoints(np.array([req.query.position(j, self.t)[0] for j in remaining], dtype=float),
+                              np.array([_velocity(req.query, j, self.t) for j in remaining], dtype=float),
+                              self.t, req.speed_mps)
+
+    def collect(self, tid: int, planned: TargetLeg, remaining: list[int]) -> None:
+        """The leg goes into the path; the cleaning points it passes (Figure 4) and the target are
+        collected; the boat is at the target then."""
+        query, m, leg = self.req.query, planned.meeting, planned.leg
+        last = self.append_path(leg.path)
+        base = last - (len(leg.path) - 1)
+        for ci, pi, tk in zip(leg.key_points, leg.key_node_indices, leg.key_times_s):
+            jid = remaining[ci]
+            xy, cov = query.position(jid, tk)
+            self.done.append(PlannedTarget(jid, STATUS_PLANNED, leg.path[pi].copy(), tk,
+                                           Visit(jid, tk, xy, cov).std_m, "", tk))
+            self.key_pos.append(base + pi)
+        for ci in sorted(leg.key_points, reverse=True):
+            remaining.pop(ci)
+        t_arr = self.arrival_s(leg, m.intercept)
+        xy_tgt, cov_tgt = query.position(tid, t_arr)
+        self.done.append(PlannedTarget(tid, STATUS_PLANNED, m.goal, t_arr, Visit(tid, t_arr, xy_tgt, cov_tgt).std_m,
+                                       "", float(m.intercept.t_s)))
+        self.key_pos.append(last)
+        self.cur, self.t = m.goal, t_arr
+
+    def visit(self, tid: int, first: bool, remaining: list[int]) -> None:
+        """Plan the leg to one target (or skip it with the reason)."""
+        m = self.meeting(tid, first)
+        if isinstance(m, PlannedTarget):
+            self.skipped.append(m)
+            return
+        cleaning = self.cleaning_points(remaining)
+        leg = self.plan_leg(m.goal, cleaning)
+        if not leg.success:
+            self.skipped.append(_skipped(tid, f"no path: {leg.failure_reason}", m.intercept))
+            return
+        self.collect(tid, self.retimed(tid, TargetLeg(m, leg), cleaning), remaining)
+
+    # ------------------------------------------------------------------ results
+    def targets(self) -> list[PlannedTarget]:
+        """Collected targets in path order (stable), then the skipped ones."""
+        order_idx = np.argsort(self.key_pos, kind="stable")
+        return [*(self.done[i] for i in order_idx), *self.skipped]
+
+    def fail(self, reason: str, t_start: float) -> MissionPlan:
+        return dataclasses.replace(_fail(reason, t_start, self.req.final_xy, [*self.done, *self.skipped]),
+                                   iterations=sum(lg.iterations for lg in self.legs),
+                                   node_count=sum(lg.node_count for lg in self.legs), legs=tuple(self.legs))
+
+    def finish(self, start: StartPoint, t_start: float) -> MissionPlan:
+        """The final leg, the exact check of the whole path, the plan."""
+        req = self.req
+        if not _connected(req.vis, self.cur, req.final_xy):
+            return _fail("no path to the final target: not connected to the boat's position (visibility graph)",
+                         t_start, req.final_xy, [*self.done, *self.skipped])
+        leg = self.plan_leg(req.final_xy, None)
+        if not leg.success:
+            return self.fail(f"no path to the final target: {leg.failure_reason}", t_start)
+        last = self.append_path(leg.path)
+        path = np.vstack(self.pieces)
+        check = req.world.path_is_free(path[len(start.prefix):])   # the lead and escape moves: against the hull
+        if not check.ok:
+            return _fail(f"internal: mission path failed the exact collision check ({check.reason})", t_start,
+                         req.final_xy)
+        keys = sorted(self.key_pos)
+        return MissionPlan(True, path, (*keys, last), tuple(self.targets()), req.final_xy,
+                           float(self.t + leg.length_m / req.speed_mps), sum(lg.iterations for lg in self.legs),
+                           sum(lg.node_count for lg in self.legs), time.perf_counter() - t_start, "",
+                           start.escaped, tuple(self.legs), lead_time_s=start.lead_s)
 
 
 def _fail(reason: str, t_start: float, final_xy, targets=()) -> MissionPlan:
@@ -245,224 +580,62 @@ def _fail(reason: str, t_start: float, final_xy, targets=()) -> MissionPlan:
                        math.nan, 0, 0, time.perf_counter() - t_start, reason)
 
 
-def _velocity(query, tid: int, t_s: float) -> np.ndarray:
-    a, _ = query.position(tid, t_s)
-    b, _ = query.position(tid, t_s + 1.0)
-    return np.asarray(b, dtype=float) - np.asarray(a, dtype=float)
+# ---------------------------------------------------------------------------------- the mission
+@dataclass(frozen=True)
+class _Ordered:
+    result: OrderResult
+    timer: RouteTimer                # the order's timer: the legs reuse its intercepts
 
 
-def _plan_leg(world: CollisionWorld, a, b, rrt: RrtSettings, cleaning=None, vis=None) -> RrtResult:
-    """One leg by RRT*; should the RRT find nothing within its budget (a goal in a sliver of free
-    water the samples hardly hit), the visibility graph's shortest path, when it passes the exact
-    collision check, stands in for it (reported with failure_reason "rrt failed: ...")."""
-    leg = plan_rrt(world, a, b, rrt, cleaning)
-    if leg.success or vis is None:
-        return leg
-    length, path = vis.shortest_path(a, b)
-    if not math.isfinite(length) or len(path) < 2 or not world.path_is_free(path)[0]:
-        return leg
-    return dataclasses.replace(leg, success=True, path=path, length_m=float(length),
-                               failure_reason=f"rrt failed ({leg.failure_reason}): visibility-graph path",
-                               key_points=(), key_node_indices=(), key_times_s=(), first_length_m=float(length))
+def _order(req: PlanRequest, start: StartPoint) -> _Ordered | None:
+    """The visiting order from the start (None without targets)."""
+    ids = req.target_ids
+    if req.query is None or not ids:
+        return None
+    timer = RouteTimer(req.query, start.xy, req.t0_s + start.moves_s, req.speed_mps, req.final_xy, world=req.world,
+                       vis=req.vis, track_ids=ids, reach_tolerance_m=req.reach_tolerance_m,
+                       spare_time_s=req.order.spare_time_s)
+    return _Ordered(order_with(timer, req.order, req.prefer_first), timer)
 
 
-def plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query, rrt: RrtSettings,
-                 speed_mps: float, *, vis=None, track_ids=None, order: OrderSettings = OrderSettings(),
-                 allow_start_escape: bool = False, intercept_tolerance_m: float = 0.2,
-                 reach_tolerance_m: float = 0.0, prefer_first: int | None = None,
-                 sprint_speed_mps: float | None = None, motion: BoatMotion | None = None,
-                 prefer_first_xy=None) -> MissionPlan:
-    """See the module docstring. sprint_speed_mps (> speed_mps, the boat's top speed): when the
+def _plan_once(req: PlanRequest, must_beat: int = -1) -> MissionPlan | None:
+    """One plan at req.speed_mps; None when its order visits no more than must_beat targets (the
+    sprint plan that cannot collect more than the first one)."""
+    t_start = time.perf_counter()
+    start = _resolve_start(req)
+    if isinstance(start, str):
+        return _fail(start, t_start, req.final_xy)
+    why = req.world.where_blocked(req.final_xy)
+    if why:
+        return _fail(f"final target {why}", t_start, req.final_xy)
+    ordered = _order(req, start)
+    if must_beat >= 0 and (ordered is None or len(ordered.result.visits) <= must_beat):
+        return None
+    mission = _Mission(req, start, ordered.timer if ordered is not None else None)
+    if ordered is not None:
+        mission.skipped.extend(_skipped(s.track_id, s.reason) for s in ordered.result.skipped)
+        remaining = [v.track_id for v in ordered.result.visits]
+        first = True
+        while remaining:
+            mission.visit(remaining.pop(0), first, remaining)
+            first = False
+    return mission.finish(start, t_start)
+
+
+def plan_mission(req: PlanRequest) -> MissionPlan:
+    """See the module docstring. With a sprint speed (> speed_mps, the boat's top speed): when the
     plan at speed_mps skips a target, the mission is planned once more with intercepts timed at
     the sprint speed, and that plan is taken when it collects more targets (``sprinted``). The
     cruise speed keeps a margin on the timing; a floater about to drift out of the area (or
     onto a bank) may be catchable only at full speed."""
-    kwargs = dict(vis=vis, track_ids=track_ids, order=order, allow_start_escape=allow_start_escape,
-                  intercept_tolerance_m=intercept_tolerance_m, reach_tolerance_m=reach_tolerance_m,
-                  prefer_first=prefer_first, motion=motion, prefer_first_xy=prefer_first_xy)
-    plan = _plan_mission(world, start_xy, t0_s, final_xy, query, rrt, speed_mps, **kwargs)
-    if (sprint_speed_mps is None or not math.isfinite(sprint_speed_mps) or sprint_speed_mps <= speed_mps
-            or not plan.success or plan.planned_count == len(plan.targets)):
+    plan = _plan_once(req)
+    if not req.sprints or not plan.success or plan.planned_count == len(plan.targets):
         return plan
-    # the last resort: full speed, and no time to spare asked for
-    kwargs["order"] = dataclasses.replace(order, spare_time_s=0.0)
-    fast = _plan_mission(world, start_xy, t0_s, final_xy, query, rrt, sprint_speed_mps, **kwargs)
+    t = time.perf_counter()
+    fast = _plan_once(req.sprinting(), must_beat=plan.planned_count)
+    if fast is None:
+        return dataclasses.replace(plan, planning_time_s=plan.planning_time_s + time.perf_counter() - t)
     spent = plan.planning_time_s + fast.planning_time_s
     if fast.success and fast.planned_count > plan.planned_count:
         return dataclasses.replace(fast, planning_time_s=spent, sprinted=True)
     return dataclasses.replace(plan, planning_time_s=spent)
-
-
-def _plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query, rrt: RrtSettings,
-                  speed_mps: float, *, vis, track_ids, order: OrderSettings, allow_start_escape: bool,
-                  intercept_tolerance_m: float, reach_tolerance_m: float, prefer_first: int | None,
-                  motion: BoatMotion | None, prefer_first_xy) -> MissionPlan:
-    t_start = time.perf_counter()
-    start = np.asarray(start_xy, dtype=float).reshape(2)
-    final = np.asarray(final_xy, dtype=float).reshape(2)
-    if not (np.all(np.isfinite(start)) and np.all(np.isfinite(final)) and math.isfinite(t0_s)):
-        return _fail("start, final target or time is not finite", t_start, final)
-    if not (math.isfinite(speed_mps) and speed_mps > 0.0):
-        return _fail(f"boat speed must be > 0, got {speed_mps}", t_start, final)
-    prefix: list[np.ndarray] = []          # moves before the planned path: lead, escape
-    escaped = False
-    t_lead = 0.0
-    heading = None
-    if motion is not None:
-        lead_xy, heading, t_lead = lead_start(world, start, motion)
-        if t_lead > 0.0 and world.where_blocked(lead_xy) and not world.where_blocked(start):
-            lead_xy, heading, t_lead = start, motion.heading_rad, 0.0   # no escape where none is needed
-        if t_lead > 0.0:
-            prefix, start = [start], lead_xy
-    why = world.where_blocked(start)
-    if why:
-        inside = any(r.covers(Point(start)) for r in world.reefs) or not world.boundary.contains(Point(start))
-        esc = None
-        if allow_start_escape and not inside:
-            esc = escape_point(world, start, heading_rad=heading, speed_mps=speed_mps,
-                               turn_rate_radps=motion.turn_rate_radps if motion is not None else 1.0,
-                               onward=onward_distance(vis, _escape_goals(world, query, track_ids, t0_s, final,
-                                                                         reach_tolerance_m)))
-        if esc is None and t_lead > 0.0:
-            # no way out from where the boat will be: plan from where it is
-            return _plan_mission(world, start_xy, t0_s, final_xy, query, rrt, speed_mps, vis=vis,
-                                 track_ids=track_ids, order=order, allow_start_escape=allow_start_escape,
-                                 intercept_tolerance_m=intercept_tolerance_m, reach_tolerance_m=reach_tolerance_m,
-                                 prefer_first=prefer_first, motion=dataclasses.replace(motion, lead_time_s=0.0),
-                                 prefer_first_xy=prefer_first_xy)
-        if esc is None:
-            return _fail(f"start {why}", t_start, final)
-        prefix.append(start)
-        start = esc
-        escaped = True
-    why = world.where_blocked(final)
-    if why:
-        return _fail(f"final target {why}", t_start, final)
-
-    t0 = float(t0_s)
-    t_escape = t_lead + (float(np.hypot(*(start - prefix[-1]))) / speed_mps if escaped else 0.0)
-    ids = list(query.track_ids()) if (query is not None and track_ids is None) else list(track_ids or [])
-    targets_done: list[PlannedTarget] = []
-    skipped: list[PlannedTarget] = []
-    visit_order: list[int] = []
-    if query is not None and ids:
-        res = order_targets(query, start, t0 + t_escape, speed_mps, final, world=world, vis=vis,
-                            track_ids=ids, settings=order, reach_tolerance_m=reach_tolerance_m,
-                            prefer_first=prefer_first)
-        visit_order = [v.track_id for v in res.visits]
-        for s in res.skipped:
-            skipped.append(PlannedTarget(s.track_id, STATUS_SKIPPED, np.full(2, np.nan), math.nan, math.nan, s.reason))
-        timer = RouteTimer(query, start, t0, speed_mps, final, world=world, vis=vis, track_ids=[],
-                           reach_tolerance_m=reach_tolerance_m, spare_time_s=order.spare_time_s)
-
-    pieces: list[np.ndarray] = [np.asarray(prefix).reshape(-1, 2)] if prefix else []
-    key_pos: list[int] = []           # index into the concatenated path
-    legs: list[RrtResult] = []
-    cur, t = start, t0 + t_escape
-    n_path = len(prefix)
-
-    def append_leg(path: np.ndarray) -> int:
-        """Append a leg's path (dropping its first point when it repeats the last one); returns
-        the concatenated index of the leg's last point. The leg's point i lands at base + i with
-        base = the returned index - (len(path) - 1)."""
-        nonlocal n_path
-        repeat = n_path > 0 and np.array_equal(pieces[-1][-1], path[0])
-        p = path[1:] if repeat else path
-        pieces.append(p)
-        n_path += len(p)
-        return n_path - 1
-
-    remaining = list(visit_order)
-    leg_index = 0
-    while remaining:
-        tid = remaining.pop(0)
-        ic = timer.detour_intercept(tid, cur, t)   # detour-aware, from where the boat really is
-        if tid == visit_order[0] == prefer_first and prefer_first_xy is not None and order.keep_radius_m > 0.0:
-            kept = timer.near_intercept(tid, cur, t, prefer_first_xy, order.keep_radius_m)
-            if kept is not None and (ic is None or kept.t_s <= ic.t_s + order.switch_gain_s):
-                ic = kept                          # the boat keeps its meeting place (hysteresis)
-        if ic is None:
-            skipped.append(PlannedTarget(tid, STATUS_SKIPPED, np.full(2, np.nan), math.nan, math.nan,
-                                         "no intercept from the boat's arrival at the previous point"))
-            continue
-        goal = world.snap_to_free(ic.xy, reach_tolerance_m)
-        if goal is None:
-            skipped.append(PlannedTarget(tid, STATUS_SKIPPED, np.asarray(ic.xy, dtype=float), float(ic.t_s),
-                                         Visit(tid, ic.t_s, ic.xy, ic.cov).std_m, f"intercept {world.where_blocked(ic.xy)}"))
-            continue
-        if vis is not None and not math.isfinite(vis.shortest_path(cur, goal)[0]):
-            # no collision-free connection at all (e.g. a pocket narrower than the clearance):
-            # the RRT would spend its whole iteration budget finding nothing
-            skipped.append(PlannedTarget(tid, STATUS_SKIPPED, np.asarray(goal, dtype=float), float(ic.t_s),
-                                         Visit(tid, ic.t_s, ic.xy, ic.cov).std_m,
-                                         "intercept not connected to the boat's position (visibility graph)"))
-            continue
-        cleaning = None
-        if rrt.use_key_nodes and remaining:
-            cleaning = CleaningPoints(np.array([query.position(j, t)[0] for j in remaining], dtype=float),
-                                      np.array([_velocity(query, j, t) for j in remaining], dtype=float),
-                                      t, speed_mps)
-        leg = _plan_leg(world, cur, goal, dataclasses.replace(rrt, seed=(rrt.seed + 7919 * leg_index) % (2**31)), cleaning, vis)
-        leg_index += 1
-        legs.append(leg)
-        if leg.success:
-            # re-time with the leg's real length: the floater must be at the point when the boat is
-            # (arriving early is fine: the boat waits for it)
-            t_arr = max(t + leg.length_m / speed_mps, float(ic.t_s))
-            if float(np.hypot(*(query.position(tid, t_arr)[0] - goal))) > intercept_tolerance_m:
-                straight = float(np.hypot(*(np.asarray(ic.xy) - cur)))
-                r2 = leg.length_m / straight if straight > 1e-9 else 1.0
-                ic2 = timer.intercept(tid, cur, t, max(r2, 1.0))
-                goal2 = world.snap_to_free(ic2.xy, reach_tolerance_m) if ic2 is not None else None
-                if goal2 is not None and vis is not None and not math.isfinite(vis.shortest_path(cur, goal2)[0]):
-                    goal2 = None
-                if goal2 is not None:
-                    leg2 = _plan_leg(world, cur, goal2, dataclasses.replace(rrt, seed=(rrt.seed + 7919 * leg_index) % (2**31)), cleaning, vis)
-                    leg_index += 1
-                    legs.append(leg2)
-                    if leg2.success:
-                        leg, ic, goal = leg2, ic2, goal2
-        if not leg.success:
-            skipped.append(PlannedTarget(tid, STATUS_SKIPPED, np.asarray(ic.xy, dtype=float), float(ic.t_s),
-                                         Visit(tid, ic.t_s, ic.xy, ic.cov).std_m, f"no path: {leg.failure_reason}"))
-            continue
-        last = append_leg(leg.path)
-        base = last - (len(leg.path) - 1)
-        # cleaning points the leg went through (Figure 4): collected on the way
-        for ci, pi, tk in zip(leg.key_points, leg.key_node_indices, leg.key_times_s):
-            jid = remaining[ci]
-            xy, cov = query.position(jid, tk)
-            targets_done.append(PlannedTarget(jid, STATUS_PLANNED, leg.path[pi].copy(), tk,
-                                              Visit(jid, tk, xy, cov).std_m, "", tk))
-            key_pos.append(base + pi)
-        for ci in sorted(leg.key_points, reverse=True):
-            remaining.pop(ci)
-        t_arr = max(t + leg.length_m / speed_mps, float(ic.t_s))     # waits when early
-        xy_tgt, cov_tgt = query.position(tid, t_arr)
-        targets_done.append(PlannedTarget(tid, STATUS_PLANNED, np.asarray(goal, dtype=float), t_arr,
-                                          Visit(tid, t_arr, xy_tgt, cov_tgt).std_m, "", float(ic.t_s)))
-        key_pos.append(last)
-        cur, t = np.asarray(goal, dtype=float), t_arr
-
-    if vis is not None and not math.isfinite(vis.shortest_path(cur, final)[0]):
-        return _fail("no path to the final target: not connected to the boat's position (visibility graph)",
-                     t_start, final, [*targets_done, *skipped])
-    leg = _plan_leg(world, cur, final, dataclasses.replace(rrt, seed=(rrt.seed + 7919 * leg_index) % (2**31)), None, vis)
-    legs.append(leg)
-    iters = sum(lg.iterations for lg in legs)
-    nodes = sum(lg.node_count for lg in legs)
-    if not leg.success:
-        plan = _fail(f"no path to the final target: {leg.failure_reason}", t_start, final, [*targets_done, *skipped])
-        return dataclasses.replace(plan, iterations=iters, node_count=nodes, legs=tuple(legs))
-    last = append_leg(leg.path)
-    path = np.vstack(pieces)
-    check_from = len(prefix)                   # the lead and escape moves are checked against the hull instead
-    ok, why = world.path_is_free(path[check_from:])
-    if not ok:
-        return _fail(f"internal: mission path failed the exact collision check ({why})", t_start, final)
-    order_idx = np.argsort([pi for pi in key_pos], kind="stable")
-    targets_sorted = [targets_done[i] for i in order_idx]
-    keys_sorted = [key_pos[i] for i in order_idx]
-    return MissionPlan(True, path, (*keys_sorted, last), (*targets_sorted, *skipped), final,
-                       float(t + leg.length_m / speed_mps), iters, nodes, time.perf_counter() - t_start,
-                       "", escaped, tuple(legs), lead_time_s=t_lead)

@@ -133,6 +133,12 @@ class Band:
     t_plus: float
     initial_obstacles: tuple[int, ...]
 
+    def point(self, r1: float, r2: float) -> tuple[float, float]:
+        """The band point at fractions r1 along and r2 across it (each in [0, 1))."""
+        s = self.s_min + r1 * (self.s_max - self.s_min)
+        t = -self.t_minus + r2 * (self.t_plus + self.t_minus)
+        return (self.origin[0] + s * self.u[0] + t * self.v[0], self.origin[1] + s * self.u[1] + t * self.v[1])
+
     def contains(self, xy) -> np.ndarray:
         d = np.asarray(xy, dtype=float).reshape(-1, 2) - self.origin
         s, t = d @ self.u, d @ self.v
@@ -206,18 +212,28 @@ class RrtResult:
         return int(len(self.path))
 
 
-def _fail(reason: str, t_start: float, iterations: int = 0, nodes: int = 0, band=None, widen=0) -> RrtResult:
-    return RrtResult(False, np.zeros((0, 2)), float("nan"), iterations, -1, nodes,
-                     time.perf_counter() - t_start, reason, band=band, band_widenings=widen)
+@dataclass(frozen=True)
+class Shortcut:
+    """Result of shortcut_path."""
+    path: np.ndarray                          # (M, 2)
+    keep: tuple[int, ...]                     # new indices of the kept nodes, in the order given
 
 
-def shortcut_path(world: CollisionWorld, path: np.ndarray, keep: tuple[int, ...] = ()) -> tuple[np.ndarray, tuple[int, ...]]:
+@dataclass(frozen=True)
+class SplicedPath:
+    """Result of splice_key_nodes."""
+    path: np.ndarray                          # (M, 2)
+    key_points: tuple[int, ...]               # cleaning point indices on the path, in path order
+    key_node_indices: tuple[int, ...]         # their indices in path
+
+
+def shortcut_path(world: CollisionWorld, path: np.ndarray, keep: tuple[int, ...] = ()) -> Shortcut:
     """Greedy shortcut: from each kept node jump to the farthest node it sees, never skipping a
-    node in `keep` (indices). Returns the new path and the new indices of the kept nodes."""
+    node in `keep` (indices)."""
     path = np.asarray(path, dtype=float)
     n = len(path)
     if n <= 2:
-        return path, tuple(keep)
+        return Shortcut(path, tuple(keep))
     anchors = sorted(set(keep) | {0, n - 1})
     out = [path[0]]
     new_keep = {}
@@ -231,56 +247,366 @@ def shortcut_path(world: CollisionWorld, path: np.ndarray, keep: tuple[int, ...]
             i = j
         if b in keep:
             new_keep[b] = len(out) - 1
-    return np.asarray(out), tuple(new_keep[k] for k in keep)
+    return Shortcut(np.asarray(out), tuple(new_keep[k] for k in keep))
 
 
 def _arc_lengths(path: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
 
 
+@dataclass(frozen=True)
+class _Pass:
+    """Where a cleaning point comes closest to the boat following a path."""
+    distance_m: float
+    point: np.ndarray             # the cleaning point then (2,)
+    arc_m: float                  # the boat's arc length along the path then
+    arcs_m: np.ndarray            # arc length of every path node
+
+
+def _closest_pass(path: np.ndarray, cleaning: CleaningPoints, j: int, spacing_m: float) -> _Pass | None:
+    """Cleaning point j against the boat following path (sampled every spacing_m, timed at the
+    boat speed); None for a zero-length path."""
+    s_path = _arc_lengths(path)
+    total = s_path[-1]
+    if total <= 0.0:
+        return None
+    n_s = max(2, int(math.ceil(total / max(spacing_m, 1e-6))) + 1)
+    s = np.linspace(0.0, total, n_s)
+    pts = np.column_stack([np.interp(s, s_path, path[:, 0]), np.interp(s, s_path, path[:, 1])])
+    cp = cleaning.at(cleaning.t0_s + s / cleaning.speed_mps)[:, j, :]
+    dist = np.linalg.norm(pts - cp, axis=1)
+    m = int(np.argmin(dist))
+    return _Pass(float(dist[m]), cp[m], float(s[m]), s_path)
+
+
+def _replace_nearest_node(world: CollisionWorld, path: np.ndarray, c: np.ndarray, protected: set,
+                          reach_m: float) -> int | None:
+    """Figure 4: the nearest interior node (not protected, within reach_m of c) becomes c when both
+    new segments are free; its index, else None."""
+    for k in sorted(range(1, len(path) - 1), key=lambda k: float(np.hypot(*(path[k] - c)))):
+        if k in protected:
+            continue
+        if float(np.hypot(*(path[k] - c))) > reach_m:
+            return None
+        if world.segments_free(np.array([path[k - 1], c]), np.array([c, path[k + 1]])).all():
+            path[k] = c
+            return k
+        return None
+    return None
+
+
 def splice_key_nodes(world: CollisionWorld, path: np.ndarray, cleaning: CleaningPoints, radius_m: float,
-                     spacing_m: float) -> tuple[np.ndarray, list[int], list[int]]:
+                     spacing_m: float) -> SplicedPath:
     """Figure 4: every cleaning point the path passes within radius_m of (at the time the boat
     gets there) replaces the nearest interior path node, or is inserted into the nearest segment,
-    when the new segments are free. Returns (path, cleaning indices, their path indices)."""
+    when the new segments are free."""
     path = np.asarray(path, dtype=float).copy()
     keys: list[tuple[int, int]] = []      # (cleaning index, path index)
     for j in range(len(cleaning.xy)):
-        s_path = _arc_lengths(path)
-        total = s_path[-1]
-        if total <= 0.0:
+        near = _closest_pass(path, cleaning, j, spacing_m)
+        if near is None:
             break
-        n_s = max(2, int(math.ceil(total / max(spacing_m, 1e-6))) + 1)
-        s = np.linspace(0.0, total, n_s)
-        pts = np.column_stack([np.interp(s, s_path, path[:, 0]), np.interp(s, s_path, path[:, 1])])
-        cp = cleaning.at(cleaning.t0_s + s / cleaning.speed_mps)[:, j, :]
-        dist = np.linalg.norm(pts - cp, axis=1)
-        m = int(np.argmin(dist))
-        if dist[m] > radius_m:
+        c = near.point
+        if near.distance_m > radius_m or not world.point_free(c):
             continue
-        c = cp[m]
-        if not world.point_free(c):
-            continue
-        seg = int(np.clip(np.searchsorted(s_path, s[m], side="right") - 1, 0, len(path) - 2))
         protected = {0, len(path) - 1} | {pi for _, pi in keys}
-        done = False
-        # replace the nearest interior node (Figure 4: node 1 -> cleaning point 4)
-        for k in sorted(range(1, len(path) - 1), key=lambda k: float(np.hypot(*(path[k] - c)))):
-            if k in protected:
-                continue
-            if float(np.hypot(*(path[k] - c))) > 2.0 * radius_m + spacing_m:
-                break
-            if world.segments_free(np.array([path[k - 1], c]), np.array([c, path[k + 1]])).all():
-                path[k] = c
-                keys.append((j, k))
-                done = True
-            break
-        if not done and world.segments_free(np.array([path[seg], c]), np.array([c, path[seg + 1]])).all():
+        k = _replace_nearest_node(world, path, c, protected, 2.0 * radius_m + spacing_m)
+        if k is not None:
+            keys.append((j, k))
+            continue
+        seg = int(np.clip(np.searchsorted(near.arcs_m, near.arc_m, side="right") - 1, 0, len(path) - 2))
+        if world.segments_free(np.array([path[seg], c]), np.array([c, path[seg + 1]])).all():
             path = np.insert(path, seg + 1, c, axis=0)
             keys = [(jj, pi + 1 if pi > seg else pi) for jj, pi in keys]
             keys.append((j, seg + 1))
     keys.sort(key=lambda t: t[1])
-    return path, [k[0] for k in keys], [k[1] for k in keys]
+    return SplicedPath(path, tuple(k[0] for k in keys), tuple(k[1] for k in keys))
+
+
+# ---------------------------------------------------------------------------------- the search
+class _Tree:
+    """RRT* tree: positions, costs from the root, parents, children, and each node's clearance
+    lower bound (CollisionWorld.clearance_grid) for the cheap segment checks."""
+
+    def __init__(self, capacity: int, root: np.ndarray, root_clear: float) -> None:
+        self.X = np.empty((capacity, 2))
+        self.cost = np.empty(capacity)
+        self.clear = np.empty(capacity)
+        self.parent = np.full(capacity, -1, dtype=np.int64)
+        self.children: list[list[int]] = [[]]
+        self.X[0] = root
+        self.cost[0] = 0.0
+        self.clear[0] = root_clear
+        self.n = 1
+
+    def sq_dists(self, x: float, y: float) -> np.ndarray:
+        dx = self.X[:self.n, 0] - x
+        dy = self.X[:self.n, 1] - y
+        return dx * dx + dy * dy
+
+    def add(self, xy: np.ndarray, parent: int, cost: float, clear: float) -> int:
+        k = self.n
+        self.X[k] = xy
+        self.cost[k] = cost
+        self.clear[k] = clear
+        self.parent[k] = parent
+        self.children[parent].append(k)
+        self.children.append([])
+        self.n += 1
+        return k
+
+    def reparent(self, m: int, k: int, new_cost: float) -> None:
+        """Node m now hangs from k at new_cost; its subtree's costs follow."""
+        self.children[int(self.parent[m])].remove(m)
+        self.parent[m] = k
+        self.children[k].append(m)
+        delta = self.cost[m] - new_cost
+        self.cost[m] = new_cost
+        stack = list(self.children[m])
+        while stack:
+            q = stack.pop()
+            self.cost[q] -= delta
+            stack.extend(self.children[q])
+
+    def branch(self, k: int) -> np.ndarray:
+        """Positions root ... k."""
+        chain = []
+        while k >= 0:
+            chain.append(k)
+            k = int(self.parent[k])
+        return self.X[chain[::-1]]
+
+
+class _Sampler:
+    """Samples in a fixed order of random numbers (deterministic for a seed): the goal with
+    goal_bias, else inside the band (band_sample_fraction of them, the band widening after
+    band_patience_iterations without a solution), else uniform over the area's bounding box."""
+
+    chunk = 1024
+
+    def __init__(self, st: RrtSettings, world: CollisionWorld, goal: np.ndarray, band: Band | None) -> None:
+        self.st = st
+        self.rng = np.random.default_rng(st.seed)
+        self.goal = (float(goal[0]), float(goal[1]))
+        self.bounds = world.bounds
+        self.band = band
+        self.widenings = 0
+        self._last_widen = 0
+        self._rnd = self.rng.random((self.chunk, 3))
+        self._ri = 0
+
+    def draw(self, it: int, solved: bool) -> tuple[float, float]:
+        if self._ri >= self.chunk:
+            self._rnd = self.rng.random((self.chunk, 3))
+            self._ri = 0
+        r0, r1, r2 = self._rnd[self._ri]
+        self._ri += 1
+        st = self.st
+        if r0 < st.goal_bias:
+            return self.goal
+        if self.band is not None and (st.band_sample_fraction >= 1.0
+                                      or (r0 - st.goal_bias) < st.band_sample_fraction * (1.0 - st.goal_bias)):
+            if not solved and it - self._last_widen > st.band_patience_iterations:
+                self.band = self.band.widened(st.band_growth)
+                self.widenings += 1
+                self._last_widen = it
+            return self._in_band(r1, r2)
+        x_min, y_min, x_max, y_max = self.bounds
+        return x_min + r1 * (x_max - x_min), y_min + r2 * (y_max - y_min)
+
+    def _in_band(self, r1: float, r2: float) -> tuple[float, float]:
+        """The band point at (r1, r2); outside the area drawn again inside the band (up to 16 times,
+        counted as the same iteration)."""
+        x_min, y_min, x_max, y_max = self.bounds
+        sx, sy = self.band.point(r1, r2)
+        tries = 0
+        while not (x_min <= sx <= x_max and y_min <= sy <= y_max) and tries < 16:
+            r1, r2 = self.rng.random(2)
+            sx, sy = self.band.point(r1, r2)
+            tries += 1
+        return sx, sy
+
+
+@dataclass(frozen=True)
+class _Parent:
+    """choose_parent's result: the new node's parent and what rewire needs."""
+    index: int                    # parent node
+    cost: float                   # cost of the new node through it
+    near: np.ndarray              # near node indices
+    dist: np.ndarray              # their distances to the new node
+    free: np.ndarray              # segment near[i] -> new is free
+    chosen: int                   # position of the parent in near
+
+
+class _Search:
+    """The RRT* loop's state: the tree, the sampler, the goal nodes found, the counters."""
+
+    def __init__(self, world: CollisionWorld, start: np.ndarray, goal: np.ndarray, st: RrtSettings) -> None:
+        self.world = world
+        self.st = st
+        self.goal = goal
+        self.grid = world.clearance_grid
+        self.tree = _Tree(st.max_iterations + 2, start, self.grid.lower_bound_at(float(start[0]), float(start[1])))
+        band = compute_band(world, start, goal, st.delta_s_m, st.band_extra_steps) if st.use_band else None
+        self.sampler = _Sampler(st, world, goal, band)
+        self.gamma = st.rewire_gamma_m or 1.1 * 2.0 * math.sqrt(1.5) * math.sqrt(max(world.free_area_m2, 1e-9) / math.pi)
+        self.goal_nodes: list[int] = []
+        self.goal_dists: list[float] = []
+        self.iterations = 0
+        self.first_it = -1
+        self.first_len = float("nan")
+        self.timed_out = False
+
+    # ---------------------------------------------------------------- steps
+    def try_goal(self, k: int) -> None:
+        """Node k is a solution when it is within goal_tolerance_m of the goal with a free segment."""
+        X = self.tree.X
+        dx, dy = X[k, 0] - self.goal[0], X[k, 1] - self.goal[1]
+        d2 = dx * dx + dy * dy
+        if d2 <= self.st.goal_tolerance_m ** 2 and self.world.segment_free(X[k], self.goal):
+            self.goal_nodes.append(k)
+            self.goal_dists.append(math.sqrt(d2))
+
+    def steer(self, i: int, sx: float, sy: float, dist: float) -> np.ndarray | None:
+        """The new point step_size_m from node i towards the sample (APF-biased with use_apf; the
+        unbiased direction when the field pushes into an obstacle); None when blocked."""
+        st, X = self.st, self.tree.X
+        qx, qy = X[i, 0], X[i, 1]
+        L = min(st.step_size_m, dist)
+        if st.use_apf:
+            near_obs, _ = self.world.nearest_obstacle_points(X[i], st.rho0_m)
+            dvec = apf.steer_direction(X[i], (sx, sy), self.goal, near_obs, zeta=st.zeta, eta=st.eta,
+                                       rho0=st.rho0_m, weight=st.apf_weight, attract_floor=st.step_size_m)
+            ux, uy = float(dvec[0]), float(dvec[1])
+        else:
+            ux, uy = (sx - qx) / dist, (sy - qy) / dist
+        new = np.array([qx + L * ux, qy + L * uy])
+        if self._free_from(i, new):
+            return new
+        if not st.use_apf:
+            return None
+        new = np.array([qx + L * (sx - qx) / dist, qy + L * (sy - qy) / dist])
+        return new if self._free_from(i, new) else None
+
+    def _free_from(self, i: int, new: np.ndarray) -> bool:
+        X = self.tree.X
+        return self.world.segment_free_xy(float(X[i, 0]), float(X[i, 1]), float(new[0]), float(new[1]),
+                                          clear_a=float(self.tree.clear[i]))
+
+    def choose_parent(self, i: int, new: np.ndarray, new_clear: float) -> _Parent:
+        """The cheapest parent with a free segment among the nodes within the rewire radius (the
+        nearest node i always qualifies: steer checked its segment)."""
+        tree = self.tree
+        n = tree.n
+        d2n = tree.sq_dists(float(new[0]), float(new[1]))
+        r = min(self.gamma * math.sqrt(math.log(n + 1) / (n + 1)), self.st.rewire_radius_max_m)
+        near = np.flatnonzero(d2n <= r * r)
+        if i not in near:
+            near = np.append(near, i)
+        nd = np.sqrt(d2n[near])
+        free = tree.clear[near] + new_clear > nd + 1e-9        # inside the two free discs
+        ask = np.flatnonzero(~free)
+        if len(ask):
+            free[ask] = self.world.segments_free(tree.X[near[ask]], np.broadcast_to(new, (len(ask), 2)))
+        free[near == i] = True
+        c_sel = np.where(free, tree.cost[near] + nd, np.inf)
+        j = int(np.argmin(c_sel))
+        return _Parent(int(near[j]), float(c_sel[j]), near, nd, free, j)
+
+    def rewire(self, k: int, par: _Parent) -> None:
+        """Near nodes that get cheaper through the new node k hang from it."""
+        tree = self.tree
+        new = tree.X[k]
+        better = par.free & (tree.cost[k] + par.dist < tree.cost[par.near] - 1e-12)
+        better[par.chosen] = False
+        for m in par.near[better]:
+            m = int(m)
+            tree.reparent(m, k, tree.cost[k] + math.hypot(tree.X[m, 0] - new[0], tree.X[m, 1] - new[1]))
+
+    def extend(self) -> None:
+        """One iteration: sample, nearest, steer, choose parent, add, rewire, goal check."""
+        sx, sy = self.sampler.draw(self.iterations, self.first_it >= 0)
+        tree = self.tree
+        d2 = tree.sq_dists(sx, sy)
+        i = int(np.argmin(d2))
+        dist = math.sqrt(float(d2[i]))
+        if dist < 1e-9:
+            return
+        new = self.steer(i, sx, sy, dist)
+        if new is None:
+            return
+        new_clear = self.grid.lower_bound_at(float(new[0]), float(new[1]))
+        par = self.choose_parent(i, new, new_clear)
+        k = tree.add(new, par.index, par.cost, new_clear)
+        self.rewire(k, par)
+        had = bool(self.goal_nodes)
+        self.try_goal(k)
+        if not had and self.goal_nodes:
+            self.first_it = self.iterations
+            self.first_len = float(tree.cost[self.goal_nodes[0]] + self.goal_dists[0])
+
+    def run(self, t_start: float) -> None:
+        """Iterate until refine_iterations after the first solution, max_iterations, or the
+        optional wall-time budget."""
+        st = self.st
+        if float(np.hypot(*(self.tree.X[0] - self.goal))) == 0.0:
+            self.goal_nodes.append(0)
+            self.goal_dists.append(0.0)
+        else:
+            self.try_goal(0)
+        if self.goal_nodes:
+            self.first_it = 0
+            self.first_len = float(self.tree.cost[0] + self.goal_dists[0])
+        while self.iterations < st.max_iterations:
+            if self.first_it >= 0 and self.iterations - self.first_it >= st.refine_iterations:
+                break
+            if (st.time_budget_s > 0.0 and (self.iterations & 31) == 0
+                    and time.perf_counter() - t_start > st.time_budget_s):
+                self.timed_out = True
+                break
+            self.iterations += 1
+            self.extend()
+
+    def best_path(self) -> np.ndarray:
+        """The cheapest solution, start ... goal."""
+        gn = np.asarray(self.goal_nodes)
+        total = self.tree.cost[gn] + np.asarray(self.goal_dists)
+        path = self.tree.branch(int(gn[int(np.argmin(total))]))
+        if float(np.hypot(*(path[-1] - self.goal))) > 0.0:
+            path = np.vstack([path, self.goal])
+        return path
+
+
+def _fail(reason: str, t_start: float, search: _Search | None = None) -> RrtResult:
+    if search is None:
+        return RrtResult(False, np.zeros((0, 2)), float("nan"), 0, -1, 0, time.perf_counter() - t_start, reason)
+    return RrtResult(False, np.zeros((0, 2)), float("nan"), search.iterations, -1, search.tree.n,
+                     time.perf_counter() - t_start, reason, band=search.sampler.band,
+                     band_widenings=search.sampler.widenings)
+
+
+def _finish(world: CollisionWorld, search: _Search, st: RrtSettings, cleaning: CleaningPoints | None,
+            t_start: float) -> RrtResult:
+    """The best solution with the key nodes spliced in and shortcut, checked with exact geometry."""
+    path = search.best_path()
+    keys_c: tuple[int, ...] = ()
+    keys_p: tuple[int, ...] = ()
+    if st.use_key_nodes and cleaning is not None and len(cleaning.xy):
+        sp = splice_key_nodes(world, path, cleaning, st.key_node_radius_m, 0.5 * st.step_size_m)
+        path, keys_c, keys_p = sp.path, sp.key_points, sp.key_node_indices
+    if st.use_shortcut:
+        sc = shortcut_path(world, path, keys_p)
+        path, keys_p = sc.path, sc.keep
+    check_ = world.path_is_free(path)
+    if not check_.ok:
+        return _fail(f"internal: final exact collision check failed ({check_.reason})", t_start, search)
+    key_times = ()
+    if keys_p and cleaning is not None:
+        s_path = _arc_lengths(path)
+        key_times = tuple(float(cleaning.t0_s + s_path[pi] / cleaning.speed_mps) for pi in keys_p)
+    return RrtResult(True, path, polyline_length(path), search.iterations, search.first_it, search.tree.n,
+                     time.perf_counter() - t_start, "", keys_c, keys_p, key_times, search.sampler.band,
+                     search.sampler.widenings, search.first_len)
 
 
 def plan_rrt(world: CollisionWorld, start, goal, settings: RrtSettings = RrtSettings(),
@@ -288,198 +614,19 @@ def plan_rrt(world: CollisionWorld, start, goal, settings: RrtSettings = RrtSett
     """Plan start -> goal. Never returns a colliding path: errors come back as success=False with
     failure_reason (start/goal in an obstacle, no solution within the budget)."""
     t_start = time.perf_counter()
-    st = settings
     start = np.asarray(start, dtype=float).reshape(2)
     goal = np.asarray(goal, dtype=float).reshape(2)
     if not (np.all(np.isfinite(start)) and np.all(np.isfinite(goal))):
         return _fail("start or goal is not finite", t_start)
-    why = world.where_blocked(start)
-    if why:
-        return _fail(f"start {why}", t_start)
-    why = world.where_blocked(goal)
-    if why:
-        return _fail(f"goal {why}", t_start)
-
-    rng = np.random.default_rng(st.seed)
-    cap = st.max_iterations + 2
-    X = np.empty((cap, 2))
-    cost = np.empty(cap)
-    parent = np.full(cap, -1, dtype=np.int64)
-    children: list[list[int]] = [[]]
-    X[0] = start
-    cost[0] = 0.0
-    n = 1
-    goal_nodes: list[int] = []
-    goal_dists: list[float] = []
-    x_min, y_min, x_max, y_max = world.bounds
-    span = np.array([x_max - x_min, y_max - y_min])
-    lo = np.array([x_min, y_min])
-    gamma = st.rewire_gamma_m or 1.1 * 2.0 * math.sqrt(1.5) * math.sqrt(max(world.free_area_m2, 1e-9) / math.pi)
-    rmax = st.rewire_radius_max_m
-    step = st.step_size_m
-    gx, gy = float(goal[0]), float(goal[1])
-    tol2 = st.goal_tolerance_m ** 2
-
-    band = compute_band(world, start, goal, st.delta_s_m, st.band_extra_steps) if st.use_band else None
-    widenings = 0
-    last_widen = 0
-
-    def try_goal(k: int) -> None:
-        dx, dy = X[k, 0] - gx, X[k, 1] - gy
-        d2 = dx * dx + dy * dy
-        if d2 <= tol2 and world.segment_free(X[k], goal):
-            goal_nodes.append(k)
-            goal_dists.append(math.sqrt(d2))
-
-    if float(np.hypot(*(start - goal))) == 0.0:
-        goal_nodes.append(0)
-        goal_dists.append(0.0)
-    else:
-        try_goal(0)
-    first_it = 0 if goal_nodes else -1
-    first_len = float(cost[0] + goal_dists[0]) if goal_nodes else float("nan")
-
-    chunk = 1024
-    rnd = rng.random((chunk, 3))
-    ri = 0
-    it = 0
-    budget = st.time_budget_s
-    timed_out = False
-    while it < st.max_iterations:
-        if first_it >= 0 and it - first_it >= st.refine_iterations:
-            break
-        if budget > 0.0 and (it & 31) == 0 and time.perf_counter() - t_start > budget:
-            timed_out = True
-            break
-        it += 1
-        if ri >= chunk:
-            rnd = rng.random((chunk, 3))
-            ri = 0
-        r0, r1, r2 = rnd[ri]
-        ri += 1
-        # ---- sample
-        if r0 < st.goal_bias:
-            sx, sy = gx, gy
-        elif band is not None and (st.band_sample_fraction >= 1.0
-                                   or (r0 - st.goal_bias) < st.band_sample_fraction * (1.0 - st.goal_bias)):
-            if first_it < 0 and it - last_widen > st.band_patience_iterations:
-                band = band.widened(st.band_growth)
-                widenings += 1
-                last_widen = it
-            s = band.s_min + r1 * (band.s_max - band.s_min)
-            t = -band.t_minus + r2 * (band.t_plus + band.t_minus)
-            sx = band.origin[0] + s * band.u[0] + t * band.v[0]
-            sy = band.origin[1] + s * band.u[1] + t * band.v[1]
-            tries = 0
-            while not (x_min <= sx <= x_max and y_min <= sy <= y_max) and tries < 16:
-                # outside the area: draw again inside the band (counted as the same iteration)
-                r1, r2 = rng.random(2)
-                s = band.s_min + r1 * (band.s_max - band.s_min)
-                t = -band.t_minus + r2 * (band.t_plus + band.t_minus)
-                sx = band.origin[0] + s * band.u[0] + t * band.v[0]
-                sy = band.origin[1] + s * band.u[1] + t * band.v[1]
-                tries += 1
-        else:
-            sx, sy = lo[0] + r1 * span[0], lo[1] + r2 * span[1]
-        # ---- nearest
-        dxs = X[:n, 0] - sx
-        dys = X[:n, 1] - sy
-        d2 = dxs * dxs + dys * dys
-        i = int(np.argmin(d2))
-        dist = math.sqrt(float(d2[i]))
-        if dist < 1e-9:
-            continue
-        qx, qy = X[i, 0], X[i, 1]
-        if st.use_apf:
-            q = X[i]
-            near_obs, _ = world.nearest_obstacle_points(q, st.rho0_m)
-            dvec = apf.steer_direction(q, (sx, sy), goal, near_obs, zeta=st.zeta, eta=st.eta,
-                                       rho0=st.rho0_m, weight=st.apf_weight, attract_floor=step)
-            ux, uy = float(dvec[0]), float(dvec[1])
-        else:
-            ux, uy = (sx - qx) / dist, (sy - qy) / dist
-        L = min(step, dist)
-        new = np.array([qx + L * ux, qy + L * uy])
-        if not world.segment_free(X[i], new):
-            if not st.use_apf:
-                continue
-            # the field pushed into an obstacle: fall back to the unbiased direction
-            new = np.array([qx + L * (sx - qx) / dist, qy + L * (sy - qy) / dist])
-            if not world.segment_free(X[i], new):
-                continue
-        # ---- choose parent among the near nodes
-        dxn = X[:n, 0] - new[0]
-        dyn = X[:n, 1] - new[1]
-        d2n = dxn * dxn + dyn * dyn
-        r = min(gamma * math.sqrt(math.log(n + 1) / (n + 1)), rmax)
-        near = np.flatnonzero(d2n <= r * r)
-        if i not in near:
-            near = np.append(near, i)
-        nd = np.sqrt(d2n[near])
-        free = world.segments_free(X[near], np.broadcast_to(new, (len(near), 2)))
-        free[near == i] = True
-        c = cost[near] + nd
-        c_sel = np.where(free, c, np.inf)
-        j = int(np.argmin(c_sel))
-        p = int(near[j])
-        k = n
-        X[k] = new
-        cost[k] = c_sel[j]
-        parent[k] = p
-        children[p].append(k)
-        children.append([])
-        n += 1
-        # ---- rewire
-        better = free & (cost[k] + nd < cost[near] - 1e-12)
-        better[j] = False
-        for m in near[better]:
-            m = int(m)
-            old = int(parent[m])
-            children[old].remove(m)
-            parent[m] = k
-            children[k].append(m)
-            nc = cost[k] + math.hypot(X[m, 0] - new[0], X[m, 1] - new[1])
-            delta = cost[m] - nc
-            cost[m] = nc
-            stack = list(children[m])
-            while stack:
-                q_ = stack.pop()
-                cost[q_] -= delta
-                stack.extend(children[q_])
-        had = bool(goal_nodes)
-        try_goal(k)
-        if not had and goal_nodes:
-            first_it = it
-            first_len = float(cost[goal_nodes[0]] + goal_dists[0])
-
-    if not goal_nodes:
-        if timed_out:
-            return _fail(f"no path within the time budget {budget:.3f} s ({it} iterations)", t_start, it, n, band, widenings)
-        return _fail(f"no path within {st.max_iterations} iterations", t_start, it, n, band, widenings)
-    gn = np.asarray(goal_nodes)
-    total = cost[gn] + np.asarray(goal_dists)
-    best = int(gn[int(np.argmin(total))])
-    chain = []
-    k = best
-    while k >= 0:
-        chain.append(k)
-        k = int(parent[k])
-    path = X[chain[::-1]]
-    if float(np.hypot(*(path[-1] - goal))) > 0.0:
-        path = np.vstack([path, goal])
-    keys_c: list[int] = []
-    keys_p: list[int] = []
-    if st.use_key_nodes and cleaning is not None and len(cleaning.xy):
-        path, keys_c, keys_p = splice_key_nodes(world, path, cleaning, st.key_node_radius_m, 0.5 * step)
-    if st.use_shortcut:
-        path, kp = shortcut_path(world, path, tuple(keys_p))
-        keys_p = list(kp)
-    ok, why = world.path_is_free(path)
-    if not ok:
-        return _fail(f"internal: final exact collision check failed ({why})", t_start, it, n, band, widenings)
-    key_times = ()
-    if keys_p and cleaning is not None:
-        s_path = _arc_lengths(path)
-        key_times = tuple(float(cleaning.t0_s + s_path[pi] / cleaning.speed_mps) for pi in keys_p)
-    return RrtResult(True, path, polyline_length(path), it, first_it, n, time.perf_counter() - t_start,
-                     "", tuple(keys_c), tuple(keys_p), key_times, band, widenings, first_len)
+    for what, xy in (("start", start), ("goal", goal)):
+        why = world.where_blocked(xy)
+        if why:
+            return _fail(f"{what} {why}", t_start)
+    search = _Search(world, start, goal, settings)
+    search.run(t_start)
+    if not search.goal_nodes:
+        if search.timed_out:
+            return _fail(f"no path within the time budget {settings.time_budget_s:.3f} s "
+                         f"({search.iterations} iterations)", t_start, search)
+        return _fail(f"no path within {settings.max_iterations} iterations", t_start, search)
+    return _finish(world, search, settings, cleaning, t_start)

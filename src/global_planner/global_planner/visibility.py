@@ -10,6 +10,7 @@ length ratios in bench/planner.py, and the obstacle-aware distance oracle of the
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import shapely
@@ -38,6 +39,17 @@ def _reflex_vertices(geom, world: CollisionWorld) -> np.ndarray:
         return np.zeros((0, 2))
     v = np.vstack(out)
     return v[world.points_free(v)]
+
+
+@dataclass(frozen=True)
+class ShortestPath:
+    """VisibilityGraph.shortest_path: the optimum between two points."""
+    length_m: float               # inf when there is no collision-free path
+    path: np.ndarray              # (N, 2) a ... b; (0, 2) when there is none
+
+    @property
+    def connected(self) -> bool:
+        return math.isfinite(self.length_m)
 
 
 class VisibilityGraph:
@@ -98,18 +110,17 @@ class VisibilityGraph:
         np.fill_diagonal(d, np.where(ok, 0.0, np.inf))
         return d
 
-    def shortest_path(self, a, b) -> tuple[float, np.ndarray]:
-        """(length [m], (N, 2) polyline a ... b); (inf, empty) when there is none."""
+    def shortest_path(self, a, b) -> ShortestPath:
+        """The shortest collision-free polyline a ... b."""
         pts = np.asarray([a, b], dtype=float).reshape(2, 2)
         if not self.world.points_free(pts).all():
-            return math.inf, np.zeros((0, 2))
+            return ShortestPath(math.inf, np.zeros((0, 2)))
         g, n = self._graph(pts)
         dist, pred = dijkstra(g, directed=False, indices=n, return_predecessors=True)
         if not math.isfinite(dist[n + 1]):
-            return math.inf, np.zeros((0, 2))
+            return ShortestPath(math.inf, np.zeros((0, 2)))
         allpts = np.vstack([self.vertices, pts])
         chain = [n + 1]
         while chain[-1] != n:
             chain.append(int(pred[chain[-1]]))
-        path = allpts[chain[::-1]]
-        return float(dist[n + 1]), path
+        return ShortestPath(float(dist[n + 1]), allpts[chain[::-1]])
