@@ -209,3 +209,63 @@ def test_current_target_stays_first_unless_switching_clearly_pays(open_world):
     # a preferred track that is no target any more changes nothing
     gone = order_targets(q, (2.0, 2.0), 0.0, SPEED, (12.0, 4.0), prefer_first=99, **kw)
     assert [v.track_id for v in gone.visits] == [first, other]
+
+
+# ------------------------------------------------------------------ caches and bounds: the same answers
+def _tracks_for_table() -> PredictionQuery:
+    t = np.linspace(10.0, 70.0, 31)
+    cov = np.tile(np.eye(2) * 0.01, (len(t), 1, 1))
+    bend = np.c_[5.0 + 0.1 * (t - 10.0), 8.0 + np.sin(0.1 * t)]
+    return PredictionQuery([TrackPrediction(1, t, bend, cov),
+                            TrackPrediction(2, np.array([10.0]), np.array([[3.0, 4.0]]), np.zeros((1, 2, 2)))])
+
+
+@pytest.mark.parametrize("tid", [1, 2])
+def test_track_table_positions_are_the_query_positions(tid):
+    from global_planner.tracks import TrackTable
+    q = _tracks_for_table()
+    table = TrackTable(q)
+    # before the start, on the points, between them, beyond the horizon, beyond the limit
+    ts = np.concatenate([[0.0, 10.0, 10.3, 12.0, 69.99, 70.0, 71.5, 129.0, 130.0, 500.0],
+                         np.random.default_rng(tid).uniform(0.0, 200.0, 50)])
+    got = table.positions(tid, ts)
+    for t, xy in zip(ts, got):
+        assert np.array_equal(xy, q.position(tid, float(t))[0]), t
+    # the box holds every position and the bound is one
+    far = np.array([40.0, -20.0])
+    assert all(np.hypot(*(xy - far)) >= table.distance_lower_bound(tid, far) - 1e-12 for xy in got)
+    assert all(np.hypot(*(b - a)) <= table.v_max(tid) * abs(t2 - t1) + 1e-9
+               for (t1, a), (t2, b) in zip(zip(ts[:-1], got[:-1]), zip(ts[1:], got[1:])))
+
+
+def test_memoised_timer_answers_like_a_fresh_one(open_world):
+    from itertools import permutations
+    rng = np.random.default_rng(7)
+    targets = {i + 1: tuple(rng.uniform(3, 27, 2)) for i in range(4)}
+    q = drifting(targets, {i: tuple(rng.normal(0, 0.06, 2)) for i in targets}, horizon=120.0)
+    vis = VisibilityGraph(open_world)
+    kw = dict(world=open_world, vis=vis, reach_tolerance_m=0.35, spare_time_s=2.0)
+    shared = RouteTimer(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), **kw)
+    for perm in permutations(range(4), 3):
+        fresh = RouteTimer(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), **kw).route(list(perm))
+        for _ in range(2):
+            got = shared.route(list(perm))
+            assert got.final_time_s == fresh.final_time_s
+            assert [(i.track_id, i.t_s, tuple(i.xy)) for i in got.intercepts] == \
+                   [(i.track_id, i.t_s, tuple(i.xy)) for i in fresh.intercepts]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_earliest_possible_meeting_is_never_later_than_the_meeting(seed, open_world):
+    rng = np.random.default_rng(seed)
+    targets = {i + 1: tuple(rng.uniform(3, 27, 2)) for i in range(3)}
+    q = drifting(targets, {i: tuple(rng.normal(0, 0.1, 2)) for i in targets}, horizon=120.0)
+    timer = RouteTimer(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), world=open_world, vis=VisibilityGraph(open_world))
+    for _ in range(20):
+        xy, t = rng.uniform(1, 29, 2), float(rng.uniform(0.0, 60.0))
+        for k in range(len(timer.ids)):
+            for site in range(len(timer.ids) + 1):
+                ic = timer.leg(site, xy, t, k)
+                bound = timer.earliest_possible_s(np.array([site]), xy[None], np.array([t]), k)[0]
+                if ic is not None:
+                    assert bound <= ic.t_s + 1e-9

@@ -1,6 +1,8 @@
 """Whole cleaning missions on the paper map: start -> intercepts -> final target, never through a reef."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from shapely.geometry import Point
@@ -377,3 +379,66 @@ def test_visibility_graph_paths_pass_the_exact_check(world, vis):
         assert np.isfinite(sp.length_m)
         check = world.path_is_free(sp.path)
         assert check.ok, (p, check.reason)
+
+
+# ------------------------------------------------------------------ the request, seeds, determinism
+@pytest.mark.parametrize("field, value", [
+    ("start_xy", (np.nan, 1.0)), ("start_xy", (1.0,)), ("final_xy", (np.inf, 2.0)), ("t0_s", np.nan),
+    ("speed_mps", 0.0), ("speed_mps", -0.5), ("speed_mps", np.inf), ("intercept_tolerance_m", -0.1),
+    ("reach_tolerance_m", np.nan), ("prefer_first_xy", (np.nan, 0.0)), ("sprint_speed_mps", np.nan)])
+def test_plan_request_rejects_bad_values_naming_the_field(world, vis, field, value):
+    base = dict(world=world, start_xy=PAPER.start_xy, t0_s=0.0, final_xy=PAPER.final_target, query=None,
+                rrt=RRT, speed_mps=SPEED, vis=vis)
+    with pytest.raises(ValueError, match=field):
+        PlanRequest(**{**base, field: value})
+
+
+def test_plan_request_normalises_its_values(world):
+    req = PlanRequest(world, [1, 1], 0, (9, 2), None, RRT, 1, track_ids=[np.int64(3), 1], prefer_first=np.int64(3),
+                      sprint_speed_mps=0.5)
+    assert req.start_xy.dtype == float and req.start_xy.shape == (2,) and req.track_ids == (3, 1)
+    assert isinstance(req.prefer_first, int) and isinstance(req.speed_mps, float)
+    assert not req.sprints                                  # not faster than the cruise speed: no sprint
+    fast = req.sprinting()
+    assert fast.speed_mps == 0.5 and fast.sprint_speed_mps is None and fast.order.spare_time_s == 0.0
+
+
+def test_leg_seeds_differ_per_leg_and_the_plan_uses_them(world, vis):
+    seeds = [leg_seed(2**31 - 5, k) for k in range(50)]
+    assert len(set(seeds)) == 50 and all(0 <= s < 2**31 for s in seeds)
+    # a plan with nothing to collect is one leg, the RRT with seed leg_seed(seed, 0)
+    plan = plan_mission(PlanRequest(world, PAPER.start_xy, 0.0, PAPER.final_target, None, RRT, SPEED, vis=vis))
+    from global_planner.rrt import plan_rrt
+    alone = plan_rrt(world, PAPER.start_xy, PAPER.final_target, dataclasses.replace(RRT, seed=leg_seed(RRT.seed, 0)))
+    assert len(plan.legs) == 1 and np.array_equal(plan.legs[0].path, alone.path)
+
+
+def _same_plan(a, b) -> bool:
+    return (a.success == b.success and np.array_equal(a.path, b.path) and a.key_node_indices == b.key_node_indices
+            and a.eta_final_s == b.eta_final_s and a.iterations == b.iterations and a.sprinted == b.sprinted
+            and [(t.track_id, t.status, t.reason, t.eta_s) for t in a.targets]
+            == [(t.track_id, t.status, t.reason, t.eta_s) for t in b.targets]
+            and all(np.array_equal(t.xy, u.xy, equal_nan=True) for t, u in zip(a.targets, b.targets)))
+
+
+@pytest.mark.parametrize("start, motion", [(PAPER.start_xy, None), ((6.45, 7.17), BoatMotion(-0.7, (0.3, -0.3), 0.2, 1.0))])
+def test_the_same_request_gives_the_same_plan(world, vis, start, motion):
+    req = PlanRequest(world, start, 3.0, PAPER.final_target, drifting_floaters(), RRT, SPEED, vis=vis,
+                      allow_start_escape=True, reach_tolerance_m=0.55, sprint_speed_mps=0.8, motion=motion,
+                      prefer_first=3, prefer_first_xy=(3.3, 5.2))
+    first = plan_mission(req)
+    assert first.success and first.planned_count >= 3
+    assert _same_plan(first, plan_mission(req))
+    # and with empty caches (a fresh graph of the same map)
+    assert _same_plan(first, plan_mission(dataclasses.replace(req, vis=VisibilityGraph(world))))
+
+
+def test_a_sprint_that_cannot_collect_more_leaves_the_cruise_plan(world, vis):
+    # the target in reef_a cannot be collected at any speed: the sprint's order visits no more
+    # targets than the cruise plan collects, so its legs are not planned and the cruise plan stands
+    q = PredictionQuery.static({1: (2.2, 2.8), 2: (3.5, 1.2)}, 0.0)
+    req = PlanRequest(world, PAPER.start_xy, 0.0, PAPER.final_target, q, RRT, SPEED, vis=vis)
+    cruise = plan_mission(req)
+    sprint = plan_mission(dataclasses.replace(req, sprint_speed_mps=0.8))
+    assert cruise.success and cruise.planned_count == 1 and not sprint.sprinted
+    assert _same_plan(cruise, sprint)

@@ -11,7 +11,9 @@ from shapely.geometry import LineString, Point, Polygon, box
 
 from asv_sim.scenario import load_scenario
 from global_planner.collision import CollisionSettings, CollisionWorld, polyline_length
-from global_planner.rrt import CleaningPoints, RrtSettings, compute_band, plan_rrt, shortcut_path
+import shapely
+
+from global_planner.rrt import CleaningPoints, RrtSettings, compute_band, cut_corners, plan_rrt, shortcut_path
 from global_planner.visibility import VisibilityGraph
 from rostest_helpers import REPO
 
@@ -64,6 +66,36 @@ def test_point_clearance_edges(xy, free):
     assert w.point_free(xy) is free
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_clearance_grid_bounds_the_true_distance_from_below(seed):
+    w = random_world(seed)
+    pts = np.random.default_rng(seed).uniform(-0.5, 10.5, (500, 2))
+    true = shapely.distance(w.blocked, shapely.points(pts))
+    lb = w.clearance_grid.lower_bound(pts)
+    assert np.all(lb <= true + 1e-12)
+    assert np.allclose([w.clearance_grid.lower_bound_at(x, y) for x, y in pts], lb, atol=1e-12)
+    inside = w.points_free(pts)
+    assert np.median(true[inside] - lb[inside]) < w.clearance_grid.h       # and not much below
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_segment_checks_with_the_grid_give_the_plain_shapely_answer(seed):
+    """Ground truth: plain shapely on the blocked region (and the area's box). The grid accepts a
+    good share of the segments itself; none of them may differ."""
+    w = random_world(seed)
+    rng = np.random.default_rng(200 + seed)
+    a = rng.uniform(-0.2, 10.2, (600, 2))
+    b = a + rng.normal(0.0, rng.choice([0.3, 1.5]), (600, 2))
+    coords = np.stack([a, b], axis=1)
+    in_box = ((coords >= 0.0) & (coords <= 10.0)).all(axis=(1, 2))
+    truth = in_box & ~shapely.intersects(w.blocked, shapely.linestrings(coords))
+    assert np.array_equal(w.segments_free(a, b), truth)
+    assert [w.segment_free(p, q) for p, q in zip(a, b)] == truth.tolist()
+    g = w.clearance_grid
+    by_grid = in_box & (g.lower_bound(a) + g.lower_bound(b) > np.hypot(*(b - a).T))
+    assert by_grid.sum() >= 0.2 * truth.sum()
+
+
 def test_nearest_obstacle_points_match_shapely():
     w = random_world(3)
     from shapely.ops import nearest_points
@@ -79,6 +111,17 @@ def test_nearest_obstacle_points_match_shapely():
     assert len(near) == 2
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_nearest_obstacle_points_within_a_reach_are_those_of_all_obstacles_that_close(seed):
+    # the grid's short list of obstacles per node must not drop one that is within the reach
+    w = random_world(seed)
+    for q in np.random.default_rng(seed).uniform(0.0, 10.0, (200, 2)):
+        pts_all, d_all = w.nearest_obstacle_points(q)
+        pts, d = w.nearest_obstacle_points(q, within_m=1.5)
+        keep = d_all < 1.5
+        assert np.array_equal(pts, pts_all[keep]) and np.array_equal(d, d_all[keep])
+
+
 # ------------------------------------------------------------------ every returned path is clear
 def test_random_maps_paths_clear_and_never_shorter_than_optimum():
     """200 seeded maps, both variants (alternating): every success is collision-free by plain
@@ -91,14 +134,17 @@ def test_random_maps_paths_clear_and_never_shorter_than_optimum():
         start, goal = random_free_point(w, rng), random_free_point(w, rng)
         variant = "improved" if seed % 2 else "rrt_star"
         res = plan_rrt(w, start, goal, RrtSettings.for_variant(variant, seed=seed, **FAST))
-        opt = VisibilityGraph(w).shortest_path(start, goal).length_m
+        vis = VisibilityGraph(w)
+        opt = vis.shortest_path(start, goal).length_m
         if math.isfinite(opt):
             reachable += 1
         if res.success:
             solved += 1
             assert_path_clear(w, res.path, start, goal)
             assert res.length_m == pytest.approx(polyline_length(res.path))
-            assert res.length_m >= opt - 1e-6
+            # the optimum wraps the buffers grown by the graph's offset (its corners lie outside
+            # them): longer than the true one by at most the offset times the angle turned
+            assert res.length_m >= opt - 2.0 * math.pi * vis.offset_m * len(w.reefs) - 1e-9
             assert 0 <= res.iterations_to_first_solution <= res.iterations <= FAST["max_iterations"]
             assert res.node_count <= res.iterations + 1
         else:
@@ -224,8 +270,34 @@ def test_shortcut_never_lengthens_and_keeps_key_nodes(paper_world):
     assert paper_world.path_is_free(short.path).ok
 
 
+def test_corner_cuts_pull_a_wide_corner_in_to_the_optimum():
+    # a 3-point path round one reef, far wide of it: the greedy shortcut cannot shorten it (the
+    # corner node is needed), the partial shortcuts pull it in to the taut path
+    w = CollisionWorld(box(0, 0, 12, 12), [box(4, 0, 6, 5)], CollisionSettings(0.25, 0.5))
+    start, goal = np.array([2.0, 2.0]), np.array([8.0, 2.0])
+    wide = np.array([start, [5.0, 10.5], goal])
+    assert w.path_is_free(wide).ok
+    opt = VisibilityGraph(w).shortest_path(start, goal).length_m
+    assert polyline_length(shortcut_path(w, wide).path) == pytest.approx(polyline_length(wide))
+    lengths = [polyline_length(cut_corners(w, wide, (), passes).path) for passes in (0, 1, 2, 3, 6)]
+    assert all(b <= a + 1e-12 for a, b in zip(lengths, lengths[1:]))
+    assert lengths[0] > 1.5 * opt and lengths[1] < 1.15 * opt and lengths[-1] < 1.02 * opt
+    tight = cut_corners(w, wide, (), 6).path
+    assert w.path_is_free(tight).ok and np.array_equal(tight[0], start) and np.array_equal(tight[-1], goal)
+
+
+def test_corner_cuts_keep_key_nodes_and_never_lengthen(paper_world):
+    res = plan_rrt(paper_world, PAPER.start_xy, PAPER.final_target, RrtSettings.for_variant("rrt_star", seed=5, **CHEAP))
+    keep = (len(res.path) // 2,)
+    t = cut_corners(paper_world, res.path, keep, 3)
+    assert polyline_length(t.path) <= res.length_m + 1e-9
+    assert np.array_equal(t.path[t.keep[0]], res.path[keep[0]])
+    assert paper_world.path_is_free(t.path).ok
+
+
 @pytest.mark.parametrize("field,value", [("step_size_m", 0.0), ("goal_bias", 1.5), ("max_iterations", 0),
-                                         ("delta_s_m", -1.0), ("rho0_m", math.nan), ("band_growth", 1.0)])
+                                         ("delta_s_m", -1.0), ("rho0_m", math.nan), ("band_growth", 1.0),
+                                         ("corner_cut_passes", -1)])
 def test_settings_reject_bad_values_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         RrtSettings(**{field: value})

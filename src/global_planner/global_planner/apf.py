@@ -15,6 +15,8 @@ pull as the random sample and repulsion keeps its ratio to attraction as eqs. 3 
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -36,21 +38,26 @@ def repulsive_potential(q, obstacle_points, eta: float, rho0: float) -> float:
     return float(0.5 * eta * ((1.0 / rho[m] - 1.0 / rho0) ** 2).sum())
 
 
+def _repulsion(qx: float, qy: float, obstacle_points, eta: float, rho0: float, rho_min: float) -> tuple[float, float]:
+    """The summed repulsive force (eq. 4) at (qx, qy), Python floats (few points: no arrays)."""
+    fx = fy = 0.0
+    for ox, oy in obstacle_points:
+        dx, dy = qx - float(ox), qy - float(oy)
+        rho = math.sqrt(dx * dx + dy * dy)
+        if rho < rho0:
+            r = max(rho, rho_min)
+            mag = eta * (1.0 / r - 1.0 / rho0) / (r * r)
+            fx += mag * (dx / r)
+            fy += mag * (dy / r)
+    return fx, fy
+
+
 def repulsive_force(q, obstacle_points, eta: float, rho0: float, rho_min: float = 1e-6) -> np.ndarray:
     """-grad of eq. 4, summed over obstacle points closer than rho0; points away from them.
 
     rho is floored at rho_min so a point on an obstacle gets a large, finite push."""
-    q = np.asarray(q, dtype=float)
     pts = np.asarray(obstacle_points, dtype=float).reshape(-1, 2)
-    diff = q - pts
-    rho = np.sqrt((diff ** 2).sum(axis=1))
-    m = rho < rho0
-    if not np.any(m):
-        return np.zeros(2)
-    r = np.maximum(rho[m], rho_min)
-    mag = eta * (1.0 / r - 1.0 / rho0) / (r * r)
-    unit = diff[m] / r[:, None]
-    return (mag[:, None] * unit).sum(axis=0)
+    return np.array(_repulsion(float(q[0]), float(q[1]), pts.tolist(), eta, rho0, rho_min))
 
 
 def steer_direction(q, sample, goal, obstacle_points, *, zeta: float, eta: float, rho0: float,
@@ -58,16 +65,19 @@ def steer_direction(q, sample, goal, obstacle_points, *, zeta: float, eta: float
     """Unit growth direction at tree node q towards a random sample, biased by the field.
 
     d = unit(sample - q) + weight * (F_att + F_rep) / max(|F_att|, zeta * attract_floor)
-    Falls back to the pure random direction when the blend vanishes."""
-    q = np.asarray(q, dtype=float)
-    u = np.asarray(sample, dtype=float) - q
-    nu = float(np.hypot(u[0], u[1]))
-    u = u / nu if nu > 0.0 else np.zeros(2)
-    f_att = attractive_force(q, goal, zeta)
-    f = f_att + repulsive_force(q, obstacle_points, eta, rho0)
-    scale = max(float(np.hypot(f_att[0], f_att[1])), zeta * attract_floor, 1e-12)
-    d = u + weight * f / scale
-    nd = float(np.hypot(d[0], d[1]))
+    Falls back to the pure random direction when the blend vanishes. Scalar arithmetic: it runs
+    once per RRT* iteration."""
+    qx, qy = float(q[0]), float(q[1])
+    ux, uy = float(sample[0]) - qx, float(sample[1]) - qy
+    nu = float(np.hypot(ux, uy))
+    ux, uy = (ux / nu, uy / nu) if nu > 0.0 else (0.0, 0.0)
+    ax, ay = zeta * (float(goal[0]) - qx), zeta * (float(goal[1]) - qy)
+    pts = obstacle_points.tolist() if isinstance(obstacle_points, np.ndarray) else obstacle_points
+    rx, ry = _repulsion(qx, qy, pts, eta, rho0, 1e-6)
+    fx, fy = ax + rx, ay + ry
+    scale = max(float(np.hypot(ax, ay)), zeta * attract_floor, 1e-12)
+    dx, dy = ux + weight * fx / scale, uy + weight * fy / scale
+    nd = float(np.hypot(dx, dy))
     if nd < 1e-9:
-        return u
-    return d / nd
+        return np.array([ux, uy])
+    return np.array([dx / nd, dy / nd])

@@ -115,8 +115,8 @@ class ClearanceGrid:
 
     def lower_bound(self, xy: np.ndarray) -> np.ndarray:
         """(N,) lower bounds of the distance to the region at the points (N, 2) [m] (may be < 0)."""
-        ix = np.clip(np.rint((xy[:, 0] - self.x0) / self.h), 0, self.nx - 1).astype(np.intp)
-        iy = np.clip(np.rint((xy[:, 1] - self.y0) / self.h), 0, self.ny - 1).astype(np.intp)
+        ix = np.minimum(np.maximum(np.rint((xy[:, 0] - self.x0) / self.h).astype(np.intp), 0), self.nx - 1)
+        iy = np.minimum(np.maximum(np.rint((xy[:, 1] - self.y0) / self.h).astype(np.intp), 0), self.ny - 1)
         gx = self.x0 + self.h * ix
         gy = self.y0 + self.h * iy
         return self.d[iy, ix] - np.hypot(xy[:, 0] - gx, xy[:, 1] - gy)
@@ -130,6 +130,8 @@ class ClearanceGrid:
 
 # a segment is accepted by the grid only with this much to spare [m] (rounding of the distances)
 _GRID_SLACK_M = 1e-9
+_SNAP_ANGLES = np.linspace(0.0, 2.0 * math.pi, 64, endpoint=False)
+_SNAP_RING = np.column_stack([np.cos(_SNAP_ANGLES), np.sin(_SNAP_ANGLES)])      # snap_to_free's candidates
 
 
 class CollisionWorld:
@@ -165,20 +167,20 @@ class CollisionWorld:
         self._box_lo = np.array(self.bounds[:2])
         self._box_hi = np.array(self.bounds[2:])
         self.free_area_m2 = float(self.free.area)
-        # raw obstacle edges (reefs, then the boundary ring) for vectorised nearest points (APF)
-        edge_a, edge_b, owner = [], [], []
-        for k, ring_geom in enumerate([*self.reefs, self.boundary]):
-            for ring in _rings(ring_geom):
-                edge_a.append(ring[:-1])
-                edge_b.append(ring[1:])
-                owner.append(np.full(len(ring) - 1, k))
-        self._edge_a = np.vstack(edge_a)
-        self._edge_d = np.vstack(edge_b) - self._edge_a
-        self._edge_len2 = np.maximum((self._edge_d ** 2).sum(axis=1), 1e-18)
-        self._edge_owner = np.concatenate(owner)
-        self._group_start = np.flatnonzero(np.r_[True, np.diff(self._edge_owner) != 0])
-        self.obstacle_count = len(self.reefs) + 1          # reefs + the boundary
+        # raw obstacle edges (reefs, then the boundary ring) for the nearest points (APF)
+        self._shapes = (*self.reefs, self.boundary)
+        self._edges: list[list[tuple[float, float, float, float, float]]] = []
+        for shape in self._shapes:
+            edges = []
+            for ring in _rings(shape):
+                for (ax, ay), (bx, by) in zip(ring[:-1].tolist(), ring[1:].tolist()):
+                    dx, dy = bx - ax, by - ay
+                    edges.append((ax, ay, dx, dy, max(dx * dx + dy * dy, 1e-18)))
+            self._edges.append(edges)
+        self.obstacle_count = len(self._shapes)            # reefs + the boundary
         self._grid: ClearanceGrid | None = None
+        self._near_groups: dict[float, list[tuple[int, ...]]] = {}
+        self._usable_regions: dict[float, BaseGeometry] = {}
 
     @property
     def clearance_grid(self) -> ClearanceGrid:
@@ -207,10 +209,30 @@ class CollisionWorld:
         return (xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)
 
     def point_free(self, xy) -> bool:
-        return bool(self.points_free(xy)[0])
+        x, y = float(xy[0]), float(xy[1])
+        x0, y0, x1, y1 = self.bounds
+        return x0 <= x <= x1 and y0 <= y <= y1 and not shapely.intersects_xy(self.blocked, x, y)
 
-    def segments_free(self, a, b) -> np.ndarray:
-        """(N,) bool: the straight segment a[i] -> b[i] keeps the clearance (endpoints included)."""
+    def point_usable(self, xy, max_distance_m: float) -> bool:
+        """points_usable for one point."""
+        if self.point_free(xy):
+            return True
+        if max_distance_m <= 0.0 or self.free.is_empty:
+            return False
+        return bool(shapely.contains_xy(self._usable_region(max_distance_m), float(xy[0]), float(xy[1])))
+
+    def _usable_region(self, max_distance_m: float):
+        """The free space grown by max_distance_m (prepared, built once per distance)."""
+        geom = self._usable_regions.get(float(max_distance_m))
+        if geom is None:
+            geom = self.free.buffer(float(max_distance_m))
+            shapely.prepare(geom)
+            self._usable_regions[float(max_distance_m)] = geom
+        return geom
+
+    def segments_free(self, a, b, clear_a=None, clear_b=None) -> np.ndarray:
+        """(N,) bool: the straight segment a[i] -> b[i] keeps the clearance (endpoints included).
+        clear_a, clear_b: the clearance grid's lower bounds at the ends when the caller has them."""
         a = np.asarray(a, dtype=float).reshape(-1, 2)
         b = np.asarray(b, dtype=float).reshape(-1, 2)
         n = max(len(a), len(b))
@@ -221,10 +243,11 @@ class CollisionWorld:
         coords[:, 1] = b
         inside = ((coords >= self._box_lo) & (coords <= self._box_hi)).all(axis=(1, 2))
         grid = self.clearance_grid
+        lb_a = grid.lower_bound(coords[:, 0]) if clear_a is None else clear_a
+        lb_b = grid.lower_bound(coords[:, 1]) if clear_b is None else clear_b
         span = np.hypot(coords[:, 1, 0] - coords[:, 0, 0], coords[:, 1, 1] - coords[:, 0, 1])
-        sure = grid.lower_bound(coords[:, 0]) + grid.lower_bound(coords[:, 1]) > span + _GRID_SLACK_M
-        out = inside & sure
-        ask = np.flatnonzero(inside & ~sure)
+        out = inside & (lb_a + lb_b > span + _GRID_SLACK_M)
+        ask = np.flatnonzero(inside & ~out)
         if len(ask):
             out[ask] = ~shapely.intersects(self.blocked, shapely.linestrings(coords[ask]))
         return out
@@ -232,15 +255,17 @@ class CollisionWorld:
     def segment_free(self, a, b) -> bool:
         return self.segment_free_xy(float(a[0]), float(a[1]), float(b[0]), float(b[1]))
 
-    def segment_free_xy(self, ax: float, ay: float, bx: float, by: float, clear_a: float | None = None) -> bool:
-        """segment_free for one segment given by Python floats; clear_a: the grid's lower bound at
-        a when the caller has it (the RRT keeps it per tree node)."""
+    def segment_free_xy(self, ax: float, ay: float, bx: float, by: float, clear_a: float | None = None,
+                        clear_b: float | None = None) -> bool:
+        """segment_free for one segment given by Python floats; clear_a, clear_b: the grid's lower
+        bounds at a and b when the caller has them (the RRT keeps them per tree node)."""
         x0, y0, x1, y1 = self.bounds
         if not (x0 <= ax <= x1 and y0 <= ay <= y1 and x0 <= bx <= x1 and y0 <= by <= y1):
             return False
         grid = self.clearance_grid
         ca = grid.lower_bound_at(ax, ay) if clear_a is None else clear_a
-        if ca + grid.lower_bound_at(bx, by) > math.hypot(bx - ax, by - ay) + _GRID_SLACK_M:
+        cb = grid.lower_bound_at(bx, by) if clear_b is None else clear_b
+        if ca + cb > math.hypot(bx - ax, by - ay) + _GRID_SLACK_M:
             return True
         return not self.blocked.intersects(LineString([(ax, ay), (bx, by)]))
 
@@ -270,13 +295,7 @@ class CollisionWorld:
         ok = self.points_free(pts)
         if max_distance_m <= 0.0 or self.free.is_empty:
             return ok
-        cache = self.__dict__.setdefault("_usable_regions", {})
-        geom = cache.get(float(max_distance_m))
-        if geom is None:
-            geom = self.free.buffer(float(max_distance_m))
-            shapely.prepare(geom)
-            cache[float(max_distance_m)] = geom
-        return ok | shapely.contains_xy(geom, pts[:, 0], pts[:, 1])
+        return ok | shapely.contains_xy(self._usable_region(max_distance_m), pts[:, 0], pts[:, 1])
 
     def snap_to_free(self, xy, max_distance_m: float) -> np.ndarray | None:
         """xy itself when free, else the nearest free point found within max_distance_m (rings of
@@ -286,14 +305,9 @@ class CollisionWorld:
             return xy
         if max_distance_m <= 0.0:
             return None
-        ang = np.linspace(0.0, 2.0 * math.pi, 64, endpoint=False)
-        ring = np.column_stack([np.cos(ang), np.sin(ang)])
-        for r in np.linspace(max_distance_m / 8.0, max_distance_m, 8):
-            cand = xy + r * ring
-            ok = self.points_free(cand)
-            if ok.any():
-                return cand[int(np.flatnonzero(ok)[0])]
-        return None
+        cand = (xy + np.linspace(max_distance_m / 8.0, max_distance_m, 8)[:, None, None] * _SNAP_RING).reshape(-1, 2)
+        ok = np.flatnonzero(self.points_free(cand))          # ring by ring, the first free candidate
+        return cand[int(ok[0])].copy() if len(ok) else None
 
     # ---------------------------------------------------------------- exact final check
     def path_is_free(self, path) -> PathCheck:
@@ -317,18 +331,46 @@ class CollisionWorld:
     # ---------------------------------------------------------------- nearest obstacle points (APF)
     def nearest_obstacle_points(self, q, within_m: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
         """For one point q: the nearest point of each raw obstacle (reefs, then the area boundary)
-        closer than within_m, as ((K, 2) points, (K,) distances [m]). One pass over every edge;
-        per obstacle the first of its nearest edges."""
-        q = np.asarray(q, dtype=float)
-        ea, ed = self._edge_a, self._edge_d
-        t = np.clip(((q - ea) * ed).sum(axis=1) / self._edge_len2, 0.0, 1.0)
-        p = ea + t[:, None] * ed
-        d2 = ((p - q) ** 2).sum(axis=1)
-        best = np.minimum.reduceat(d2, self._group_start)                 # (obstacles,)
-        at_min = np.flatnonzero(d2 == best[self._edge_owner])
-        first = at_min[np.r_[True, np.diff(self._edge_owner[at_min]) != 0]]   # first nearest edge per obstacle
-        keep = first[d2[first] < within_m * within_m]
-        return p[keep].reshape(-1, 2), np.sqrt(d2[keep])
+        closer than within_m, as ((K, 2) points, (K,) distances [m]); per obstacle the first of
+        its nearest edges. Only the obstacles the clearance grid's node next to q lists as
+        possibly that close are looked at."""
+        qx, qy = float(q[0]), float(q[1])
+        w2 = within_m * within_m
+        pts, d2s = [], []
+        for g in self._groups_near(qx, qy, within_m):
+            best, bx, by = math.inf, 0.0, 0.0
+            for ax, ay, dx, dy, l2 in self._edges[g]:
+                t = ((qx - ax) * dx + (qy - ay) * dy) / l2
+                t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+                px, py = ax + t * dx, ay + t * dy
+                ex, ey = px - qx, py - qy
+                d2 = ex * ex + ey * ey
+                if d2 < best:
+                    best, bx, by = d2, px, py
+            if best < w2:
+                pts.append((bx, by))
+                d2s.append(best)
+        return np.asarray(pts, dtype=float).reshape(-1, 2), np.sqrt(np.asarray(d2s, dtype=float))
+
+    def _groups_near(self, x: float, y: float, within_m: float) -> tuple[int, ...] | range:
+        """Obstacles that may come closer than within_m to (x, y): those the nearest grid node is
+        closer to than within_m plus the way to the node (every obstacle for an unbounded or
+        far reach, or a point off the grid)."""
+        grid = self.clearance_grid
+        if not math.isfinite(within_m):
+            return range(self.obstacle_count)
+        ix, iy = round((x - grid.x0) / grid.h), round((y - grid.y0) / grid.h)
+        if not (0 <= ix < grid.nx and 0 <= iy < grid.ny):
+            return range(self.obstacle_count)
+        table = self._near_groups.get(within_m)
+        if table is None:
+            xx, yy = np.meshgrid(grid.x0 + grid.h * np.arange(grid.nx), grid.y0 + grid.h * np.arange(grid.ny))
+            nodes = shapely.points(xx.ravel(), yy.ravel())
+            reach = within_m + grid.h * math.sqrt(0.5) + 1e-9
+            near = np.stack([shapely.distance(shp.boundary, nodes) < reach for shp in self._shapes], axis=1)
+            table = [tuple(np.flatnonzero(row).tolist()) for row in near]
+            self._near_groups[within_m] = table
+        return table[iy * grid.nx + ix]
 
     def describe(self) -> str:
         return (f"{len(self.reefs)} obstacles, clearance {self.clearance_m:.2f} m, "

@@ -242,7 +242,7 @@ class RouteTimer:
         return type(ic)(tid, float(hi), np.asarray(xy, dtype=float), np.asarray(cov, dtype=float))
 
     def _usable(self, xy) -> bool:
-        return bool(self.world.points_usable(np.asarray(xy, dtype=float).reshape(1, 2), self.reach_tolerance_m)[0])
+        return self.world.point_usable(xy, self.reach_tolerance_m)
 
     def intercept(self, tid: int, from_xy, t_s: float, ratio: float):
         """Earliest usable meeting with the boat at speed / ratio, or None (memoised)."""
@@ -276,11 +276,19 @@ class RouteTimer:
         ic = self.intercept(tid, from_xy, t_s, r)
         return ic if self._feasible(tid, ic) else None
 
-    def earliest_possible_s(self, from_site: int, from_xy, t_s: float, k: int) -> float:
-        """A lower bound of leg(...).t_s: the boat needs at least the way to the box round the
-        target's whole prediction, at the leg's speed (inf when the leg is not reachable)."""
-        r = self.ratio[from_site, k + 1]
-        return t_s + r * self.tracks.distance_lower_bound(self.ids[k], from_xy) / self.speed
+    def earliest_possible_s(self, from_sites: np.ndarray, from_xy: np.ndarray, t_s: np.ndarray, k: int) -> np.ndarray:
+        """Lower bounds of leg(from_sites[i], from_xy[i], t_s[i], k).t_s for several departures
+        ((M,), (M, 2), (M,)): the boat at speed / ratio closes the gap to the target at most at
+        its speed plus the target's fastest drift, and needs at least the way to the box round
+        the target's whole prediction (inf when the leg is not reachable)."""
+        tid = self.ids[k]
+        ratio = self.ratio[from_sites, k + 1]
+        speed = self.speed / ratio
+        gap = np.hypot(*(self.tracks.positions(tid, t_s) - from_xy).T)
+        box = np.array([self.tracks.distance_lower_bound(tid, p) for p in from_xy])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bound = t_s + np.maximum(gap / (speed + self.tracks.v_max(tid)), box / speed)
+        return np.where(np.isfinite(ratio), bound, np.inf)
 
     def final_time(self, from_site: int, from_xy, t_s: float) -> float:
         r = self.ratio[from_site, len(self.ids) + 1]
@@ -382,21 +390,23 @@ def _exact_scored(timer: RouteTimer, first: int | None = None) -> ScoredOrder:
 
 def _extend_mask(timer: RouteTimer, mask: int, t_at: np.ndarray, xy_at: np.ndarray, prev: np.ndarray) -> None:
     """Held-Karp step: every target k outside mask is met next from the best last target j of
-    mask (earliest meeting; ties to the lowest j). The states are tried earliest departure first
-    and a state whose earliest possible meeting (RouteTimer.earliest_possible_s) is later than the
-    best one found is not tried: the result is that of trying them all."""
+    mask (earliest meeting; ties to the lowest j). The last targets are tried best bound first
+    (RouteTimer.earliest_possible_s) and no further once the bound is later than the best
+    meeting found: the result is that of trying them all."""
     n = len(timer.ids)
     js = [j for j in range(n) if (mask >> j) & 1 and math.isfinite(t_at[mask, j])]
     if not js:
         return
-    js.sort(key=lambda j: (t_at[mask, j], j))
     for k in range(n):
         if (mask >> k) & 1:
             continue
         best_t, best_j, best_xy = math.inf, -1, None
-        for j in js:
-            if timer.earliest_possible_s(j + 1, xy_at[mask, j], t_at[mask, j], k) > best_t + 1e-6:
-                continue
+        lbs = timer.earliest_possible_s(np.asarray(js) + 1, xy_at[mask, js], t_at[mask, js], k) \
+            if len(js) > 1 else np.zeros(1)
+        for a in np.lexsort((js, lbs)):
+            if lbs[a] > best_t + 1e-6:
+                break
+            j = js[a]
             ic = timer.leg(j + 1, xy_at[mask, j], t_at[mask, j], k)
             if ic is not None and (ic.t_s < best_t or (ic.t_s == best_t and j < best_j)):
                 best_t, best_j, best_xy = ic.t_s, j, ic.xy

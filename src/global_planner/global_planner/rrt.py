@@ -21,7 +21,8 @@ The paper's improvements, each behind its own switch so they can be ablated one 
 - ``use_key_nodes`` (section 3.2.1, Figure 4): cleaning points that the final path passes within
   ``key_node_radius_m`` of (at the time the boat gets there) replace the nearest path node (or are
   inserted), so the path goes through them; they are kept by the shortcutting.
-- ``use_shortcut``: greedy shortcutting of the final path (the farthest visible node first).
+- ``use_shortcut``: greedy shortcutting of the final path (the farthest visible node first), then
+  ``corner_cut_passes`` passes of partial shortcuts that cut its corners (``cut_corners``).
 
 ``RrtSettings.for_variant("rrt_star")`` switches every improvement off, ``"improved"`` all on.
 Deterministic for a given ``seed`` (numpy default_rng). Every returned path is checked with
@@ -52,19 +53,23 @@ def _spec(description: str, lo=None, hi=None) -> dict:
 @dataclass(frozen=True)
 class RrtSettings:
     step_size_m: float = field(default=0.5, metadata=_spec("RRT* growth step [m]", 1e-3, 1e4))
-    max_iterations: int = field(default=50000, metadata=_spec("iteration budget per leg (paper: 50000)", 1, 10_000_000))
+    max_iterations: int = field(default=2000, metadata=_spec(
+        "iteration budget per leg (paper, Table 5: 50000); a mission leg that finds nothing within it falls back "
+        "to the visibility graph", 1, 10_000_000))
     goal_bias: float = field(default=0.05, metadata=_spec("probability of sampling the goal", 0.0, 1.0))
     goal_tolerance_m: float = field(default=0.5, metadata=_spec("a node this close to the goal connects to it [m]", 1e-3, 1e4))
     rewire_gamma_m: float = field(default=0.0, metadata=_spec("gamma of the rewire radius gamma*(log n/n)^(1/2) [m]; 0 = from the free area", 0.0, 1e6))
     rewire_radius_max_m: float = field(default=1.5, metadata=_spec("cap of the rewire radius [m]", 1e-3, 1e5))
-    refine_iterations: int = field(default=500, metadata=_spec("iterations after the first solution", 0, 10_000_000))
-    time_budget_s: float = field(default=0.0, metadata=_spec("wall-time budget per leg [s]; 0 = none", 0.0, 3600.0))
+    refine_iterations: int = field(default=20, metadata=_spec(
+        "iterations after the first solution (the corner cuts of use_shortcut do most of the shortening)", 0, 10_000_000))
+    time_budget_s: float = field(default=0.0, metadata=_spec(
+        "wall-time budget per leg [s]; 0 = none (results then depend on the machine: budgets are iterations)", 0.0, 3600.0))
     seed: int = field(default=0, metadata=_spec("random seed", 0, 2**31 - 1))
     use_band: bool = field(default=False, metadata=_spec("improvement: sample inside the start-goal constraint band (eq. 2)"))
     delta_s_m: float = field(default=0.5, metadata=_spec("band offset step delta_s [m]", 1e-3, 1e4))
     band_extra_steps: int = field(default=3, metadata=_spec("extra delta_s steps added outside the first offset that clears the initial obstacles", 0, 1000))
     band_sample_fraction: float = field(default=1.0, metadata=_spec("fraction of the samples drawn inside the band (the rest uniform over the area)", 0.0, 1.0))
-    band_patience_iterations: int = field(default=1500, metadata=_spec("widen the band after this many iterations without a solution", 1, 10_000_000))
+    band_patience_iterations: int = field(default=200, metadata=_spec("widen the band after this many iterations without a solution", 1, 10_000_000))
     band_growth: float = field(default=1.5, metadata=_spec("band widening factor", 1.01, 10.0))
     use_apf: bool = field(default=False, metadata=_spec("improvement: APF-biased growth direction (eqs. 3, 4)"))
     zeta: float = field(default=1.0, metadata=_spec("attractive coefficient zeta (eq. 3)", 0.0, 1e6))
@@ -74,6 +79,9 @@ class RrtSettings:
     use_key_nodes: bool = field(default=False, metadata=_spec("improvement: cleaning points replace key nodes (Figure 4)"))
     key_node_radius_m: float = field(default=0.8, metadata=_spec("a cleaning point this close to the path becomes a key node [m]", 0.0, 1e4))
     use_shortcut: bool = field(default=False, metadata=_spec("improvement: greedy shortcutting of the final path"))
+    corner_cut_passes: int = field(default=3, metadata=_spec(
+        "with use_shortcut: passes of partial shortcuts over the shortcut path's corners (cut_corners); "
+        "0 = the greedy shortcut only", 0, 50))
 
     def __post_init__(self) -> None:
         for name in ("step_size_m", "goal_tolerance_m", "rewire_radius_max_m", "delta_s_m", "rho0_m"):
@@ -87,6 +95,7 @@ class RrtSettings:
         check(self.max_iterations >= 1, "max_iterations", f"must be >= 1, got {self.max_iterations}")
         check(self.refine_iterations >= 0, "refine_iterations", f"must be >= 0, got {self.refine_iterations}")
         check(self.band_extra_steps >= 0, "band_extra_steps", "must be >= 0")
+        check(self.corner_cut_passes >= 0, "corner_cut_passes", f"must be >= 0, got {self.corner_cut_passes}")
         check(self.band_patience_iterations >= 1, "band_patience_iterations", "must be >= 1")
         check(math.isfinite(self.band_growth) and self.band_growth > 1.0, "band_growth", "must be > 1")
         check(0 <= self.seed < 2**31, "seed", f"must be in [0, 2^31), got {self.seed}")
@@ -248,6 +257,44 @@ def shortcut_path(world: CollisionWorld, path: np.ndarray, keep: tuple[int, ...]
         if b in keep:
             new_keep[b] = len(out) - 1
     return Shortcut(np.asarray(out), tuple(new_keep[k] for k in keep))
+
+
+_CUT_FRACTIONS = np.array([1.0, 0.7, 0.5, 0.35, 0.25, 0.18, 0.125, 0.09, 0.0625])
+
+
+def cut_corners(world: CollisionWorld, path: np.ndarray, keep: tuple[int, ...], passes: int) -> Shortcut:
+    """Partial shortcuts (Geraerts and Overmars): each corner v between its neighbours p and q
+    is replaced by the chamfer v + s (p - v) -> v + s (q - v) with the largest s (of a fixed
+    geometric sequence) whose segment is free, passes times over the path, then the greedy
+    shortcut drops what became redundant. The greedy shortcut alone jumps between the tree's
+    nodes and leaves a detour round each corner the tree turned at; the chamfers pull the path
+    in towards the taut one. Never longer; kept nodes and the ends stay."""
+    path = np.asarray(path, dtype=float)
+    keep_set = set(keep)
+    kept = list(keep)
+    for _ in range(passes):
+        out, index = [path[0]], {0: 0}
+        for i in range(1, len(path) - 1):
+            if i in keep_set:
+                index[i] = len(out)
+                out.append(path[i])
+                continue
+            v, p, q = path[i], out[-1], path[i + 1]
+            a = v + _CUT_FRACTIONS[:, None] * (p - v)
+            b = v + _CUT_FRACTIONS[:, None] * (q - v)
+            free = world.segments_free(a, b)
+            if not free.any():
+                out.append(v)
+                continue
+            k = int(np.argmax(free))
+            out.extend([b[k]] if k == 0 else [a[k], b[k]])        # s = 1: v simply dropped
+        index[len(path) - 1] = len(out)
+        out.append(path[-1])
+        kept = [index[k] for k in keep]
+        keep_set = set(kept)
+        path = np.asarray(out)
+        keep = tuple(kept)
+    return shortcut_path(world, path, tuple(keep))
 
 
 def _arc_lengths(path: np.ndarray) -> np.ndarray:
@@ -504,10 +551,7 @@ class _Search:
         if i not in near:
             near = np.append(near, i)
         nd = np.sqrt(d2n[near])
-        free = tree.clear[near] + new_clear > nd + 1e-9        # inside the two free discs
-        ask = np.flatnonzero(~free)
-        if len(ask):
-            free[ask] = self.world.segments_free(tree.X[near[ask]], np.broadcast_to(new, (len(ask), 2)))
+        free = self.world.segments_free(tree.X[near], new, clear_a=tree.clear[near], clear_b=new_clear)
         free[near == i] = True
         c_sel = np.where(free, tree.cost[near] + nd, np.inf)
         j = int(np.argmin(c_sel))
@@ -596,6 +640,8 @@ def _finish(world: CollisionWorld, search: _Search, st: RrtSettings, cleaning: C
         path, keys_c, keys_p = sp.path, sp.key_points, sp.key_node_indices
     if st.use_shortcut:
         sc = shortcut_path(world, path, keys_p)
+        if st.corner_cut_passes:
+            sc = cut_corners(world, sc.path, sc.keep, st.corner_cut_passes)
         path, keys_p = sc.path, sc.keep
     check_ = world.path_is_free(path)
     if not check_.ok:

@@ -4,8 +4,8 @@
 answers for one: the piecewise-linear prediction, the first point before it starts, the last
 piece's velocity beyond the horizon up to ``query.limit_s`` and the limit's value after it (the
 same arithmetic, so the same numbers; a test holds it to that). It also bounds where a track can
-be at all (``distance_lower_bound``: to the box round every position it takes), which lets the
-cleaning order skip intercepts that cannot beat one it has.
+be at all (``distance_lower_bound``: to the box round every position it takes) and how fast it
+moves (``v_max``), which lets the cleaning order skip intercepts that cannot beat one it has.
 
 Covariances are not read here (``query.position`` gives them where one is needed).
 """
@@ -25,6 +25,7 @@ class _Track:
     v_end: np.ndarray         # (2,) velocity of the last piece [m/s] (zero for one point)
     lo: np.ndarray            # (2,) corner of the box round every position the track takes
     hi: np.ndarray            # (2,)
+    v_max: float              # fastest piece [m/s]
 
 
 class TrackTable:
@@ -43,9 +44,10 @@ class TrackTable:
                 v = (p.xy[-1] - p.xy[-2]) / (p.t_s[-1] - p.t_s[-2])
                 end = p.xy[-1] + v * (limit - p.t_s[-1])
                 pts = np.vstack([p.xy, end[None]])
+                v_max = float(np.max(np.hypot(*(np.diff(p.xy, axis=0) / np.diff(p.t_s)[:, None]).T)))
             else:
-                v, pts = np.zeros(2), p.xy
-            tr = _Track(p.t_s, p.xy, limit, v, pts.min(axis=0), pts.max(axis=0))
+                v, pts, v_max = np.zeros(2), p.xy, 0.0
+            tr = _Track(p.t_s, p.xy, limit, v, pts.min(axis=0), pts.max(axis=0), v_max)
             self._tracks[tid] = tr
         return tr
 
@@ -71,6 +73,10 @@ class TrackTable:
             dt = np.minimum(t[after], tr.limit_s) - tr.t_s[-1]
             out[after] = tr.xy[-1] + tr.v_end * dt[:, None]
         return out
+
+    def v_max(self, tid: int) -> float:
+        """The fastest the track moves anywhere in its prediction [m/s]."""
+        return self._track(int(tid)).v_max
 
     def distance_lower_bound(self, tid: int, xy) -> float:
         """A lower bound of the distance from xy to wherever track tid is at any time [m]."""

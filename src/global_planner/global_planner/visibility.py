@@ -2,10 +2,13 @@
 
 Shortest collision-free paths among polygons bend only at reflex corners of the free space, so
 the graph's vertices are those corners (taken from the free space computed with a slightly larger
-clearance, so they lie just outside the blocked region), plus the query points; an edge is any
-pair whose segment passes ``CollisionWorld.segments_free``. Dijkstra (scipy.sparse.csgraph) gives
-the optimum with respect to the same polygonal obstacles the planner uses: the reference for the
-length ratios in bench/planner.py, and the obstacle-aware distance oracle of the cleaning order.
+clearance, so they lie just outside the blocked region); an edge is any pair whose segment passes
+``CollisionWorld.segments_free``. Dijkstra (scipy.sparse.csgraph) gives the shortest distances
+between all corners once; a query between two points is then the straight segment when it is
+free, else the best of point -> a corner it sees -> ... -> a corner the other sees -> point (what
+each point sees is kept per point). That is the optimum with respect to the same polygonal
+obstacles the planner uses: the reference for the length ratios in bench/planner.py, and the
+obstacle-aware distance oracle of the cleaning order.
 """
 from __future__ import annotations
 
@@ -53,11 +56,16 @@ class ShortestPath:
 
 
 class VisibilityGraph:
-    """Reflex corners of the free space and the free segments between them."""
+    """Reflex corners of the free space and the free segments between them; the shortest
+    distances between the corners (all pairs, computed once) and what each queried point sees
+    (kept per point) make a query a few array operations."""
+
+    sight_cache_size = 4096              # points whose view of the corners is kept
 
     def __init__(self, world: CollisionWorld, offset_m: float | None = None, chunk: int = 20000) -> None:
         self.world = world
         eps = offset_m if offset_m is not None else max(1e-4, 1e-3 * world.clearance_m)
+        self.offset_m = eps          # the corners lie this far outside the buffered reefs
         q = world.settings.buffer_quad_segs
         grown = [r.buffer(world.buffer_distance_m + eps, quad_segs=q) for r in world.reefs]
         inset = world.boundary.buffer(-(world.clearance_m + eps), join_style="mitre", mitre_limit=10.0)
@@ -70,41 +78,66 @@ class VisibilityGraph:
             keep[s:s + chunk] = world.segments_free(self.vertices[ii[s:s + chunk]], self.vertices[jj[s:s + chunk]])
         self._ei, self._ej = ii[keep], jj[keep]
         self._ew = np.linalg.norm(self.vertices[self._ei] - self.vertices[self._ej], axis=1)
+        self._table: tuple[np.ndarray, np.ndarray] | None = None
+        self._sight_cache: dict[tuple[float, float], np.ndarray] = {}
 
     @property
     def edge_count(self) -> int:
         return int(len(self._ei))
 
-    def _graph(self, points: np.ndarray):
-        """Sparse graph of the vertices plus the query points (indices n .. n+k-1)."""
-        v = self.vertices
-        n, k = len(v), len(points)
-        rows, cols, w = [self._ei], [self._ej], [self._ew]
-        if n:
-            pi = np.repeat(np.arange(k), n)
-            vi = np.tile(np.arange(n), k)
-            free = self.world.segments_free(points[pi], v[vi])
-            rows.append(n + pi[free])
-            cols.append(vi[free])
-            w.append(np.linalg.norm(points[pi[free]] - v[vi[free]], axis=1))
-        if k > 1:
-            a, b = np.triu_indices(k, k=1)
-            free = self.world.segments_free(points[a], points[b])
-            rows.append(n + a[free])
-            cols.append(n + b[free])
-            w.append(np.linalg.norm(points[a[free]] - points[b[free]], axis=1))
-        r, c, ww = np.concatenate(rows), np.concatenate(cols), np.concatenate(w)
-        ww = np.maximum(ww, 1e-12)            # csgraph drops explicit zeros
-        size = n + k
-        return coo_matrix((ww, (r, c)), shape=(size, size)).tocsr(), n
+    # ------------------------------------------------------------------ caches
+    def _vertex_table(self) -> tuple[np.ndarray, np.ndarray]:
+        """(n, n) shortest distances between the vertices and the predecessor matrix (computed
+        once: the graph of the buffered reefs does not change)."""
+        if self._table is None:
+            n = len(self.vertices)
+            g = coo_matrix((np.maximum(self._ew, 1e-12), (self._ei, self._ej)), shape=(n, n)).tocsr()
+            self._table = dijkstra(g, directed=False, return_predecessors=True)
+        return self._table
 
+    def _sight(self, p: np.ndarray) -> np.ndarray:
+        """(n,) distance from p to each vertex it sees (a free segment), inf to the others; kept
+        per point (the planner asks about the same points again and again)."""
+        key = (float(p[0]), float(p[1]))
+        hit = self._sight_cache.get(key)
+        if hit is None:
+            v = self.vertices
+            free = self.world.segments_free(np.broadcast_to(p, v.shape), v) if len(v) else np.zeros(0, dtype=bool)
+            hit = np.where(free, np.hypot(v[:, 0] - p[0], v[:, 1] - p[1]), np.inf)
+            if len(self._sight_cache) >= self.sight_cache_size:
+                self._sight_cache.clear()
+            self._sight_cache[key] = hit
+        return hit
+
+    def _via_vertices(self, a: np.ndarray) -> np.ndarray:
+        """(n,) shortest distance from a to each vertex through the graph."""
+        d, _ = self._vertex_table()
+        la = self._sight(a)
+        seen = np.flatnonzero(np.isfinite(la))
+        if len(seen) == 0:
+            return np.full(len(self.vertices), np.inf)
+        return (la[seen, None] + d[seen]).min(axis=0)
+
+    # ------------------------------------------------------------------ queries
     def distances(self, points) -> np.ndarray:
         """(K, K) shortest collision-free distances between the points [m] (inf if unreachable
-        or a point is not free)."""
+        or a point is not free): the straight segment when it is free, else the best way through
+        the vertices (a shortest path among polygons bends only at their reflex corners)."""
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        k = len(pts)
         ok = self.world.points_free(pts)
-        g, n = self._graph(pts)
-        d = dijkstra(g, directed=False, indices=np.arange(n, n + len(pts)))[:, n:]
+        d = np.full((k, k), np.inf)
+        if len(self.vertices):
+            via = np.stack([self._via_vertices(p) for p in pts])                  # (K, n)
+            sight = np.stack([self._sight(p) for p in pts])                       # (K, n)
+            d = (via[:, None, :] + sight[None, :, :]).min(axis=2)
+        if k > 1:
+            a, b = np.triu_indices(k, k=1)
+            free = self.world.segments_free(pts[a], pts[b])
+            direct = np.where(free, np.hypot(*(pts[a] - pts[b]).T), np.inf)
+            d[a, b] = np.minimum(d[a, b], direct)
+            d[b, a] = np.minimum(d[b, a], direct)
+        d = np.minimum(d, d.T)
         d[~ok, :] = np.inf
         d[:, ~ok] = np.inf
         np.fill_diagonal(d, np.where(ok, 0.0, np.inf))
@@ -113,14 +146,20 @@ class VisibilityGraph:
     def shortest_path(self, a, b) -> ShortestPath:
         """The shortest collision-free polyline a ... b."""
         pts = np.asarray([a, b], dtype=float).reshape(2, 2)
+        a, b = pts
         if not self.world.points_free(pts).all():
             return ShortestPath(math.inf, np.zeros((0, 2)))
-        g, n = self._graph(pts)
-        dist, pred = dijkstra(g, directed=False, indices=n, return_predecessors=True)
-        if not math.isfinite(dist[n + 1]):
+        if self.world.segments_free(a, b)[0]:
+            return ShortestPath(float(np.hypot(*(b - a))), pts.copy())
+        if not len(self.vertices):
             return ShortestPath(math.inf, np.zeros((0, 2)))
-        allpts = np.vstack([self.vertices, pts])
-        chain = [n + 1]
-        while chain[-1] != n:
-            chain.append(int(pred[chain[-1]]))
-        return ShortestPath(float(dist[n + 1]), allpts[chain[::-1]])
+        d, pred = self._vertex_table()
+        la, lb = self._sight(a), self._sight(b)
+        total = la[:, None] + d + lb[None, :]
+        u, v = np.unravel_index(int(np.argmin(total)), total.shape)
+        if not math.isfinite(total[u, v]):
+            return ShortestPath(math.inf, np.zeros((0, 2)))
+        chain = [int(v)]
+        while chain[-1] != u:
+            chain.append(int(pred[u, chain[-1]]))
+        return ShortestPath(float(total[u, v]), np.vstack([a, self.vertices[chain[::-1]], b]))
