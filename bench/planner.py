@@ -42,7 +42,10 @@ predictor publishes them), the boat at the start for the first plan, else at a s
 (every fourth one inside the safety margin: the start escape), heading and yaw rate seeded, moving
 at the cruise speed, a lead time of 0.5-1.5 s; the target the previous plan headed for is
 ``prefer_first``; the segment's final target. Timed with the thread's CPU time around the call
-(one core; the machine may be shared). Leg quality: each successful leg without key nodes against
+(one core), each plan made --repeat times (it must come out the same each time) and its least time
+counted: on a shared machine that is the one least disturbed. The map's own caches (visibility
+graph, clearance grid) are built with the map, as the node builds them when a water map arrives;
+what a plan's points see is forgotten before each repetition. Leg quality: each successful leg without key nodes against
 the visibility-graph optimum between its ends. Per map: median / p95 / max of the CPU time.
 
 Progress goes to stderr; tables to stdout.
@@ -351,21 +354,29 @@ def pct(xs, q: float) -> float:
     return float(np.percentile(xs, q)) if len(xs) else math.nan
 
 
-def run_missions(name: str, map_index: int, plans: int) -> dict:
+def run_missions(name: str, map_index: int, plans: int, repeat: int = 1) -> dict:
     sc = mission_scenario(name)
     node, rrt_base, order = node_config(sc)
     world = CollisionWorld.from_scenario(sc, CollisionSettings(hull_radius_m=node.hull_radius_m,
                                                               safety_margin_m=node.safety_margin_m))
     t = time.thread_time()
     vis = VisibilityGraph(world)
+    world.clearance_grid                   # the map's own caches, built when the map arrives
     vis_cpu = time.thread_time() - t
     rows, previous = [], None
     for k, t_s, boat, motion, floaters, final in mission_cases(sc, world, node, plans, map_index):
         query = drift_query(sc, floaters, t_s)
         ids = sorted(floaters)
-        c0, w0 = time.thread_time(), time.perf_counter()
-        plan = node_plan(world, vis, node, rrt_base, order, boat, t_s, final, query, ids, previous, motion, k)
-        cpu, wall = time.thread_time() - c0, time.perf_counter() - w0
+        cpu = wall = math.inf
+        plan = None
+        for _ in range(repeat):            # the same plan again: the quickest is the least disturbed
+            vis.forget_points()            # no help from the repetition before
+            c0, w0 = time.thread_time(), time.perf_counter()
+            again = node_plan(world, vis, node, rrt_base, order, boat, t_s, final, query, ids, previous, motion, k)
+            cpu, wall = min(cpu, time.thread_time() - c0), min(wall, time.perf_counter() - w0)
+            if plan is not None and not (np.array_equal(again.path, plan.path) and again.iterations == plan.iterations):
+                raise SystemExit(f"BUG: the same request gave another plan ({name}, plan {k})")
+            plan = again
         if plan.success:
             previous = plan
         rows.append({"plan": k, "t_s": t_s, "targets": len(ids), "success": plan.success,
@@ -471,6 +482,8 @@ def main() -> int:
     ap.add_argument("--maps", default="paper,channel,lake", help="legs: comma-separated subset of paper,channel,lake")
     ap.add_argument("--ompl-runs", type=int, default=20, help="legs: runs per OMPL planner and map (0: skip OMPL)")
     ap.add_argument("--plans", type=int, default=12, help="missions: plans per map (default 12)")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="missions: each plan made this often, its least CPU time counted (default 3)")
     ap.add_argument("--mission-maps", default="all",
                     help=f"missions: comma-separated subset of {','.join(MISSION_MAPS)} (default all)")
     ap.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
@@ -480,7 +493,7 @@ def main() -> int:
     mission_maps = _names(ap, a.mission_maps, MISSION_MAPS, "mission map") if "missions" in sections else []
     t_all = time.perf_counter()
     legs = run_legs(maps, a.seeds, a.ompl_runs) if maps else {}
-    missions = {m: run_missions(m, MISSION_MAPS.index(m), a.plans) for m in mission_maps}
+    missions = {m: run_missions(m, MISSION_MAPS.index(m), a.plans, a.repeat) for m in mission_maps}
     progress(f"total {time.perf_counter() - t_all:.1f} s")
     if legs:
         print_legs(legs)

@@ -231,11 +231,51 @@ def test_track_table_positions_are_the_query_positions(tid):
     got = table.positions(tid, ts)
     for t, xy in zip(ts, got):
         assert np.array_equal(xy, q.position(tid, float(t))[0]), t
-    # the box holds every position and the bound is one
-    far = np.array([40.0, -20.0])
-    assert all(np.hypot(*(xy - far)) >= table.distance_lower_bound(tid, far) - 1e-12 for xy in got)
-    assert all(np.hypot(*(b - a)) <= table.v_max(tid) * abs(t2 - t1) + 1e-9
-               for (t1, a), (t2, b) in zip(zip(ts[:-1], got[:-1]), zip(ts[1:], got[1:])))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_track_table_intercepts_are_the_query_intercepts(seed):
+    # departures before the prediction starts, inside it, beyond the horizon and the limit, at
+    # zero speed, on the target; static and moving tracks with uneven steps
+    from global_planner.tracks import TrackTable
+    rng = np.random.default_rng(seed)
+    preds = [TrackPrediction(9, np.array([5.0]), np.array([[4.0, 4.0]]), np.zeros((1, 2, 2)))]
+    for tid in range(1, 4):
+        t = np.unique(np.sort(rng.uniform(0.0, 100.0, int(rng.integers(2, 40)))))
+        xy = 5.0 + np.cumsum(rng.normal(0.0, 1.0, (len(t), 2)), axis=0)
+        preds.append(TrackPrediction(tid, t, xy, np.tile(np.eye(2) * 0.01, (len(t), 1, 1))))
+    q = PredictionQuery(preds)
+    table = TrackTable(q)
+    for tid in q.track_ids():
+        b = rng.uniform(-5.0, 20.0, (150, 2))
+        s = rng.uniform(0.0, 1.5, 150)
+        t0 = rng.uniform(-20.0, 260.0, 150)
+        s[:5] = 0.0
+        b[5] = q.position(tid, float(t0[5]))[0]
+        got = table.earliest_intercepts(tid, b, s, t0)
+        for i in range(150):
+            ic = q.earliest_intercept(tid, b[i], float(s[i]), float(t0[i]))
+            assert (ic is None and np.isnan(got[i])) or (ic is not None and ic.t_s == got[i]), (tid, i)
+
+
+@pytest.mark.parametrize("spare_s", [0.0, 5.0])
+def test_batched_legs_are_the_single_legs(open_world, spare_s):
+    # intercepts in the reef, along the bank and beyond it, waits for a floater to drift clear
+    q = drifting({1: (14.5, 8.0), 2: (5.0, 25.0), 3: (28.9, 15.0), 4: (20.0, 22.0)},
+                 {1: (0.0, 0.06), 2: (0.0, 0.05), 3: (0.02, 0.0), 4: (-0.1, -0.02)}, horizon=120.0)
+    kw = dict(world=open_world, vis=VisibilityGraph(open_world), reach_tolerance_m=0.35, spare_time_s=spare_s)
+    rng = np.random.default_rng(4)
+    xy, t = rng.uniform(1.0, 29.0, (40, 2)), rng.uniform(0.0, 90.0, 40)
+    sites = rng.integers(0, 5, 40)
+    batch_timer, single_timer = (RouteTimer(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), **kw) for _ in range(2))
+    for k in range(4):
+        met = batch_timer.legs(k, sites, xy, t)
+        for i in range(40):
+            ic = single_timer.leg(int(sites[i]), xy[i], float(t[i]), k)
+            if ic is None:
+                assert np.isnan(met.t_s[i])
+            else:
+                assert met.t_s[i] == ic.t_s and np.array_equal(met.xy[i], ic.xy)
 
 
 def test_memoised_timer_answers_like_a_fresh_one(open_world):
@@ -253,19 +293,3 @@ def test_memoised_timer_answers_like_a_fresh_one(open_world):
             assert got.final_time_s == fresh.final_time_s
             assert [(i.track_id, i.t_s, tuple(i.xy)) for i in got.intercepts] == \
                    [(i.track_id, i.t_s, tuple(i.xy)) for i in fresh.intercepts]
-
-
-@pytest.mark.parametrize("seed", range(4))
-def test_earliest_possible_meeting_is_never_later_than_the_meeting(seed, open_world):
-    rng = np.random.default_rng(seed)
-    targets = {i + 1: tuple(rng.uniform(3, 27, 2)) for i in range(3)}
-    q = drifting(targets, {i: tuple(rng.normal(0, 0.1, 2)) for i in targets}, horizon=120.0)
-    timer = RouteTimer(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), world=open_world, vis=VisibilityGraph(open_world))
-    for _ in range(20):
-        xy, t = rng.uniform(1, 29, 2), float(rng.uniform(0.0, 60.0))
-        for k in range(len(timer.ids)):
-            for site in range(len(timer.ids) + 1):
-                ic = timer.leg(site, xy, t, k)
-                bound = timer.earliest_possible_s(np.array([site]), xy[None], np.array([t]), k)[0]
-                if ic is not None:
-                    assert bound <= ic.t_s + 1e-9

@@ -12,7 +12,7 @@ from asv_sim.scenario import load_scenario
 from drift_predictor.query import PredictionQuery, TrackPrediction
 from global_planner.collision import CollisionWorld
 from global_planner.planner import (STATUS_PLANNED, STATUS_SKIPPED, BoatMotion, PlanRequest, catch_reach_m,
-                                   escape_point, lead_start, leg_seed, onward_distance, plan_mission)
+                                   escape_point, lead_start, leg_seed, onward_distance, plan_leg, plan_mission)
 from global_planner.rrt import RrtSettings
 from global_planner.visibility import VisibilityGraph
 from rostest_helpers import REPO
@@ -408,9 +408,12 @@ def test_leg_seeds_differ_per_leg_and_the_plan_uses_them(world, vis):
     assert len(set(seeds)) == 50 and all(0 <= s < 2**31 for s in seeds)
     # a plan with nothing to collect is one leg, the RRT with seed leg_seed(seed, 0)
     plan = plan_mission(PlanRequest(world, PAPER.start_xy, 0.0, PAPER.final_target, None, RRT, SPEED, vis=vis))
-    from global_planner.rrt import plan_rrt
-    alone = plan_rrt(world, PAPER.start_xy, PAPER.final_target, dataclasses.replace(RRT, seed=leg_seed(RRT.seed, 0)))
+    alone = plan_leg(world, PAPER.start_xy, PAPER.final_target, dataclasses.replace(RRT, seed=leg_seed(RRT.seed, 0)),
+                     None, vis)
+    other = plan_leg(world, PAPER.start_xy, PAPER.final_target, dataclasses.replace(RRT, seed=leg_seed(RRT.seed, 1)),
+                     None, vis)
     assert len(plan.legs) == 1 and np.array_equal(plan.legs[0].path, alone.path)
+    assert not np.array_equal(alone.path, other.path)
 
 
 def _same_plan(a, b) -> bool:

@@ -231,6 +231,28 @@ def test_band_restricts_the_samples_and_tree(paper_world):
     assert res.band.contains(res.path).all()
 
 
+def test_a_guide_makes_the_band_its_corridor(paper_world):
+    """With a guide (the visibility graph's path) the samples, and so the tree, stay in the
+    corridor round it; without band_follows_guide eq. 2's band is used as before."""
+    from global_planner.rrt import Corridor
+    guide = VisibilityGraph(paper_world).shortest_path(PAPER.start_xy, PAPER.final_target).path
+    s = RrtSettings.for_variant("rrt_star", use_band=True, seed=4, goal_bias=0.0, band_patience_iterations=10**6,
+                                **CHEAP)
+    res = plan_rrt(paper_world, PAPER.start_xy, PAPER.final_target, s, guide=guide)
+    assert res.success and isinstance(res.band, Corridor) and res.band_widenings == 0
+    assert res.band.contains(res.path).all() and res.band.contains(guide).all()
+    # every sample point lies in the corridor, the bands in proportion to their lengths
+    rng = np.random.default_rng(0)
+    pts = np.array([res.band.point(*rng.random(2)) for _ in range(2000)])
+    assert res.band.contains(pts).all()
+    share = np.array([b.contains(pts).mean() for b in res.band.bands])
+    lengths = np.array([b.s_max - b.s_min for b in res.band.bands])
+    assert np.all(share >= 0.5 * lengths / lengths.sum())
+    plain = plan_rrt(paper_world, PAPER.start_xy, PAPER.final_target, dataclasses.replace(s, band_follows_guide=False),
+                     guide=guide)
+    assert not isinstance(plain.band, Corridor) and plain.band.initial_obstacles
+
+
 def test_band_widens_when_it_holds_no_path():
     # a wall across the whole band forces the detour far outside it
     w = CollisionWorld(box(0, 0, 20, 20), [box(9, 0, 11, 16)], CollisionSettings(0.25, 0.5))
@@ -297,7 +319,7 @@ def test_corner_cuts_keep_key_nodes_and_never_lengthen(paper_world):
 
 @pytest.mark.parametrize("field,value", [("step_size_m", 0.0), ("goal_bias", 1.5), ("max_iterations", 0),
                                          ("delta_s_m", -1.0), ("rho0_m", math.nan), ("band_growth", 1.0),
-                                         ("corner_cut_passes", -1)])
+                                         ("corner_cut_passes", -1), ("corridor_steps", 0)])
 def test_settings_reject_bad_values_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         RrtSettings(**{field: value})

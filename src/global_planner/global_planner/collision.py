@@ -305,9 +305,25 @@ class CollisionWorld:
             return xy
         if max_distance_m <= 0.0:
             return None
-        cand = (xy + np.linspace(max_distance_m / 8.0, max_distance_m, 8)[:, None, None] * _SNAP_RING).reshape(-1, 2)
+        cand = self._snap_candidates(xy[None], max_distance_m)[0]
         ok = np.flatnonzero(self.points_free(cand))          # ring by ring, the first free candidate
         return cand[int(ok[0])].copy() if len(ok) else None
+
+    def snappable(self, pts, max_distance_m: float) -> np.ndarray:
+        """(N,) snap_to_free(pts[i], max_distance_m) is not None, for many points at once."""
+        pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+        ok = self.points_free(pts)
+        ask = np.flatnonzero(~ok)
+        if len(ask) and max_distance_m > 0.0:
+            cand = self._snap_candidates(pts[ask], max_distance_m)               # (A, C, 2)
+            ok[ask] = self.points_free(cand.reshape(-1, 2)).reshape(cand.shape[:2]).any(axis=1)
+        return ok
+
+    @staticmethod
+    def _snap_candidates(pts: np.ndarray, max_distance_m: float) -> np.ndarray:
+        """(N, 8 * 64, 2): the rings snap_to_free tries round each point, nearest ring first."""
+        rings = np.linspace(max_distance_m / 8.0, max_distance_m, 8)[:, None, None] * _SNAP_RING    # (8, 64, 2)
+        return pts[:, None, :] + rings.reshape(1, -1, 2)
 
     # ---------------------------------------------------------------- exact final check
     def path_is_free(self, path) -> PathCheck:

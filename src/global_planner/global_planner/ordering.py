@@ -87,6 +87,13 @@ class Skipped:
     reason: str
 
 
+@dataclass(frozen=True, eq=False)
+class Meetings:
+    """RouteTimer.legs: the meetings of one target from several departures."""
+    t_s: np.ndarray                    # (M,) meeting times [s], NaN where there is none
+    xy: np.ndarray                     # (M, 2) meeting points [m]
+
+
 @dataclass(frozen=True)
 class Route:
     """RouteTimer.route: a timed order."""
@@ -210,36 +217,58 @@ class RouteTimer:
         return True
 
     def _reachable_free(self, tid: int, ic, from_xy, t_s: float, speed: float):
-        """The earliest meeting at a usable point: the intercept itself when it is free, else the
-        first later moment the floater has drifted to a usable point the boat can be at by then (it
-        waits or follows): scanned in wait_step_s steps, then bisected to the exact moment. Exact
-        moments keep arrival times monotone (FIFO), so the DP stays exact with intercepts near reefs."""
+        """The earliest meeting at a usable point: the intercept itself when it is usable, else
+        the first later moment the floater has drifted to a usable point the boat can be at by
+        then (it waits or follows), see _wait_until_usable."""
         if ic is None or self.world is None or self._usable(ic.xy):
             return ic
-        limit = min(self.query.limit_s(tid), ic.t_s + self.max_wait_s)
-        from_xy = np.asarray(from_xy, dtype=float)
-
-        def ok(t: float) -> bool:
-            xy, _ = self.query.position(tid, t)
-            return self._usable(xy) and float(np.hypot(*(np.asarray(xy) - from_xy))) <= speed * (t - t_s) + 1e-9
-
-        # the scan, vectorised: every wait step up to the limit at once
-        ts = float(ic.t_s) + self.wait_step_s * np.arange(1, int((limit - float(ic.t_s)) / self.wait_step_s) + 1)
-        if ts.size == 0:
-            return ic
-        pts = self.tracks.positions(tid, ts)
-        good = self.world.points_usable(pts, self.reach_tolerance_m) & \
-            (np.hypot(pts[:, 0] - from_xy[0], pts[:, 1] - from_xy[1]) <= speed * (ts - t_s) + 1e-9)
-        hit = np.flatnonzero(good)
-        if hit.size == 0:
+        t, xy = np.array([float(ic.t_s)]), np.asarray(ic.xy, dtype=float).reshape(1, 2).copy()
+        if not self._wait_until_usable(tid, t, xy, np.asarray(from_xy, dtype=float).reshape(1, 2),
+                                       np.array([float(t_s)]), np.array([float(speed)]))[0]:
             return ic                  # still blocked: _feasible reports it
-        k = int(hit[0])
-        lo, hi = (float(ts[k - 1]) if k > 0 else float(ic.t_s)), float(ts[k])
-        for _ in range(20):            # wait_step_s / 2**20: microseconds
-            mid = 0.5 * (lo + hi)
-            lo, hi = (lo, mid) if ok(mid) else (mid, hi)
-        xy, cov = self.query.position(tid, hi)
-        return type(ic)(tid, float(hi), np.asarray(xy, dtype=float), np.asarray(cov, dtype=float))
+        xy_t, cov = self.query.position(tid, float(t[0]))
+        return type(ic)(tid, float(t[0]), np.asarray(xy_t, dtype=float), np.asarray(cov, dtype=float))
+
+    def _wait_until_usable(self, tid: int, t: np.ndarray, xy: np.ndarray, from_xy: np.ndarray, t_s: np.ndarray,
+                           speed: np.ndarray) -> np.ndarray:
+        """For meetings (t (M,), xy (M, 2)) at points that are not usable, with the boat leaving
+        from_xy at t_s at speed: the first later moment the floater is at a usable point the boat
+        can be at by then, scanned in wait_step_s steps up to max_wait_s (and the prediction's
+        limit), then narrowed to the exact moment (16 parts, 5 times: wait_step_s / 16**5; exact
+        moments keep arrival times monotone, FIFO, so the DP stays exact with intercepts near reefs). t and xy are updated in place
+        where one is found; (M,) found."""
+        steps = np.floor((np.minimum(self.query.limit_s(tid), t + self.max_wait_s) - t) / self.wait_step_s)
+        steps = np.where(np.isfinite(steps), np.maximum(steps, 0.0), 0.0).astype(int)
+        found = np.zeros(len(t), dtype=bool)
+        if steps.max(initial=0) == 0:
+            return found
+        k = np.arange(1, steps.max() + 1)
+        ts = t[:, None] + self.wait_step_s * k[None, :]                        # (M, K) the scan
+        good = (k[None, :] <= steps[:, None]) & self._can_meet(tid, ts, from_xy, t_s, speed)
+        found = good.any(axis=1)
+        rows = np.flatnonzero(found)
+        first = np.argmax(good[rows], axis=1)
+        lo = np.where(first > 0, ts[rows, np.maximum(first - 1, 0)], t[rows])
+        hi = ts[rows, first]
+        frac = np.arange(1, 16) / 16.0
+        for _ in range(5):                                                       # wait_step_s / 16**5
+            mid = lo[:, None] + (hi - lo)[:, None] * frac[None, :]                # (R, 15) inside the bracket
+            ok = self._can_meet(tid, mid, from_xy[rows], t_s[rows], speed[rows])
+            i = np.where(ok.any(axis=1), np.argmax(ok, axis=1), 15)              # the first that can meet
+            r = np.arange(len(rows))
+            hi = np.where(i < 15, mid[r, np.minimum(i, 14)], hi)
+            lo = np.where(i > 0, mid[r, np.maximum(i - 1, 0)], lo)
+        t[rows] = hi
+        xy[rows] = self.tracks.positions(tid, hi)
+        return found
+
+    def _can_meet(self, tid: int, ts: np.ndarray, from_xy: np.ndarray, t_s: np.ndarray, speed: np.ndarray) -> np.ndarray:
+        """(M, K): at ts[i, j] the floater is at a usable point the boat (from from_xy[i] at t_s[i]
+        at speed[i]) can be at by then."""
+        pts = self.tracks.positions(tid, ts.ravel()).reshape(*ts.shape, 2)
+        usable = self.world.points_usable(pts.reshape(-1, 2), self.reach_tolerance_m).reshape(ts.shape)
+        dist = np.hypot(pts[..., 0] - from_xy[:, None, 0], pts[..., 1] - from_xy[:, None, 1])
+        return usable & (dist <= speed[:, None] * (ts - t_s[:, None]) + 1e-9)
 
     def _usable(self, xy) -> bool:
         return self.world.point_usable(xy, self.reach_tolerance_m)
@@ -276,19 +305,50 @@ class RouteTimer:
         ic = self.intercept(tid, from_xy, t_s, r)
         return ic if self._feasible(tid, ic) else None
 
-    def earliest_possible_s(self, from_sites: np.ndarray, from_xy: np.ndarray, t_s: np.ndarray, k: int) -> np.ndarray:
-        """Lower bounds of leg(from_sites[i], from_xy[i], t_s[i], k).t_s for several departures
-        ((M,), (M, 2), (M,)): the boat at speed / ratio closes the gap to the target at most at
-        its speed plus the target's fastest drift, and needs at least the way to the box round
-        the target's whole prediction (inf when the leg is not reachable)."""
+    def legs(self, k: int, from_sites: np.ndarray, from_xy: np.ndarray, t_s: np.ndarray) -> Meetings:
+        """leg() of target index k for M departures at once (sites (M,), points (M, 2), times
+        (M,)), the same rules with one vectorised intercept solve (TrackTable); NaN where leg()
+        gives None (a reason in last_reason)."""
         tid = self.ids[k]
-        ratio = self.ratio[from_sites, k + 1]
-        speed = self.speed / ratio
-        gap = np.hypot(*(self.tracks.positions(tid, t_s) - from_xy).T)
-        box = np.array([self.tracks.distance_lower_bound(tid, p) for p in from_xy])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            bound = t_s + np.maximum(gap / (speed + self.tracks.v_max(tid)), box / speed)
-        return np.where(np.isfinite(ratio), bound, np.inf)
+        m = len(t_s)
+        out_t, out_xy = np.full(m, np.nan), np.full((m, 2), np.nan)
+        ratio = self.ratio[np.asarray(from_sites), k + 1]
+        if not np.isfinite(ratio).all():
+            self.last_reason[tid] = "not reachable around the obstacles"
+        idx = np.flatnonzero(np.isfinite(ratio))
+        speed = self.speed / ratio[idx]
+        t = self.tracks.earliest_intercepts(tid, from_xy[idx], speed, t_s[idx])
+        if not np.isfinite(t).all():
+            self.last_reason[tid] = "no intercept before the end of its prediction from this leg"
+        found = np.isfinite(t)
+        idx, t, speed = idx[found], t[found], speed[found]
+        xy = self.tracks.positions(tid, t)
+        if self.world is not None and len(idx):
+            ok = self._batch_feasible(tid, t, xy, from_xy[idx], t_s[idx], speed)
+            idx, t, xy = idx[ok], t[ok], xy[ok]
+        out_t[idx], out_xy[idx] = t, xy
+        return Meetings(out_t, out_xy)
+
+    def _batch_feasible(self, tid: int, t: np.ndarray, xy: np.ndarray, from_xy: np.ndarray, t_s: np.ndarray,
+                        speed: np.ndarray) -> np.ndarray:
+        """_reachable_free and _feasible for the intercepts (t, xy) of legs(): meetings at points
+        that are not usable wait for the floater (t and xy updated in place); (M,) feasible."""
+        world, reach = self.world, self.reach_tolerance_m
+        wait = np.flatnonzero(~world.points_usable(xy, reach))
+        if len(wait):
+            tw, xyw = t[wait], xy[wait]
+            self._wait_until_usable(tid, tw, xyw, from_xy[wait], t_s[wait], speed[wait])
+            t[wait], xy[wait] = tw, xyw
+        ok = world.snappable(xy, reach)
+        if not ok.all():
+            self.last_reason[tid] = f"intercept {world.where_blocked(xy[np.flatnonzero(~ok)[-1]])}"
+        if self.spare_time_s > 0.0:
+            later = self.tracks.positions(tid, t + self.spare_time_s)
+            for a in np.flatnonzero(ok & ~world.points_usable(later, reach)):
+                ok[a] = False
+                self.last_reason[tid] = (f"no time to spare: {self.spare_time_s:g} s after the intercept "
+                                         f"the floater is out of reach ({world.where_blocked(later[a])})")
+        return ok
 
     def final_time(self, from_site: int, from_xy, t_s: float) -> float:
         r = self.ratio[from_site, len(self.ids) + 1]
@@ -370,7 +430,8 @@ def _exact(timer: RouteTimer, first: int | None = None) -> list[int]:
 
 
 def _exact_scored(timer: RouteTimer, first: int | None = None) -> ScoredOrder:
-    """_exact with the best order's size and final arrival time."""
+    """_exact with the best order's size and final arrival time. Layer by layer (the states
+    with one target more), every next target's legs from all states of a layer in one go."""
     n = len(timer.ids)
     if n == 0:
         return ScoredOrder((), 0, math.inf)
@@ -383,38 +444,36 @@ def _exact_scored(timer: RouteTimer, first: int | None = None) -> ScoredOrder:
         if ic is not None:
             t_at[1 << k, k] = ic.t_s
             xy_at[1 << k, k] = ic.xy
-    for mask in range(1, full):
-        _extend_mask(timer, mask, t_at, xy_at, prev)
+    size = np.array([bin(m).count("1") for m in range(full)])
+    for layer in range(1, n):
+        masks = np.flatnonzero(size == layer)
+        rows, sj = np.nonzero(np.isfinite(t_at[masks]))
+        if len(rows):
+            _extend_layer(timer, masks[rows], sj, t_at, xy_at, prev)
     return _best_final(timer, t_at, xy_at, prev)
 
 
-def _extend_mask(timer: RouteTimer, mask: int, t_at: np.ndarray, xy_at: np.ndarray, prev: np.ndarray) -> None:
-    """Held-Karp step: every target k outside mask is met next from the best last target j of
-    mask (earliest meeting; ties to the lowest j). The last targets are tried best bound first
-    (RouteTimer.earliest_possible_s) and no further once the bound is later than the best
-    meeting found: the result is that of trying them all."""
-    n = len(timer.ids)
-    js = [j for j in range(n) if (mask >> j) & 1 and math.isfinite(t_at[mask, j])]
-    if not js:
-        return
-    for k in range(n):
-        if (mask >> k) & 1:
+def _extend_layer(timer: RouteTimer, sm: np.ndarray, sj: np.ndarray, t_at: np.ndarray, xy_at: np.ndarray,
+                  prev: np.ndarray) -> None:
+    """Held-Karp step from the states (mask sm[i], last target sj[i]) of one layer: every target k
+    outside a mask is met next from the mask's best last target (earliest meeting, ties to the
+    lowest j)."""
+    for k in range(len(timer.ids)):
+        out = ((sm >> k) & 1) == 0
+        if not out.any():
             continue
-        best_t, best_j, best_xy = math.inf, -1, None
-        lbs = timer.earliest_possible_s(np.asarray(js) + 1, xy_at[mask, js], t_at[mask, js], k) \
-            if len(js) > 1 else np.zeros(1)
-        for a in np.lexsort((js, lbs)):
-            if lbs[a] > best_t + 1e-6:
+        mk, jk = sm[out], sj[out]
+        met = timer.legs(k, jk + 1, xy_at[mk, jk], t_at[mk, jk])
+        t, xy = met.t_s, met.xy
+        m2 = mk | (1 << k)
+        done = set()
+        for a in np.lexsort((jk, t)):              # earliest first, then the lowest j; NaN (no leg) last
+            if not math.isfinite(t[a]):
                 break
-            j = js[a]
-            ic = timer.leg(j + 1, xy_at[mask, j], t_at[mask, j], k)
-            if ic is not None and (ic.t_s < best_t or (ic.t_s == best_t and j < best_j)):
-                best_t, best_j, best_xy = ic.t_s, j, ic.xy
-        if best_j >= 0:
-            m2 = mask | (1 << k)
-            t_at[m2, k] = best_t
-            xy_at[m2, k] = best_xy
-            prev[m2, k] = best_j
+            if m2[a] in done:
+                continue
+            done.add(int(m2[a]))
+            t_at[m2[a], k], xy_at[m2[a], k], prev[m2[a], k] = t[a], xy[a], jk[a]
 
 
 def _best_final(timer: RouteTimer, t_at: np.ndarray, xy_at: np.ndarray, prev: np.ndarray) -> ScoredOrder:

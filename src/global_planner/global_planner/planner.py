@@ -32,8 +32,7 @@
 5. Sprint (``sprint_speed_mps``): a plan that skips a target is made once more with intercepts
    timed at the boat's top speed instead of the cruise speed and without the order's
    ``spare_time_s``, and taken when it collects more (the last resort for a floater about to
-   leave). Its legs are planned only when its order visits more targets than the first plan
-   collected (else it cannot collect more).
+   leave). Legs are planned only where they can change that choice (see plan_mission).
 
 The same request gives the same plan (the RRT is seeded, no decision depends on the clock);
 ``planning_time_s`` only reports the wall time.
@@ -391,13 +390,14 @@ def _connected(vis, a, b) -> bool:
 
 
 def plan_leg(world: CollisionWorld, a, b, rrt: RrtSettings, cleaning=None, vis=None) -> RrtResult:
-    """One leg by RRT*; should the RRT find nothing within its budget (a goal in a sliver of free
-    water the samples hardly hit), the visibility graph's shortest path, when it passes the exact
-    collision check, stands in for it (reported with failure_reason "rrt failed: ...")."""
-    leg = plan_rrt(world, a, b, rrt, cleaning)
-    if leg.success or vis is None:
+    """One leg by RRT*, its band widened to hold the visibility graph's shortest path (the guide
+    of plan_rrt); should the RRT find nothing within its budget (a goal in a sliver of free water
+    the samples hardly hit), that path, when it passes the exact collision check, stands in for it
+    (reported with failure_reason "rrt failed: ...")."""
+    sp = vis.shortest_path(a, b) if vis is not None else None
+    leg = plan_rrt(world, a, b, rrt, cleaning, guide=sp.path if sp is not None and sp.connected else None)
+    if leg.success or sp is None:
         return leg
-    sp = vis.shortest_path(a, b)
     if not sp.connected or len(sp.path) < 2 or not world.path_is_free(sp.path).ok:
         return leg
     return dataclasses.replace(leg, success=True, path=sp.path, length_m=float(sp.length_m),
@@ -598,28 +598,47 @@ def _order(req: PlanRequest, start: StartPoint) -> _Ordered | None:
     return _Ordered(order_with(timer, req.order, req.prefer_first), timer)
 
 
-def _plan_once(req: PlanRequest, must_beat: int = -1) -> MissionPlan | None:
-    """One plan at req.speed_mps; None when its order visits no more than must_beat targets (the
-    sprint plan that cannot collect more than the first one)."""
-    t_start = time.perf_counter()
-    start = _resolve_start(req)
-    if isinstance(start, str):
-        return _fail(start, t_start, req.final_xy)
-    why = req.world.where_blocked(req.final_xy)
-    if why:
-        return _fail(f"final target {why}", t_start, req.final_xy)
-    ordered = _order(req, start)
-    if must_beat >= 0 and (ordered is None or len(ordered.result.visits) <= must_beat):
-        return None
-    mission = _Mission(req, start, ordered.timer if ordered is not None else None)
-    if ordered is not None:
-        mission.skipped.extend(_skipped(s.track_id, s.reason) for s in ordered.result.skipped)
-        remaining = [v.track_id for v in ordered.result.visits]
-        first = True
-        while remaining:
-            mission.visit(remaining.pop(0), first, remaining)
-            first = False
-    return mission.finish(start, t_start)
+class _Prepared:
+    """A plan up to its order (start resolved, targets ordered); plan() adds the legs."""
+
+    def __init__(self, req: PlanRequest) -> None:
+        self.req = req
+        self.t_start = time.perf_counter()
+        self.failed: MissionPlan | None = None
+        self.ordered: _Ordered | None = None
+        start = _resolve_start(req)
+        if isinstance(start, str):
+            self.failed = _fail(start, self.t_start, req.final_xy)
+            return
+        self.start = start
+        why = req.world.where_blocked(req.final_xy)
+        if why:
+            self.failed = _fail(f"final target {why}", self.t_start, req.final_xy)
+            return
+        self.ordered = _order(req, start)
+
+    @property
+    def visit_count(self) -> int:
+        """Targets the order visits: no plan from here collects more."""
+        return len(self.ordered.result.visits) if self.ordered is not None else 0
+
+    @property
+    def skips(self) -> bool:
+        return self.ordered is not None and len(self.ordered.result.skipped) > 0
+
+    def plan(self) -> MissionPlan:
+        if self.failed is not None:
+            return self.failed
+        ordered = self.ordered
+        mission = _Mission(self.req, self.start, ordered.timer if ordered is not None else None)
+        if ordered is not None:
+            mission.skipped.extend(_skipped(s.track_id, s.reason) for s in ordered.result.skipped)
+            remaining = [v.track_id for v in ordered.result.visits]
+            first = True
+            while remaining:
+                mission.visit(remaining.pop(0), first, remaining)
+                first = False
+        return mission.finish(self.start, self.t_start)
 
 
 def plan_mission(req: PlanRequest) -> MissionPlan:
@@ -627,15 +646,28 @@ def plan_mission(req: PlanRequest) -> MissionPlan:
     plan at speed_mps skips a target, the mission is planned once more with intercepts timed at
     the sprint speed, and that plan is taken when it collects more targets (``sprinted``). The
     cruise speed keeps a margin on the timing; a floater about to drift out of the area (or
-    onto a bank) may be catchable only at full speed."""
-    plan = _plan_once(req)
+    onto a bank) may be catchable only at full speed.
+
+    No plan collects more targets than its order visits, so legs are planned only where they can
+    change the choice: when the cruise order skips a target and the sprint order visits more, the
+    sprint plan comes first and is taken at once when it collects more than the cruise order
+    visits; the sprint plan is not made when its order visits no more than the cruise plan
+    collects."""
+    t0 = time.perf_counter()
+    cruise = _Prepared(req)
+    fast = _Prepared(req.sprinting()) if req.sprints and cruise.skips else None
+    fast_plan = None
+    if fast is not None and fast.failed is None and fast.visit_count > cruise.visit_count:
+        fast_plan = fast.plan()
+        if fast_plan.success and fast_plan.planned_count > cruise.visit_count:
+            return dataclasses.replace(fast_plan, planning_time_s=time.perf_counter() - t0, sprinted=True)
+    plan = cruise.plan()
     if not req.sprints or not plan.success or plan.planned_count == len(plan.targets):
-        return plan
-    t = time.perf_counter()
-    fast = _plan_once(req.sprinting(), must_beat=plan.planned_count)
+        return dataclasses.replace(plan, planning_time_s=time.perf_counter() - t0)
     if fast is None:
-        return dataclasses.replace(plan, planning_time_s=plan.planning_time_s + time.perf_counter() - t)
-    spent = plan.planning_time_s + fast.planning_time_s
-    if fast.success and fast.planned_count > plan.planned_count:
-        return dataclasses.replace(fast, planning_time_s=spent, sprinted=True)
-    return dataclasses.replace(plan, planning_time_s=spent)
+        fast = _Prepared(req.sprinting())
+    if fast_plan is None and fast.failed is None and fast.visit_count > plan.planned_count:
+        fast_plan = fast.plan()
+    if fast_plan is not None and fast_plan.success and fast_plan.planned_count > plan.planned_count:
+        return dataclasses.replace(fast_plan, planning_time_s=time.perf_counter() - t0, sprinted=True)
+    return dataclasses.replace(plan, planning_time_s=time.perf_counter() - t0)

@@ -15,14 +15,19 @@ The paper's improvements, each behind its own switch so they can be ablated one 
   repeatedly until each offset no longer intersects the initial obstacles (those the segment
   crosses); samples are drawn inside that band. If no solution appears within
   ``band_patience_iterations`` the band widens by ``band_growth`` (our addition, it keeps the
-  search complete when the band holds no path).
+  search complete when the band holds no path). Given a guide path (``plan_rrt(..., guide=)``;
+  the mission planner passes the visibility graph's shortest path) and ``band_follows_guide``, the
+  band is a corridor round the guide's segments instead (``guide_corridor``): eq. 2's band holds
+  no path when the way round an obstacle leaves it, and each widening costs the patience.
 - ``use_apf`` (section 3.3, eqs. 3 and 4): the growth direction blends the random direction with
   the attractive and repulsive forces at the nearest node (see ``apf.steer_direction``).
 - ``use_key_nodes`` (section 3.2.1, Figure 4): cleaning points that the final path passes within
   ``key_node_radius_m`` of (at the time the boat gets there) replace the nearest path node (or are
   inserted), so the path goes through them; they are kept by the shortcutting.
 - ``use_shortcut``: greedy shortcutting of the final path (the farthest visible node first), then
-  ``corner_cut_passes`` passes of partial shortcuts that cut its corners (``cut_corners``).
+  ``corner_cut_passes`` passes of partial shortcuts that cut its corners (``cut_corners``). A goal
+  in direct sight of the start is joined straight without a search (the shortcut of any path to
+  it); key nodes are spliced into that line as into any path.
 
 ``RrtSettings.for_variant("rrt_star")`` switches every improvement off, ``"improved"`` all on.
 Deterministic for a given ``seed`` (numpy default_rng). Every returned path is checked with
@@ -30,6 +35,7 @@ Deterministic for a given ``seed`` (numpy default_rng). Every returned path is c
 """
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import math
 import time
@@ -71,6 +77,11 @@ class RrtSettings:
     band_sample_fraction: float = field(default=1.0, metadata=_spec("fraction of the samples drawn inside the band (the rest uniform over the area)", 0.0, 1.0))
     band_patience_iterations: int = field(default=200, metadata=_spec("widen the band after this many iterations without a solution", 1, 10_000_000))
     band_growth: float = field(default=1.5, metadata=_spec("band widening factor", 1.01, 10.0))
+    band_follows_guide: bool = field(default=True, metadata=_spec(
+        "with use_band and a guide path (missions pass the visibility graph's shortest path): the band is the "
+        "corridor of corridor_steps delta_s_m round the guide's segments instead of eq. 2's band round the "
+        "start-goal segment"))
+    corridor_steps: int = field(default=2, metadata=_spec("half width of the guide's corridor in delta_s_m", 1, 1000))
     use_apf: bool = field(default=False, metadata=_spec("improvement: APF-biased growth direction (eqs. 3, 4)"))
     zeta: float = field(default=1.0, metadata=_spec("attractive coefficient zeta (eq. 3)", 0.0, 1e6))
     eta: float = field(default=1.0, metadata=_spec("repulsive coefficient eta (eq. 4)", 0.0, 1e6))
@@ -97,6 +108,7 @@ class RrtSettings:
         check(self.band_extra_steps >= 0, "band_extra_steps", "must be >= 0")
         check(self.corner_cut_passes >= 0, "corner_cut_passes", f"must be >= 0, got {self.corner_cut_passes}")
         check(self.band_patience_iterations >= 1, "band_patience_iterations", "must be >= 1")
+        check(self.corridor_steps >= 1, "corridor_steps", f"must be >= 1, got {self.corridor_steps}")
         check(math.isfinite(self.band_growth) and self.band_growth > 1.0, "band_growth", "must be > 1")
         check(0 <= self.seed < 2**31, "seed", f"must be in [0, 2^31), got {self.seed}")
 
@@ -199,6 +211,47 @@ def compute_band(world: CollisionWorld, start, goal, delta_s_m: float, extra_ste
                 t_minus=offsets[1], t_plus=offsets[0], initial_obstacles=initial)
 
 
+@dataclass(frozen=True, eq=False)
+class Corridor:
+    """The band round a guide path (a known collision-free polyline, the visibility graph's):
+    one band per segment, half_width to both sides and beyond both ends; samples fall on the
+    bands in proportion to their lengths. The same interface as Band (point, contains, widened,
+    polygon)."""
+    bands: tuple[Band, ...]
+    initial_obstacles: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        cum = np.cumsum([b.s_max - b.s_min for b in self.bands])
+        object.__setattr__(self, "_cum", (cum / cum[-1]).tolist())
+
+    def point(self, r1: float, r2: float) -> tuple[float, float]:
+        i = min(bisect.bisect_right(self._cum, r1), len(self.bands) - 1)
+        lo = self._cum[i - 1] if i > 0 else 0.0
+        return self.bands[i].point((r1 - lo) / max(self._cum[i] - lo, 1e-12), r2)
+
+    def contains(self, xy) -> np.ndarray:
+        return np.any([b.contains(xy) for b in self.bands], axis=0)
+
+    def widened(self, factor: float) -> "Corridor":
+        return Corridor(tuple(b.widened(factor) for b in self.bands), self.initial_obstacles)
+
+    def polygon(self) -> Polygon:
+        return unary_union([b.polygon() for b in self.bands])
+
+
+def guide_corridor(guide: np.ndarray, half_width_m: float) -> Corridor:
+    """The Corridor round the guide's segments (zero-length ones left out)."""
+    bands = []
+    for a, b in zip(guide[:-1], guide[1:]):
+        length = float(np.hypot(*(b - a)))
+        if length <= 0.0:
+            continue
+        u = (b - a) / length
+        bands.append(Band(np.asarray(a, dtype=float), u, np.array([-u[1], u[0]]), -half_width_m,
+                          length + half_width_m, half_width_m, half_width_m, ()))
+    return Corridor(tuple(bands))
+
+
 @dataclass(frozen=True)
 class RrtResult:
     success: bool
@@ -212,7 +265,7 @@ class RrtResult:
     key_points: tuple[int, ...] = ()          # cleaning point indices the path goes through, in path order
     key_node_indices: tuple[int, ...] = ()    # their indices in path
     key_times_s: tuple[float, ...] = ()       # predicted time the boat reaches each of them [s]
-    band: Band | None = None
+    band: Band | Corridor | None = None
     band_widenings: int = 0
     first_length_m: float = float("nan")      # length of the first solution found
 
@@ -488,13 +541,18 @@ class _Parent:
 class _Search:
     """The RRT* loop's state: the tree, the sampler, the goal nodes found, the counters."""
 
-    def __init__(self, world: CollisionWorld, start: np.ndarray, goal: np.ndarray, st: RrtSettings) -> None:
+    def __init__(self, world: CollisionWorld, start: np.ndarray, goal: np.ndarray, st: RrtSettings,
+                 guide: np.ndarray | None = None) -> None:
         self.world = world
         self.st = st
         self.goal = goal
         self.grid = world.clearance_grid
         self.tree = _Tree(st.max_iterations + 2, start, self.grid.lower_bound_at(float(start[0]), float(start[1])))
-        band = compute_band(world, start, goal, st.delta_s_m, st.band_extra_steps) if st.use_band else None
+        band = None
+        if st.use_band and st.band_follows_guide and guide is not None and len(guide) >= 2:
+            band = guide_corridor(np.asarray(guide, dtype=float), st.corridor_steps * st.delta_s_m)
+        elif st.use_band:
+            band = compute_band(world, start, goal, st.delta_s_m, st.band_extra_steps)
         self.sampler = _Sampler(st, world, goal, band)
         self.gamma = st.rewire_gamma_m or 1.1 * 2.0 * math.sqrt(1.5) * math.sqrt(max(world.free_area_m2, 1e-9) / math.pi)
         self.goal_nodes: list[int] = []
@@ -593,9 +651,16 @@ class _Search:
         """Iterate until refine_iterations after the first solution, max_iterations, or the
         optional wall-time budget."""
         st = self.st
-        if float(np.hypot(*(self.tree.X[0] - self.goal))) == 0.0:
+        direct = float(np.hypot(*(self.tree.X[0] - self.goal)))
+        if direct == 0.0:
             self.goal_nodes.append(0)
             self.goal_dists.append(0.0)
+        elif st.use_shortcut and self.world.segment_free(self.tree.X[0], self.goal):
+            # in sight: the shortcut of any path to it is the straight one
+            self.goal_nodes.append(0)
+            self.goal_dists.append(direct)
+            self.first_it, self.first_len = 0, direct
+            return
         else:
             self.try_goal(0)
         if self.goal_nodes:
@@ -656,9 +721,10 @@ def _finish(world: CollisionWorld, search: _Search, st: RrtSettings, cleaning: C
 
 
 def plan_rrt(world: CollisionWorld, start, goal, settings: RrtSettings = RrtSettings(),
-             cleaning: CleaningPoints | None = None) -> RrtResult:
+             cleaning: CleaningPoints | None = None, guide: np.ndarray | None = None) -> RrtResult:
     """Plan start -> goal. Never returns a colliding path: errors come back as success=False with
-    failure_reason (start/goal in an obstacle, no solution within the budget)."""
+    failure_reason (start/goal in an obstacle, no solution within the budget). guide: a known
+    path the band is widened to hold (compute_band); only the band uses it."""
     t_start = time.perf_counter()
     start = np.asarray(start, dtype=float).reshape(2)
     goal = np.asarray(goal, dtype=float).reshape(2)
@@ -668,7 +734,7 @@ def plan_rrt(world: CollisionWorld, start, goal, settings: RrtSettings = RrtSett
         why = world.where_blocked(xy)
         if why:
             return _fail(f"{what} {why}", t_start)
-    search = _Search(world, start, goal, settings)
+    search = _Search(world, start, goal, settings, guide)
     search.run(t_start)
     if not search.goal_nodes:
         if search.timed_out:

@@ -2,16 +2,15 @@
 
 ``TrackTable(query)`` answers, per track and for many times at once, what ``query.position``
 answers for one: the piecewise-linear prediction, the first point before it starts, the last
-piece's velocity beyond the horizon up to ``query.limit_s`` and the limit's value after it (the
-same arithmetic, so the same numbers; a test holds it to that). It also bounds where a track can
-be at all (``distance_lower_bound``: to the box round every position it takes) and how fast it
-moves (``v_max``), which lets the cleaning order skip intercepts that cannot beat one it has.
+piece's velocity beyond the horizon up to ``query.limit_s`` and the limit's value after it; and,
+for many departures at once, what ``query.earliest_intercept`` answers for one (the same pieces,
+the same quadratic and root rules, every piece at once instead of one after the other). The same
+arithmetic, so the same numbers: tests hold both to the query's.
 
 Covariances are not read here (``query.position`` gives them where one is needed).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,9 +22,6 @@ class _Track:
     xy: np.ndarray            # (N, 2) [m]
     limit_s: float            # last time the prediction extrapolates to (inf: static)
     v_end: np.ndarray         # (2,) velocity of the last piece [m/s] (zero for one point)
-    lo: np.ndarray            # (2,) corner of the box round every position the track takes
-    hi: np.ndarray            # (2,)
-    v_max: float              # fastest piece [m/s]
 
 
 class TrackTable:
@@ -40,14 +36,8 @@ class TrackTable:
         if tr is None:
             p = self.query.prediction(tid)
             limit = self.query.limit_s(tid)
-            if len(p.t_s) > 1:
-                v = (p.xy[-1] - p.xy[-2]) / (p.t_s[-1] - p.t_s[-2])
-                end = p.xy[-1] + v * (limit - p.t_s[-1])
-                pts = np.vstack([p.xy, end[None]])
-                v_max = float(np.max(np.hypot(*(np.diff(p.xy, axis=0) / np.diff(p.t_s)[:, None]).T)))
-            else:
-                v, pts, v_max = np.zeros(2), p.xy, 0.0
-            tr = _Track(p.t_s, p.xy, limit, v, pts.min(axis=0), pts.max(axis=0), v_max)
+            v = (p.xy[-1] - p.xy[-2]) / (p.t_s[-1] - p.t_s[-2]) if len(p.t_s) > 1 else np.zeros(2)
+            tr = _Track(p.t_s, p.xy, limit, v)
             self._tracks[tid] = tr
         return tr
 
@@ -74,14 +64,72 @@ class TrackTable:
             out[after] = tr.xy[-1] + tr.v_end * dt[:, None]
         return out
 
-    def v_max(self, tid: int) -> float:
-        """The fastest the track moves anywhere in its prediction [m/s]."""
-        return self._track(int(tid)).v_max
-
-    def distance_lower_bound(self, tid: int, xy) -> float:
-        """A lower bound of the distance from xy to wherever track tid is at any time [m]."""
+    def earliest_intercepts(self, tid: int, boat_xy, speed_mps, t0_s) -> np.ndarray:
+        """(M,) earliest t >= t0[i] with |p(t) - boat_xy[i]| = speed[i] (t - t0[i]) (NaN where
+        there is none before the limit), for M departures (boat_xy (M, 2), speed (M,), t0 (M,))."""
         tr = self._track(int(tid))
-        x, y = float(xy[0]), float(xy[1])
-        dx = max(tr.lo[0] - x, 0.0, x - tr.hi[0])
-        dy = max(tr.lo[1] - y, 0.0, y - tr.hi[1])
-        return math.hypot(dx, dy)
+        b = np.asarray(boat_xy, dtype=float).reshape(-1, 2)
+        m = len(b)
+        s = np.broadcast_to(np.asarray(speed_mps, dtype=float), (m,))
+        t0 = np.broadcast_to(np.asarray(t0_s, dtype=float), (m,))
+        ta, tb, pa, v, valid = self._pieces(tr, t0)                        # (M, P) ...
+        lo = np.maximum(ta, t0[:, None])
+        hi = np.minimum(tb, tr.limit_s)
+        valid &= (hi >= lo) & (tr.limit_s >= t0)[:, None]
+        w = pa + v * (t0[:, None] - ta)[..., None] - b[:, None, :]           # p(t) - b = w + v tau
+        lo, hi = lo - t0[:, None], hi - t0[:, None]
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            tau = _first_roots(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] - (s * s)[:, None],
+                               2.0 * (w[..., 0] * v[..., 0] + w[..., 1] * v[..., 1]),
+                               w[..., 0] * w[..., 0] + w[..., 1] * w[..., 1], lo, hi, w, v, s[:, None])
+        tau = np.where(valid, tau, np.nan)
+        hit = np.isfinite(tau)
+        first = np.argmax(hit, axis=1)
+        rows = np.arange(m)
+        return np.where(hit.any(axis=1), t0 + tau[rows, first], np.nan)
+
+    @staticmethod
+    def _pieces(tr: _Track, t0: np.ndarray):
+        """The linear pieces query.earliest_intercept walks for departures at t0, in time order:
+        (t_start, t_end, p_start, v, valid) each (M, P) (p_start, v (M, P, 2))."""
+        m = len(t0)
+        n = len(tr.t_s)
+        if n == 1:
+            return (t0[:, None].copy(), np.full((m, 1), np.inf), np.broadcast_to(tr.xy[0], (m, 1, 2)),
+                    np.zeros((m, 1, 2)), np.ones((m, 1), dtype=bool))
+        vel = np.diff(tr.xy, axis=0) / np.diff(tr.t_s)[:, None]
+        ta = np.r_[tr.t_s[:-1], tr.t_s[-1]]
+        tb = np.r_[tr.t_s[1:], tr.limit_s]
+        pa = np.vstack([tr.xy[:-1], tr.xy[-1:]])
+        v = np.vstack([vel, vel[-1:]])
+        k0 = np.maximum(0, np.searchsorted(tr.t_s, t0, side="right") - 1)
+        idx = np.arange(n)
+        valid = idx[None, :] >= k0[:, None]
+        valid[:, -1] &= tr.limit_s > tr.t_s[-1]                              # the piece beyond the horizon
+        before = t0 < tr.t_s[0]                                                # still at its first point
+        return (np.c_[t0, np.broadcast_to(ta, (m, n))], np.c_[np.full(m, tr.t_s[0]), np.broadcast_to(tb, (m, n))],
+                np.concatenate([np.broadcast_to(tr.xy[0], (m, 1, 2)), np.broadcast_to(pa, (m, n, 2))], axis=1),
+                np.concatenate([np.zeros((m, 1, 2)), np.broadcast_to(v, (m, n, 2))], axis=1),
+                np.c_[before, valid])
+
+
+def _first_roots(a, b, c, lo, hi, w, v, s):
+    """drift_predictor.query._first_root for arrays: the smallest tau in [lo, hi] with
+    a tau^2 + b tau + c = 0, lo itself where the gap |w + v tau| - s tau is already closed there;
+    NaN where there is none."""
+    gap_lo = np.hypot(w[..., 0] + v[..., 0] * lo, w[..., 1] + v[..., 1] * lo) - s * lo
+    closed = gap_lo <= 1e-9 * np.maximum(1.0, np.sqrt(np.abs(c)))
+    linear = np.abs(a) <= 1e-12 * np.maximum(np.maximum(1.0, np.abs(b)), np.abs(c))
+    r_lin = np.where(np.abs(b) > 0.0, -c / b, np.nan)
+    disc = b * b - 4.0 * a * c
+    sq = np.sqrt(np.where(disc >= 0.0, disc, np.nan))
+    q = np.where(b != 0.0, -0.5 * (b + np.copysign(sq, b)), -0.5 * sq)
+    r1 = np.where(q != 0.0, q / a, 0.0)
+    r2 = np.where(q != 0.0, c / q, np.nan)
+    r1 = np.where(linear, r_lin, r1)
+    r2 = np.where(linear, np.nan, r2)
+
+    def inside(r):
+        return np.where((r >= lo - 1e-9) & (r <= hi + 1e-9), r, np.nan)
+    best = np.fmin(inside(r1), inside(r2))                 # fmin: the smaller, ignoring NaN
+    return np.where(closed, lo, np.minimum(np.maximum(best, lo), hi))

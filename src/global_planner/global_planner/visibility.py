@@ -85,6 +85,10 @@ class VisibilityGraph:
     def edge_count(self) -> int:
         return int(len(self._ei))
 
+    def forget_points(self) -> None:
+        """Drop what the queried points see (it is computed again when asked)."""
+        self._sight_cache.clear()
+
     # ------------------------------------------------------------------ caches
     def _vertex_table(self) -> tuple[np.ndarray, np.ndarray]:
         """(n, n) shortest distances between the vertices and the predecessor matrix (computed
