@@ -268,10 +268,12 @@ def test_batched_legs_are_the_single_legs(open_world, spare_s):
     xy, t = rng.uniform(1.0, 29.0, (40, 2)), rng.uniform(0.0, 90.0, 40)
     sites = rng.integers(0, 5, 40)
     batch_timer, single_timer = (RouteTimer(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), **kw) for _ in range(2))
-    for k in range(4):
-        met = batch_timer.legs(k, sites, xy, t)
+    ks = rng.integers(0, 4, 40)
+    for k in range(5):                              # one target each, then all mixed
+        kk = np.full(40, k) if k < 4 else ks
+        met = batch_timer.legs(kk, sites, xy, t)
         for i in range(40):
-            ic = single_timer.leg(int(sites[i]), xy[i], float(t[i]), k)
+            ic = single_timer.leg(int(sites[i]), xy[i], float(t[i]), int(kk[i]))
             if ic is None:
                 assert np.isnan(met.t_s[i])
             else:

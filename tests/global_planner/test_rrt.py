@@ -96,6 +96,23 @@ def test_segment_checks_with_the_grid_give_the_plain_shapely_answer(seed):
     assert by_grid.sum() >= 0.2 * truth.sum()
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_usable_points_are_the_free_ones_and_those_within_reach_of_them(seed):
+    # ground truth: free (plain shapely on the blocked region) or within reach of the free space
+    w = random_world(seed)
+    pts = np.random.default_rng(seed).uniform(-1.0, 11.0, (5000, 2))
+    free = ((pts >= 0.0) & (pts <= 10.0)).all(axis=1) & ~shapely.intersects_xy(w.blocked, pts[:, 0], pts[:, 1])
+    for reach in (0.0, 0.35, 0.55, 1.2):
+        near = shapely.distance(w.free, shapely.points(pts)) < reach
+        truth = free | near
+        got = w.points_usable(pts, reach)
+        # the grown region is a polygon: exact up to its chords (a hair inside the true offset)
+        off = got != truth
+        assert off.mean() < 0.002 and np.all(np.abs(shapely.distance(w.free, shapely.points(pts[off])) - reach) < 0.01)
+        assert [w.point_usable(p, reach) for p in pts[:300]] == got[:300].tolist()
+        assert np.array_equal(w.snappable(pts[:300], reach), [w.snap_to_free(p, reach) is not None for p in pts[:300]])
+
+
 def test_nearest_obstacle_points_match_shapely():
     w = random_world(3)
     from shapely.ops import nearest_points

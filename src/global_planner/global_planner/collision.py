@@ -215,10 +215,8 @@ class CollisionWorld:
 
     def point_usable(self, xy, max_distance_m: float) -> bool:
         """points_usable for one point."""
-        if self.point_free(xy):
-            return True
         if max_distance_m <= 0.0 or self.free.is_empty:
-            return False
+            return self.point_free(xy)
         return bool(shapely.contains_xy(self._usable_region(max_distance_m), float(xy[0]), float(xy[1])))
 
     def _usable_region(self, max_distance_m: float):
@@ -247,7 +245,7 @@ class CollisionWorld:
         lb_b = grid.lower_bound(coords[:, 1]) if clear_b is None else clear_b
         span = np.hypot(coords[:, 1, 0] - coords[:, 0, 0], coords[:, 1, 1] - coords[:, 0, 1])
         out = inside & (lb_a + lb_b > span + _GRID_SLACK_M)
-        ask = np.flatnonzero(inside & ~out)
+        ask = (inside & ~out).nonzero()[0]
         if len(ask):
             out[ask] = ~shapely.intersects(self.blocked, shapely.linestrings(coords[ask]))
         return out
@@ -267,7 +265,7 @@ class CollisionWorld:
         cb = grid.lower_bound_at(bx, by) if clear_b is None else clear_b
         if ca + cb > math.hypot(bx - ax, by - ay) + _GRID_SLACK_M:
             return True
-        return not self.blocked.intersects(LineString([(ax, ay), (bx, by)]))
+        return not shapely.intersects(self.blocked, shapely.linestrings(np.array(((ax, ay), (bx, by)))))
 
     def where_blocked(self, xy) -> str:
         """Human-readable reason why a point is not free ('' when it is)."""
@@ -292,10 +290,10 @@ class CollisionWorld:
         per distance. snap_to_free finds such a point by sampling rings, so it can miss a sliver
         this test counts."""
         pts = np.asarray(pts, dtype=float).reshape(-1, 2)
-        ok = self.points_free(pts)
         if max_distance_m <= 0.0 or self.free.is_empty:
-            return ok
-        return ok | shapely.contains_xy(self._usable_region(max_distance_m), pts[:, 0], pts[:, 1])
+            return self.points_free(pts)
+        # the free points lie inside the free space (it is open), so inside the grown region too
+        return shapely.contains_xy(self._usable_region(max_distance_m), pts[:, 0], pts[:, 1])
 
     def snap_to_free(self, xy, max_distance_m: float) -> np.ndarray | None:
         """xy itself when free, else the nearest free point found within max_distance_m (rings of

@@ -305,49 +305,60 @@ class RouteTimer:
         ic = self.intercept(tid, from_xy, t_s, r)
         return ic if self._feasible(tid, ic) else None
 
-    def legs(self, k: int, from_sites: np.ndarray, from_xy: np.ndarray, t_s: np.ndarray) -> Meetings:
-        """leg() of target index k for M departures at once (sites (M,), points (M, 2), times
-        (M,)), the same rules with one vectorised intercept solve (TrackTable); NaN where leg()
-        gives None (a reason in last_reason)."""
-        tid = self.ids[k]
-        m = len(t_s)
-        out_t, out_xy = np.full(m, np.nan), np.full((m, 2), np.nan)
-        ratio = self.ratio[np.asarray(from_sites), k + 1]
-        if not np.isfinite(ratio).all():
-            self.last_reason[tid] = "not reachable around the obstacles"
-        idx = np.flatnonzero(np.isfinite(ratio))
-        speed = self.speed / ratio[idx]
-        t = self.tracks.earliest_intercepts(tid, from_xy[idx], speed, t_s[idx])
-        if not np.isfinite(t).all():
-            self.last_reason[tid] = "no intercept before the end of its prediction from this leg"
-        found = np.isfinite(t)
-        idx, t, speed = idx[found], t[found], speed[found]
-        xy = self.tracks.positions(tid, t)
+    def legs(self, ks: np.ndarray, from_sites: np.ndarray, from_xy: np.ndarray, t_s: np.ndarray) -> Meetings:
+        """leg(from_sites[i], from_xy[i], t_s[i], ks[i]) for M legs at once ((M,) target indices,
+        sites, times, (M, 2) points), the same rules with one vectorised intercept solve per
+        target (TrackTable) and the checks of all of them together; NaN where leg() gives None (a
+        reason in last_reason)."""
+        ks, from_sites = np.asarray(ks), np.asarray(from_sites)
+        m = len(ks)
+        t, xy = np.full(m, np.nan), np.full((m, 2), np.nan)
+        ratio = self.ratio[from_sites, ks + 1]
+        speed = self.speed / ratio
+        for k in np.unique(ks):
+            tid = self.ids[int(k)]
+            rows = (ks == k).nonzero()[0]
+            reach = rows[np.isfinite(ratio[rows])]
+            if len(reach) < len(rows):
+                self.last_reason[tid] = "not reachable around the obstacles"
+            t[reach] = self.tracks.earliest_intercepts(tid, from_xy[reach], speed[reach], t_s[reach])
+            met = reach[np.isfinite(t[reach])]
+            if len(met) < len(reach):
+                self.last_reason[tid] = "no intercept before the end of its prediction from this leg"
+            xy[met] = self.tracks.positions(tid, t[met])
+        idx = np.isfinite(t).nonzero()[0]
         if self.world is not None and len(idx):
-            ok = self._batch_feasible(tid, t, xy, from_xy[idx], t_s[idx], speed)
-            idx, t, xy = idx[ok], t[ok], xy[ok]
-        out_t[idx], out_xy[idx] = t, xy
-        return Meetings(out_t, out_xy)
+            tt, pp = t[idx], xy[idx]
+            ok = self._batch_feasible(ks[idx], tt, pp, from_xy[idx], t_s[idx], speed[idx])
+            t[idx], xy[idx] = np.where(ok, tt, np.nan), pp
+        return Meetings(t, xy)
 
-    def _batch_feasible(self, tid: int, t: np.ndarray, xy: np.ndarray, from_xy: np.ndarray, t_s: np.ndarray,
+    def _batch_feasible(self, ks: np.ndarray, t: np.ndarray, xy: np.ndarray, from_xy: np.ndarray, t_s: np.ndarray,
                         speed: np.ndarray) -> np.ndarray:
-        """_reachable_free and _feasible for the intercepts (t, xy) of legs(): meetings at points
-        that are not usable wait for the floater (t and xy updated in place); (M,) feasible."""
+        """_reachable_free and _feasible for the intercepts (t, xy) of legs() (targets ks):
+        meetings at points that are not usable wait for the floater (t and xy updated in place);
+        (M,) feasible."""
         world, reach = self.world, self.reach_tolerance_m
-        wait = np.flatnonzero(~world.points_usable(xy, reach))
-        if len(wait):
-            tw, xyw = t[wait], xy[wait]
-            self._wait_until_usable(tid, tw, xyw, from_xy[wait], t_s[wait], speed[wait])
-            t[wait], xy[wait] = tw, xyw
+        wait = ~world.points_usable(xy, reach)
+        for k in np.unique(ks[wait]):
+            rows = (wait & (ks == k)).nonzero()[0]
+            tw, xyw = t[rows], xy[rows]
+            self._wait_until_usable(self.ids[int(k)], tw, xyw, from_xy[rows], t_s[rows], speed[rows])
+            t[rows], xy[rows] = tw, xyw
         ok = world.snappable(xy, reach)
-        if not ok.all():
-            self.last_reason[tid] = f"intercept {world.where_blocked(xy[np.flatnonzero(~ok)[-1]])}"
+        for a in (~ok).nonzero()[0]:
+            self.last_reason[self.ids[int(ks[a])]] = f"intercept {world.where_blocked(xy[a])}"
         if self.spare_time_s > 0.0:
-            later = self.tracks.positions(tid, t + self.spare_time_s)
-            for a in np.flatnonzero(ok & ~world.points_usable(later, reach)):
-                ok[a] = False
-                self.last_reason[tid] = (f"no time to spare: {self.spare_time_s:g} s after the intercept "
-                                         f"the floater is out of reach ({world.where_blocked(later[a])})")
+            later = np.empty_like(xy)
+            for k in np.unique(ks):
+                rows = (ks == k).nonzero()[0]
+                later[rows] = self.tracks.positions(self.ids[int(k)], t[rows] + self.spare_time_s)
+            late = ok & ~world.points_usable(later, reach)
+            for a in late.nonzero()[0]:
+                self.last_reason[self.ids[int(ks[a])]] = (
+                    f"no time to spare: {self.spare_time_s:g} s after the intercept the floater is out of reach "
+                    f"({world.where_blocked(later[a])})")
+            ok &= ~late
         return ok
 
     def final_time(self, from_site: int, from_xy, t_s: float) -> float:
@@ -457,23 +468,25 @@ def _extend_layer(timer: RouteTimer, sm: np.ndarray, sj: np.ndarray, t_at: np.nd
                   prev: np.ndarray) -> None:
     """Held-Karp step from the states (mask sm[i], last target sj[i]) of one layer: every target k
     outside a mask is met next from the mask's best last target (earliest meeting, ties to the
-    lowest j)."""
-    for k in range(len(timer.ids)):
-        out = ((sm >> k) & 1) == 0
-        if not out.any():
+    lowest j); all of the layer's legs at once."""
+    n = len(timer.ids)
+    ks = np.arange(n)
+    out = ((sm[:, None] >> ks[None, :]) & 1) == 0                     # (S, n): k is not in the mask yet
+    st, k = out.nonzero()
+    if not len(st):
+        return
+    mk, jk = sm[st], sj[st]
+    met = timer.legs(k, jk + 1, xy_at[mk, jk], t_at[mk, jk])
+    m2 = mk | (1 << k)
+    done = set()
+    for a in np.lexsort((jk, met.t_s)):           # earliest first, then the lowest j; NaN (no leg) last
+        if not math.isfinite(met.t_s[a]):
+            break
+        key = (int(m2[a]), int(k[a]))
+        if key in done:
             continue
-        mk, jk = sm[out], sj[out]
-        met = timer.legs(k, jk + 1, xy_at[mk, jk], t_at[mk, jk])
-        t, xy = met.t_s, met.xy
-        m2 = mk | (1 << k)
-        done = set()
-        for a in np.lexsort((jk, t)):              # earliest first, then the lowest j; NaN (no leg) last
-            if not math.isfinite(t[a]):
-                break
-            if m2[a] in done:
-                continue
-            done.add(int(m2[a]))
-            t_at[m2[a], k], xy_at[m2[a], k], prev[m2[a], k] = t[a], xy[a], jk[a]
+        done.add(key)
+        t_at[key], xy_at[key], prev[key] = met.t_s[a], met.xy[a], jk[a]
 
 
 def _best_final(timer: RouteTimer, t_at: np.ndarray, xy_at: np.ndarray, prev: np.ndarray) -> ScoredOrder:

@@ -605,12 +605,15 @@ class _Search:
         n = tree.n
         d2n = tree.sq_dists(float(new[0]), float(new[1]))
         r = min(self.gamma * math.sqrt(math.log(n + 1) / (n + 1)), self.st.rewire_radius_max_m)
-        near = np.flatnonzero(d2n <= r * r)
-        if i not in near:
+        near = (d2n <= r * r).nonzero()[0]
+        if not (d2n[i] <= r * r):
             near = np.append(near, i)
         nd = np.sqrt(d2n[near])
-        free = self.world.segments_free(tree.X[near], new, clear_a=tree.clear[near], clear_b=new_clear)
-        free[near == i] = True
+        free = tree.clear[near] + new_clear > nd + 1e-9        # inside the free discs of both ends
+        free[near == i] = True                                 # steer checked it
+        ask = (~free).nonzero()[0]
+        if len(ask):
+            free[ask] = self.world.segments_free(tree.X[near[ask]], new, clear_a=tree.clear[near[ask]], clear_b=new_clear)
         c_sel = np.where(free, tree.cost[near] + nd, np.inf)
         j = int(np.argmin(c_sel))
         return _Parent(int(near[j]), float(c_sel[j]), near, nd, free, j)

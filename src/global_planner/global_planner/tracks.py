@@ -30,6 +30,7 @@ class TrackTable:
     def __init__(self, query) -> None:
         self.query = query
         self._tracks: dict[int, _Track] = {}
+        self._piece_tables: dict[int, _Pieces] = {}
 
     def _track(self, tid: int) -> _Track:
         tr = self._tracks.get(tid)
@@ -66,51 +67,67 @@ class TrackTable:
 
     def earliest_intercepts(self, tid: int, boat_xy, speed_mps, t0_s) -> np.ndarray:
         """(M,) earliest t >= t0[i] with |p(t) - boat_xy[i]| = speed[i] (t - t0[i]) (NaN where
-        there is none before the limit), for M departures (boat_xy (M, 2), speed (M,), t0 (M,))."""
+        there is none before the limit), for M departures (boat_xy (M, 2), speed (M,), t0 (M,)):
+        query.earliest_intercept's pieces in time order (still at the first point before the
+        prediction starts, the prediction's pieces from the departure on, the last piece's
+        velocity beyond the horizon up to the limit), every piece at once, the first root wins."""
         tr = self._track(int(tid))
         b = np.asarray(boat_xy, dtype=float).reshape(-1, 2)
         m = len(b)
-        s = np.broadcast_to(np.asarray(speed_mps, dtype=float), (m,))
-        t0 = np.broadcast_to(np.asarray(t0_s, dtype=float), (m,))
-        ta, tb, pa, v, valid = self._pieces(tr, t0)                        # (M, P) ...
-        lo = np.maximum(ta, t0[:, None])
+        s = np.broadcast_to(np.asarray(speed_mps, dtype=float), (m,))[:, None]
+        t0 = np.broadcast_to(np.asarray(t0_s, dtype=float), (m,))[:, None]
+        pc = self._pieces(tr)
+        # the pieces of the prediction, (M, P); a departure before it starts first waits at its first
+        # point (a static target: there for ever)
+        static = len(tr.t_s) == 1
+        first = t0 if static else np.where(t0 < pc.ta[0], t0, np.nan)          # (M, 1) that piece's start
+        ta = np.concatenate([first, np.broadcast_to(pc.ta, (m, len(pc.ta)))], axis=1)
+        tb = np.concatenate([np.full((m, 1), np.inf if static else pc.ta[0]),
+                             np.broadcast_to(pc.tb, (m, len(pc.tb)))], axis=1)
+        pa = np.concatenate([np.broadcast_to(tr.xy[:1], (m, 1, 2)), np.broadcast_to(pc.pa, (m, *pc.pa.shape))], axis=1)
+        v = np.concatenate([np.zeros((m, 1, 2)), np.broadcast_to(pc.v, (m, *pc.v.shape))], axis=1)
+        k0 = np.maximum(0, np.searchsorted(pc.t_knots, t0[:, 0], side="right") - 1)
+        valid = np.concatenate([np.isfinite(first), (pc.index[None, :] >= k0[:, None]) & pc.usable[None, :]], axis=1)
+        lo = np.maximum(ta, t0)
         hi = np.minimum(tb, tr.limit_s)
-        valid &= (hi >= lo) & (tr.limit_s >= t0)[:, None]
-        w = pa + v * (t0[:, None] - ta)[..., None] - b[:, None, :]           # p(t) - b = w + v tau
-        lo, hi = lo - t0[:, None], hi - t0[:, None]
+        valid &= (hi >= lo) & (tr.limit_s >= t0)
+        w = pa + v * (t0 - ta)[..., None] - b[:, None, :]                     # p(t) - b = w + v tau
+        lo, hi = lo - t0, hi - t0
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            tau = _first_roots(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] - (s * s)[:, None],
+            tau = _first_roots(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] - s * s,
                                2.0 * (w[..., 0] * v[..., 0] + w[..., 1] * v[..., 1]),
-                               w[..., 0] * w[..., 0] + w[..., 1] * w[..., 1], lo, hi, w, v, s[:, None])
-        tau = np.where(valid, tau, np.nan)
-        hit = np.isfinite(tau)
-        first = np.argmax(hit, axis=1)
+                               w[..., 0] * w[..., 0] + w[..., 1] * w[..., 1], lo, hi, w, v, s)
+        hit = valid & np.isfinite(tau)
+        col = np.argmax(hit, axis=1)
         rows = np.arange(m)
-        return np.where(hit.any(axis=1), t0 + tau[rows, first], np.nan)
+        return np.where(hit.any(axis=1), t0[:, 0] + tau[rows, col], np.nan)
 
-    @staticmethod
-    def _pieces(tr: _Track, t0: np.ndarray):
-        """The linear pieces query.earliest_intercept walks for departures at t0, in time order:
-        (t_start, t_end, p_start, v, valid) each (M, P) (p_start, v (M, P, 2))."""
-        m = len(t0)
-        n = len(tr.t_s)
-        if n == 1:
-            return (t0[:, None].copy(), np.full((m, 1), np.inf), np.broadcast_to(tr.xy[0], (m, 1, 2)),
-                    np.zeros((m, 1, 2)), np.ones((m, 1), dtype=bool))
-        vel = np.diff(tr.xy, axis=0) / np.diff(tr.t_s)[:, None]
-        ta = np.r_[tr.t_s[:-1], tr.t_s[-1]]
-        tb = np.r_[tr.t_s[1:], tr.limit_s]
-        pa = np.vstack([tr.xy[:-1], tr.xy[-1:]])
-        v = np.vstack([vel, vel[-1:]])
-        k0 = np.maximum(0, np.searchsorted(tr.t_s, t0, side="right") - 1)
-        idx = np.arange(n)
-        valid = idx[None, :] >= k0[:, None]
-        valid[:, -1] &= tr.limit_s > tr.t_s[-1]                              # the piece beyond the horizon
-        before = t0 < tr.t_s[0]                                                # still at its first point
-        return (np.c_[t0, np.broadcast_to(ta, (m, n))], np.c_[np.full(m, tr.t_s[0]), np.broadcast_to(tb, (m, n))],
-                np.concatenate([np.broadcast_to(tr.xy[0], (m, 1, 2)), np.broadcast_to(pa, (m, n, 2))], axis=1),
-                np.concatenate([np.zeros((m, 1, 2)), np.broadcast_to(v, (m, n, 2))], axis=1),
-                np.c_[before, valid])
+    def _pieces(self, tr: _Track) -> _Pieces:
+        pc = self._piece_tables.get(id(tr))
+        if pc is None:
+            n = len(tr.t_s)
+            if n == 1:              # a static target: only its first piece (earliest_intercepts)
+                pc = _Pieces(tr.t_s, np.zeros(0), np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, dtype=int),
+                             np.zeros(0, dtype=bool))
+            else:
+                vel = np.diff(tr.xy, axis=0) / np.diff(tr.t_s)[:, None]
+                pc = _Pieces(tr.t_s, np.r_[tr.t_s[:-1], tr.t_s[-1]], np.r_[tr.t_s[1:], tr.limit_s],
+                             np.vstack([tr.xy[:-1], tr.xy[-1:]]), np.vstack([vel, vel[-1:]]), np.arange(n),
+                             np.r_[np.ones(n - 1, dtype=bool), tr.limit_s > tr.t_s[-1]])
+            self._piece_tables[id(tr)] = pc
+        return pc
+
+
+@dataclass(frozen=True, eq=False)
+class _Pieces:
+    """A track's linear pieces (query.earliest_intercept's), in time order."""
+    t_knots: np.ndarray       # (N,) the prediction's times
+    ta: np.ndarray            # (P,) piece start [s]
+    tb: np.ndarray            # (P,) piece end [s]
+    pa: np.ndarray            # (P, 2) position at the start [m]
+    v: np.ndarray             # (P, 2) velocity [m/s]
+    index: np.ndarray         # (P,) piece number (k of query._segments)
+    usable: np.ndarray        # (P,) the piece exists (the one beyond the horizon only up to a later limit)
 
 
 def _first_roots(a, b, c, lo, hi, w, v, s):
