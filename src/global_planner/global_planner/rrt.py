@@ -40,6 +40,7 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from shapely.geometry import LineString, Polygon
@@ -82,6 +83,8 @@ class RrtSettings:
         "corridor of corridor_steps delta_s_m round the guide's segments instead of eq. 2's band round the "
         "start-goal segment"))
     corridor_steps: int = field(default=2, metadata=_spec("half width of the guide's corridor in delta_s_m", 1, 1000))
+    sample_free: bool = field(default=True, metadata=_spec(
+        "samples outside the free space are drawn again (RRT*'s SampleFree; up to 16 times per iteration)"))
     use_apf: bool = field(default=False, metadata=_spec("improvement: APF-biased growth direction (eqs. 3, 4)"))
     zeta: float = field(default=1.0, metadata=_spec("attractive coefficient zeta (eq. 3)", 0.0, 1e6))
     eta: float = field(default=1.0, metadata=_spec("repulsive coefficient eta (eq. 4)", 0.0, 1e6))
@@ -480,12 +483,16 @@ class _Tree:
 class _Sampler:
     """Samples in a fixed order of random numbers (deterministic for a seed): the goal with
     goal_bias, else inside the band (band_sample_fraction of them, the band widening after
-    band_patience_iterations without a solution), else uniform over the area's bounding box."""
+    band_patience_iterations without a solution), else uniform over the area's bounding box.
+    A sample outside the area (or, with sample_free, outside the free space) is drawn again, up to
+    16 times, in the same iteration."""
 
     chunk = 1024
+    redraws = 16
 
-    def __init__(self, st: RrtSettings, world: CollisionWorld, goal: np.ndarray, band: Band | None) -> None:
+    def __init__(self, st: RrtSettings, world: CollisionWorld, goal: np.ndarray, band: Band | Corridor | None) -> None:
         self.st = st
+        self.world = world
         self.rng = np.random.default_rng(st.seed)
         self.goal = (float(goal[0]), float(goal[1]))
         self.bounds = world.bounds
@@ -510,21 +517,35 @@ class _Sampler:
                 self.band = self.band.widened(st.band_growth)
                 self.widenings += 1
                 self._last_widen = it
-            return self._in_band(r1, r2)
+            return self._redrawn(self.band.point, r1, r2)
+        return self._redrawn(self._in_box, r1, r2)
+
+    def _in_box(self, r1: float, r2: float) -> tuple[float, float]:
         x_min, y_min, x_max, y_max = self.bounds
         return x_min + r1 * (x_max - x_min), y_min + r2 * (y_max - y_min)
 
-    def _in_band(self, r1: float, r2: float) -> tuple[float, float]:
-        """The band point at (r1, r2); outside the area drawn again inside the band (up to 16 times,
-        counted as the same iteration)."""
-        x_min, y_min, x_max, y_max = self.bounds
-        sx, sy = self.band.point(r1, r2)
+    def _redrawn(self, place, r1: float, r2: float) -> tuple[float, float]:
+        """place(r1, r2), drawn again while it is not a sample to keep (up to redraws times)."""
+        sx, sy = place(r1, r2)
         tries = 0
-        while not (x_min <= sx <= x_max and y_min <= sy <= y_max) and tries < 16:
+        while not self._keep(sx, sy) and tries < self.redraws:
             r1, r2 = self.rng.random(2)
-            sx, sy = self.band.point(r1, r2)
+            sx, sy = place(r1, r2)
             tries += 1
         return sx, sy
+
+    def _keep(self, x: float, y: float) -> bool:
+        x_min, y_min, x_max, y_max = self.bounds
+        if not (x_min <= x <= x_max and y_min <= y <= y_max):
+            return False
+        return not self.st.sample_free or self.world.point_free((x, y))
+
+
+class _Step(NamedTuple):
+    """steer's result: the new point and its clearance lower bound."""
+    x: float
+    y: float
+    clear: float
 
 
 @dataclass(frozen=True)
@@ -572,31 +593,28 @@ class _Search:
             self.goal_nodes.append(k)
             self.goal_dists.append(math.sqrt(d2))
 
-    def steer(self, i: int, sx: float, sy: float, dist: float) -> np.ndarray | None:
+    def steer(self, i: int, sx: float, sy: float, dist: float) -> _Step | None:
         """The new point step_size_m from node i towards the sample (APF-biased with use_apf; the
         unbiased direction when the field pushes into an obstacle); None when blocked."""
-        st, X = self.st, self.tree.X
-        qx, qy = X[i, 0], X[i, 1]
+        st, tree = self.st, self.tree
+        qx, qy, qc = float(tree.X[i, 0]), float(tree.X[i, 1]), float(tree.clear[i])
         L = min(st.step_size_m, dist)
         if st.use_apf:
-            near_obs, _ = self.world.nearest_obstacle_points(X[i], st.rho0_m)
-            dvec = apf.steer_direction(X[i], (sx, sy), self.goal, near_obs, zeta=st.zeta, eta=st.eta,
+            near_obs, _ = self.world.nearest_obstacle_points((qx, qy), st.rho0_m)
+            dvec = apf.steer_direction((qx, qy), (sx, sy), self.goal, near_obs, zeta=st.zeta, eta=st.eta,
                                        rho0=st.rho0_m, weight=st.apf_weight, attract_floor=st.step_size_m)
             ux, uy = float(dvec[0]), float(dvec[1])
         else:
             ux, uy = (sx - qx) / dist, (sy - qy) / dist
-        new = np.array([qx + L * ux, qy + L * uy])
-        if self._free_from(i, new):
-            return new
-        if not st.use_apf:
-            return None
-        new = np.array([qx + L * (sx - qx) / dist, qy + L * (sy - qy) / dist])
-        return new if self._free_from(i, new) else None
+        step = self._reach(qx, qy, qc, qx + L * ux, qy + L * uy)
+        if step is not None or not st.use_apf:
+            return step
+        return self._reach(qx, qy, qc, qx + L * (sx - qx) / dist, qy + L * (sy - qy) / dist)
 
-    def _free_from(self, i: int, new: np.ndarray) -> bool:
-        X = self.tree.X
-        return self.world.segment_free_xy(float(X[i, 0]), float(X[i, 1]), float(new[0]), float(new[1]),
-                                          clear_a=float(self.tree.clear[i]))
+    def _reach(self, qx: float, qy: float, qc: float, x: float, y: float) -> _Step | None:
+        """(x, y) with its clearance bound when the segment from the node at (qx, qy) is free."""
+        c = self.grid.lower_bound_at(x, y)
+        return _Step(x, y, c) if self.world.segment_free_xy(qx, qy, x, y, clear_a=qc, clear_b=c) else None
 
     def choose_parent(self, i: int, new: np.ndarray, new_clear: float) -> _Parent:
         """The cheapest parent with a free segment among the nodes within the rewire radius (the
@@ -612,7 +630,13 @@ class _Search:
         free = tree.clear[near] + new_clear > nd + 1e-9        # inside the free discs of both ends
         free[near == i] = True                                 # steer checked it
         ask = (~free).nonzero()[0]
-        if len(ask):
+        if 0 < len(ask) <= 3:                                  # a few: one by one is quicker than the arrays
+            nx, ny = float(new[0]), float(new[1])
+            for a in ask.tolist():
+                m = int(near[a])
+                free[a] = self.world.segment_free_xy(float(tree.X[m, 0]), float(tree.X[m, 1]), nx, ny,
+                                                     clear_a=float(tree.clear[m]), clear_b=new_clear)
+        elif len(ask):
             free[ask] = self.world.segments_free(tree.X[near[ask]], new, clear_a=tree.clear[near[ask]], clear_b=new_clear)
         c_sel = np.where(free, tree.cost[near] + nd, np.inf)
         j = int(np.argmin(c_sel))
@@ -637,12 +661,12 @@ class _Search:
         dist = math.sqrt(float(d2[i]))
         if dist < 1e-9:
             return
-        new = self.steer(i, sx, sy, dist)
-        if new is None:
+        step = self.steer(i, sx, sy, dist)
+        if step is None:
             return
-        new_clear = self.grid.lower_bound_at(float(new[0]), float(new[1]))
-        par = self.choose_parent(i, new, new_clear)
-        k = tree.add(new, par.index, par.cost, new_clear)
+        new = np.array([step.x, step.y])
+        par = self.choose_parent(i, new, step.clear)
+        k = tree.add(new, par.index, par.cost, step.clear)
         self.rewire(k, par)
         had = bool(self.goal_nodes)
         self.try_goal(k)
