@@ -45,8 +45,11 @@ at the cruise speed, a lead time of 0.5-1.5 s; the target the previous plan head
 (one core), each plan made --repeat times (it must come out the same each time) and its least time
 counted: on a shared machine that is the one least disturbed. The map's own caches (visibility
 graph, clearance grid) are built with the map, as the node builds them when a water map arrives;
-what a plan's points see is forgotten before each repetition. Leg quality: each successful leg without key nodes against
-the visibility-graph optimum between its ends. Per map: median / p95 / max of the CPU time.
+what a plan's points see is forgotten before each repetition. Leg quality: leg/opt over every
+successful leg without key nodes; "searched" over those the RRT searched for (not the straight
+ones, nor those along the graph's path: "legs (graph)" counts them, the plan's RRT iteration
+budget spent or the RRT without a solution), each against the visibility-graph optimum between
+its ends. Per map: median / p95 / max of the CPU time.
 
 Progress goes to stderr; tables to stdout.
 """
@@ -338,16 +341,24 @@ def node_plan(world, vis, node: PlannerNodeSettings, rrt_base: RrtSettings, orde
                                     sprint_speed_mps=node.boat_speed_mps if node.sprint else None, motion=motion))
 
 
-def leg_ratios(vis: VisibilityGraph, plan) -> list[float]:
-    """Length / visibility-graph optimum of each successful leg without key nodes."""
+def leg_ratios(vis: VisibilityGraph, plan, searched: bool = False) -> list[float]:
+    """Length / visibility-graph optimum of each successful leg without key nodes (searched: only
+    those the RRT searched for, not the straight ones nor those along the graph's path)."""
     out = []
     for leg in plan.legs:
         if not leg.success or leg.key_points or len(leg.path) < 2:
+            continue
+        if searched and (leg.iterations == 0 or leg.failure_reason):
             continue
         opt = vis.shortest_path(leg.path[0], leg.path[-1]).length_m
         if math.isfinite(opt) and opt > 1e-6:
             out.append(leg.length_m / opt)
     return out
+
+
+def graph_legs(plan) -> int:
+    """Legs along the visibility graph's path (the plan's RRT budget spent, or the RRT found nothing)."""
+    return sum(1 for leg in plan.legs if leg.success and "visibility-graph path" in leg.failure_reason)
 
 
 def pct(xs, q: float) -> float:
@@ -383,28 +394,34 @@ def run_missions(name: str, map_index: int, plans: int, repeat: int = 1) -> dict
                      "planned": plan.planned_count if plan.success else 0, "cpu_ms": 1e3 * cpu, "wall_ms": 1e3 * wall,
                      "length_m": plan.length_m if plan.success else math.nan, "legs": len(plan.legs),
                      "escaped": plan.start_escaped, "sprinted": plan.sprinted, "leg_ratios": leg_ratios(vis, plan),
-                     "failure": plan.failure_reason})
+                     "searched_leg_ratios": leg_ratios(vis, plan, searched=True), "graph_legs": graph_legs(plan),
+                     "iterations": plan.iterations, "failure": plan.failure_reason})
         progress(f"[missions {name}] plan {k}: {len(ids)} targets, {'ok' if plan.success else 'FAILED'} "
                  f"{rows[-1]['planned']} planned, {rows[-1]['cpu_ms']:.0f} ms cpu"
                  + (f" ({plan.failure_reason})" if not plan.success else ""))
     cpu = [r["cpu_ms"] for r in rows]
     ratios = [x for r in rows for x in r["leg_ratios"]]
+    searched = [x for r in rows for x in r["searched_leg_ratios"]]
     return {"plans": len(rows), "succeeded": sum(r["success"] for r in rows),
             "targets": sum(r["targets"] for r in rows), "planned": sum(r["planned"] for r in rows),
             "cpu_ms_median": median(cpu), "cpu_ms_p95": pct(cpu, 95.0), "cpu_ms_max": max(cpu),
             "wall_ms_median": median([r["wall_ms"] for r in rows]),
+            "legs": sum(r["legs"] for r in rows), "graph_legs": sum(r["graph_legs"] for r in rows),
             "leg_ratio_median": median(ratios), "leg_ratio_max": max(ratios) if ratios else math.nan,
+            "searched_leg_ratio_median": median(searched), "searched_leg_ratio_p95": pct(searched, 95.0),
             "legs_compared": len(ratios), "visibility_graph_cpu_ms": 1e3 * vis_cpu, "rows": rows}
 
 
 def print_missions(results: dict) -> None:
     print("\n== whole-mission plans (plan_mission as the node calls it; CPU time of the thread, ms) ==")
     print(f"{'map':14s} {'plans':>6s} {'ok':>4s} {'planned':>9s} {'median':>8s} {'p95':>8s} {'max':>8s} "
-          f"{'leg/opt med':>12s} {'leg/opt max':>12s}")
+          f"{'leg/opt med':>12s} {'leg/opt max':>12s} {'searched med/p95':>17s} {'legs (graph)':>13s}")
     for name, r in results.items():
         print(f"{name:14s} {r['plans']:>6d} {r['succeeded']:>4d} {r['planned']:>4d}/{r['targets']:<4d} "
               f"{fmt(r['cpu_ms_median'], 0):>8s} {fmt(r['cpu_ms_p95'], 0):>8s} {fmt(r['cpu_ms_max'], 0):>8s} "
-              f"{fmt(r['leg_ratio_median'], 3):>12s} {fmt(r['leg_ratio_max'], 3):>12s}")
+              f"{fmt(r['leg_ratio_median'], 3):>12s} {fmt(r['leg_ratio_max'], 3):>12s} "
+              f"{fmt(r.get('searched_leg_ratio_median'), 3):>8s}/{fmt(r.get('searched_leg_ratio_p95'), 3):<8s} "
+              f"{r.get('legs', 0):>6d} ({r.get('graph_legs', 0)})")
     paper = [x["cpu_ms"] for n, r in results.items() if n != "harbour" for x in r["rows"]]
     if paper:
         print(f"{'paper maps':14s} {len(paper):>6d} {'':>4s} {'':>9s} {fmt(median(paper), 0):>8s} "

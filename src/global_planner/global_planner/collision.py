@@ -179,7 +179,8 @@ class CollisionWorld:
             self._edges.append(edges)
         self.obstacle_count = len(self._shapes)            # reefs + the boundary
         self._grid: ClearanceGrid | None = None
-        self._near_groups: dict[float, list[tuple[int, ...]]] = {}
+        self._near_groups: dict[tuple[float, int], tuple[int, ...]] = {}
+        self._boundaries = np.array([shp.boundary for shp in self._shapes])
         self._usable_regions: dict[float, BaseGeometry] = {}
 
     @property
@@ -368,23 +369,22 @@ class CollisionWorld:
 
     def _groups_near(self, x: float, y: float, within_m: float) -> tuple[int, ...] | range:
         """Obstacles that may come closer than within_m to (x, y): those the nearest grid node is
-        closer to than within_m plus the way to the node (every obstacle for an unbounded or
-        far reach, or a point off the grid)."""
+        closer to than within_m plus the way to the node (every obstacle for an unbounded reach or
+        a point off the grid); kept per node."""
         grid = self.clearance_grid
         if not math.isfinite(within_m):
             return range(self.obstacle_count)
         ix, iy = round((x - grid.x0) / grid.h), round((y - grid.y0) / grid.h)
         if not (0 <= ix < grid.nx and 0 <= iy < grid.ny):
             return range(self.obstacle_count)
-        table = self._near_groups.get(within_m)
-        if table is None:
-            xx, yy = np.meshgrid(grid.x0 + grid.h * np.arange(grid.nx), grid.y0 + grid.h * np.arange(grid.ny))
-            nodes = shapely.points(xx.ravel(), yy.ravel())
+        key = (within_m, iy * grid.nx + ix)
+        near = self._near_groups.get(key)
+        if near is None:
+            node = shapely.points(grid.x0 + grid.h * ix, grid.y0 + grid.h * iy)
             reach = within_m + grid.h * math.sqrt(0.5) + 1e-9
-            near = np.stack([shapely.distance(shp.boundary, nodes) < reach for shp in self._shapes], axis=1)
-            table = [tuple(np.flatnonzero(row).tolist()) for row in near]
-            self._near_groups[within_m] = table
-        return table[iy * grid.nx + ix]
+            near = tuple(np.flatnonzero(shapely.distance(self._boundaries, node) < reach).tolist())
+            self._near_groups[key] = near
+        return near
 
     def describe(self) -> str:
         return (f"{len(self.reefs)} obstacles, clearance {self.clearance_m:.2f} m, "

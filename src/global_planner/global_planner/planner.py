@@ -50,7 +50,7 @@ from shapely.geometry import LineString, Point
 
 from .collision import CollisionWorld, polyline_length
 from .ordering import OrderResult, OrderSettings, RouteTimer, Visit, order_with
-from .rrt import CleaningPoints, RrtResult, RrtSettings, plan_rrt
+from .rrt import CleaningPoints, RrtResult, RrtSettings, leg_from_path, plan_rrt
 
 STATUS_PLANNED = 0
 STATUS_SKIPPED = 1
@@ -396,13 +396,26 @@ def plan_leg(world: CollisionWorld, a, b, rrt: RrtSettings, cleaning=None, vis=N
     (reported with failure_reason "rrt failed: ...")."""
     sp = vis.shortest_path(a, b) if vis is not None else None
     leg = plan_rrt(world, a, b, rrt, cleaning, guide=sp.path if sp is not None and sp.connected else None)
-    if leg.success or sp is None:
+    if leg.success or sp is None or not sp.connected or len(sp.path) < 2:
         return leg
-    if not sp.connected or len(sp.path) < 2 or not world.path_is_free(sp.path).ok:
+    graph = leg_from_path(world, sp.path, rrt, cleaning, time.perf_counter(),
+                          f"rrt failed ({leg.failure_reason}): visibility-graph path")
+    if not graph.success:
         return leg
-    return dataclasses.replace(leg, success=True, path=sp.path, length_m=float(sp.length_m),
-                               failure_reason=f"rrt failed ({leg.failure_reason}): visibility-graph path",
-                               key_points=(), key_node_indices=(), key_times_s=(), first_length_m=float(sp.length_m))
+    return dataclasses.replace(graph, iterations=leg.iterations, iterations_to_first_solution=-1,
+                               node_count=leg.node_count, band=leg.band, band_widenings=leg.band_widenings,
+                               wall_time_s=leg.wall_time_s + graph.wall_time_s)
+
+
+def graph_leg(world: CollisionWorld, a, b, rrt: RrtSettings, cleaning, vis, reason: str) -> RrtResult:
+    """A leg along the visibility graph's shortest path (key nodes spliced in as into an RRT's);
+    a failure when there is none."""
+    t = time.perf_counter()
+    sp = vis.shortest_path(a, b)
+    if not sp.connected or len(sp.path) < 2:
+        return RrtResult(False, np.zeros((0, 2)), math.nan, 0, -1, 0, time.perf_counter() - t,
+                         "not connected (visibility graph)")
+    return leg_from_path(world, sp.path, rrt, cleaning, t, reason)
 
 
 @dataclass(frozen=True)
@@ -453,8 +466,18 @@ class _Mission:
         return self.n_path - 1
 
     def plan_leg(self, goal, cleaning) -> RrtResult:
-        rrt = dataclasses.replace(self.req.rrt, seed=leg_seed(self.req.rrt.seed, len(self.legs)))
-        leg = plan_leg(self.req.world, self.cur, goal, rrt, cleaning, self.req.vis)
+        """The next leg, by RRT* with the leg's seed within what is left of the plan's iteration
+        budget (rrt.plan_iterations); once that is spent, along the visibility graph's path."""
+        req = self.req
+        rrt = dataclasses.replace(req.rrt, seed=leg_seed(req.rrt.seed, len(self.legs)))
+        left = rrt.plan_iterations - sum(lg.iterations for lg in self.legs)
+        if rrt.plan_iterations and req.vis is not None and left <= 0:
+            leg = graph_leg(req.world, self.cur, goal, rrt, cleaning, req.vis,
+                            f"the plan's {rrt.plan_iterations} RRT iterations are spent: visibility-graph path")
+        else:
+            if rrt.plan_iterations and req.vis is not None:
+                rrt = dataclasses.replace(rrt, max_iterations=min(rrt.max_iterations, left))
+            leg = plan_leg(req.world, self.cur, goal, rrt, cleaning, req.vis)
         self.legs.append(leg)
         return leg
 

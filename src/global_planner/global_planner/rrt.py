@@ -93,6 +93,10 @@ class RrtSettings:
     use_key_nodes: bool = field(default=False, metadata=_spec("improvement: cleaning points replace key nodes (Figure 4)"))
     key_node_radius_m: float = field(default=0.8, metadata=_spec("a cleaning point this close to the path becomes a key node [m]", 0.0, 1e4))
     use_shortcut: bool = field(default=False, metadata=_spec("improvement: greedy shortcutting of the final path"))
+    plan_iterations: int = field(default=400, metadata=_spec(
+        "mission plans (plan_mission): the iterations all legs of one plan may use together; the legs after it "
+        "follow the visibility graph's shortest path (the plan is made again before the boat gets there); "
+        "0 = no budget", 0, 10_000_000))
     corner_cut_passes: int = field(default=3, metadata=_spec(
         "with use_shortcut: passes of partial shortcuts over the shortcut path's corners (cut_corners); "
         "0 = the greedy shortcut only", 0, 50))
@@ -724,7 +728,21 @@ def _fail(reason: str, t_start: float, search: _Search | None = None) -> RrtResu
 def _finish(world: CollisionWorld, search: _Search, st: RrtSettings, cleaning: CleaningPoints | None,
             t_start: float) -> RrtResult:
     """The best solution with the key nodes spliced in and shortcut, checked with exact geometry."""
-    path = search.best_path()
+    res = leg_from_path(world, search.best_path(), st, cleaning, t_start)
+    if not res.success:
+        return _fail(res.failure_reason, t_start, search)
+    return dataclasses.replace(res, iterations=search.iterations, iterations_to_first_solution=search.first_it,
+                               node_count=search.tree.n, band=search.sampler.band,
+                               band_widenings=search.sampler.widenings, first_length_m=search.first_len,
+                               wall_time_s=time.perf_counter() - t_start)
+
+
+def leg_from_path(world: CollisionWorld, path: np.ndarray, st: RrtSettings, cleaning: CleaningPoints | None,
+                  t_start: float, reason: str = "") -> RrtResult:
+    """A leg along a collision-free path start ... goal (the tree's best branch, or a path from
+    elsewhere: the visibility graph's): the cleaning points spliced in (use_key_nodes), shortcut
+    and its corners cut (use_shortcut), checked with exact geometry; reason goes into
+    failure_reason of a success (where the path came from)."""
     keys_c: tuple[int, ...] = ()
     keys_p: tuple[int, ...] = ()
     if st.use_key_nodes and cleaning is not None and len(cleaning.xy):
@@ -737,14 +755,14 @@ def _finish(world: CollisionWorld, search: _Search, st: RrtSettings, cleaning: C
         path, keys_p = sc.path, sc.keep
     check_ = world.path_is_free(path)
     if not check_.ok:
-        return _fail(f"internal: final exact collision check failed ({check_.reason})", t_start, search)
+        return _fail(f"internal: final exact collision check failed ({check_.reason})", t_start)
     key_times = ()
     if keys_p and cleaning is not None:
         s_path = _arc_lengths(path)
         key_times = tuple(float(cleaning.t0_s + s_path[pi] / cleaning.speed_mps) for pi in keys_p)
-    return RrtResult(True, path, polyline_length(path), search.iterations, search.first_it, search.tree.n,
-                     time.perf_counter() - t_start, "", keys_c, keys_p, key_times, search.sampler.band,
-                     search.sampler.widenings, search.first_len)
+    length = polyline_length(path)
+    return RrtResult(True, path, length, 0, 0, 1, time.perf_counter() - t_start, reason, keys_c, keys_p, key_times,
+                     None, 0, length)
 
 
 def plan_rrt(world: CollisionWorld, start, goal, settings: RrtSettings = RrtSettings(),
