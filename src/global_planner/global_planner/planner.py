@@ -443,9 +443,10 @@ class _Mission:
     """The plan being built: the path so far, the legs, the targets collected and skipped, where
     and when the boat is."""
 
-    def __init__(self, req: PlanRequest, start: StartPoint, timer: RouteTimer | None) -> None:
+    def __init__(self, req: PlanRequest, start: StartPoint, timer: RouteTimer | None, budget: int) -> None:
         self.req = req
         self.timer = timer
+        self.budget = budget                   # RRT iterations the legs may use together
         self.pieces: list[np.ndarray] = [np.asarray(start.prefix).reshape(-1, 2)] if start.prefix else []
         self.n_path = len(start.prefix)
         self.key_pos: list[int] = []           # index into the concatenated path, per collected target
@@ -470,7 +471,7 @@ class _Mission:
         budget (rrt.plan_iterations); once that is spent, along the visibility graph's path."""
         req = self.req
         rrt = dataclasses.replace(req.rrt, seed=leg_seed(req.rrt.seed, len(self.legs)))
-        left = rrt.plan_iterations - sum(lg.iterations for lg in self.legs)
+        left = self.budget - sum(lg.iterations for lg in self.legs)
         if rrt.plan_iterations and req.vis is not None and left <= 0:
             leg = graph_leg(req.world, self.cur, goal, rrt, cleaning, req.vis,
                             f"the plan's {rrt.plan_iterations} RRT iterations are spent: visibility-graph path")
@@ -649,11 +650,12 @@ class _Prepared:
     def skips(self) -> bool:
         return self.ordered is not None and len(self.ordered.result.skipped) > 0
 
-    def plan(self) -> MissionPlan:
+    def plan(self, budget: int) -> MissionPlan:
+        """The legs, within budget RRT iterations together (rrt.plan_iterations: what is left of it)."""
         if self.failed is not None:
             return self.failed
         ordered = self.ordered
-        mission = _Mission(self.req, self.start, ordered.timer if ordered is not None else None)
+        mission = _Mission(self.req, self.start, ordered.timer if ordered is not None else None, budget)
         if ordered is not None:
             mission.skipped.extend(_skipped(s.track_id, s.reason) for s in ordered.result.skipped)
             remaining = [v.track_id for v in ordered.result.visits]
@@ -675,22 +677,27 @@ def plan_mission(req: PlanRequest) -> MissionPlan:
     change the choice: when the cruise order skips a target and the sprint order visits more, the
     sprint plan comes first and is taken at once when it collects more than the cruise order
     visits; the sprint plan is not made when its order visits no more than the cruise plan
-    collects."""
+    collects. The cruise and the sprint plan share the RRT iteration budget (rrt.plan_iterations)."""
     t0 = time.perf_counter()
+    budget = req.rrt.plan_iterations
+
+    def left() -> int:                     # the plan's RRT iterations not used by a plan made already
+        return budget - (fast_plan.iterations if fast_plan is not None else 0)
+
     cruise = _Prepared(req)
     fast = _Prepared(req.sprinting()) if req.sprints and cruise.skips else None
     fast_plan = None
     if fast is not None and fast.failed is None and fast.visit_count > cruise.visit_count:
-        fast_plan = fast.plan()
+        fast_plan = fast.plan(budget)
         if fast_plan.success and fast_plan.planned_count > cruise.visit_count:
             return dataclasses.replace(fast_plan, planning_time_s=time.perf_counter() - t0, sprinted=True)
-    plan = cruise.plan()
+    plan = cruise.plan(left())
     if not req.sprints or not plan.success or plan.planned_count == len(plan.targets):
         return dataclasses.replace(plan, planning_time_s=time.perf_counter() - t0)
     if fast is None:
         fast = _Prepared(req.sprinting())
     if fast_plan is None and fast.failed is None and fast.visit_count > plan.planned_count:
-        fast_plan = fast.plan()
+        fast_plan = fast.plan(budget - plan.iterations)
     if fast_plan is not None and fast_plan.success and fast_plan.planned_count > plan.planned_count:
         return dataclasses.replace(fast_plan, planning_time_s=time.perf_counter() - t0, sprinted=True)
     return dataclasses.replace(plan, planning_time_s=time.perf_counter() - t0)
