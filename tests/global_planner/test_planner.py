@@ -445,3 +445,39 @@ def test_a_sprint_that_cannot_collect_more_leaves_the_cruise_plan(world, vis):
     sprint = plan_mission(dataclasses.replace(req, sprint_speed_mps=0.8))
     assert cruise.success and cruise.planned_count == 1 and not sprint.sprinted
     assert _same_plan(cruise, sprint)
+
+
+@pytest.mark.parametrize("budget", [0, 1, 60])
+def test_the_plans_rrt_iterations_stay_within_its_budget_the_rest_follows_the_graph(world, vis, budget):
+    q = drifting_floaters()
+    rrt = dataclasses.replace(RRT, plan_iterations=budget)
+    plan = plan_mission(PlanRequest(world, PAPER.start_xy, 0.0, PAPER.final_target, q, rrt, SPEED, vis=vis,
+                                    reach_tolerance_m=0.35))
+    assert plan.success and plan.planned_count >= 4
+    assert_path_clear(world, plan.path, PAPER.start_xy, PAPER.final_target)
+    graph = [lg for lg in plan.legs if "visibility-graph path" in lg.failure_reason]
+    if budget == 0:                                    # no budget: every leg is the RRT's
+        assert not graph
+        return
+    assert sum(lg.iterations for lg in plan.legs) <= budget
+    assert graph                                       # what the budget did not cover follows the graph
+    for lg in graph:
+        # the graph's optimum (key nodes spliced in may add to it; the corner cuts may take off what
+        # the graph's corners, offset_m outside the buffers, add: at most the offset times the turn)
+        opt = vis.shortest_path(lg.path[0], lg.path[-1]).length_m
+        slack = 2.0 * np.pi * vis.offset_m * len(world.reefs)
+        assert lg.length_m >= opt - slack and (lg.key_points or lg.length_m <= opt + 1e-6)
+
+
+def test_a_graph_leg_collects_the_cleaning_points_it_passes(world, vis):
+    # a floater 0.3 m beside the way round reef_a, drifting with the boat: spliced in as a key node
+    from global_planner.planner import graph_leg
+    from global_planner.rrt import CleaningPoints
+    sp = vis.shortest_path((1.0, 1.0), (5.0, 1.0))
+    mid = sp.path[len(sp.path) // 2] + (0.0, 0.3)
+    t_mid = float(np.sum(np.linalg.norm(np.diff(sp.path[:len(sp.path) // 2 + 1], axis=0), axis=1))) / SPEED
+    cp = CleaningPoints(np.array([mid]), np.zeros((1, 2)), 0.0, SPEED)
+    leg = graph_leg(world, (1.0, 1.0), (5.0, 1.0), RRT, cp, vis, "graph")
+    assert leg.success and leg.failure_reason == "graph" and leg.key_points == (0,)
+    assert np.allclose(leg.path[leg.key_node_indices[0]], mid) and leg.key_times_s[0] == pytest.approx(t_mid, abs=2.0)
+    assert world.path_is_free(leg.path).ok
