@@ -26,7 +26,10 @@
    the intercept is solved again with the leg's detour ratio and the leg planned once more. Cleaning points the leg
    passes (key nodes, Figure 4) count as collected there. A target whose leg finds no path is
    skipped with the RRT*'s reason; the mission goes on from the same point. Leg k of a plan uses
-   the RRT seed ``leg_seed(rrt.seed, k)``.
+   the RRT seed ``leg_seed(rrt.seed, k)`` and samples in the corridor round the visibility
+   graph's path (``plan_leg``). The legs of a plan share ``rrt.plan_iterations`` RRT iterations;
+   the legs after them follow the visibility graph's path (the boat gets there only after the
+   plan has been made again).
 4. The final leg ends at the final target; when it fails the mission fails (with the reason).
    The concatenated path is checked again with exact geometry. Never a path through a reef.
 5. Sprint (``sprint_speed_mps``): a plan that skips a target is made once more with intercepts

@@ -1,13 +1,17 @@
 """Traditional and improved RRT* (paper section 3), pure numpy + shapely.
 
-``plan_rrt(world, start, goal, settings, cleaning=None) -> RrtResult``
+``plan_rrt(world, start, goal, settings, cleaning=None, guide=None) -> RrtResult``
 
-RRT*: sample, nearest node, steer by ``step_size_m``, choose the cheapest collision-free parent
-among the nodes within the rewire radius r(n) = min(gamma (log n / n)^(1/2), rewire_radius_max_m),
-then rewire those neighbours through the new node when that is cheaper (costs propagate to the
-subtree). A node within ``goal_tolerance_m`` of the goal with a free segment to it is a solution;
-after the first one the search goes on for ``refine_iterations`` (or until ``max_iterations`` /
-``time_budget_s``) and returns the cheapest.
+RRT*: sample (from the free space with ``sample_free``), nearest node, steer by ``step_size_m``,
+choose the cheapest collision-free parent among the nodes within the rewire radius
+r(n) = min(gamma (log n / n)^(1/2), rewire_radius_max_m), then rewire those neighbours through the
+new node when that is cheaper (costs propagate to the subtree). A node within ``goal_tolerance_m``
+of the goal with a free segment to it is a solution; after the first one the search goes on for
+``refine_iterations`` (or until ``max_iterations``) and returns the cheapest. Budgets are
+iterations, so a result depends on the inputs and the seed only; ``time_budget_s`` (off by
+default) is the one exception. The loop is ``_Search.extend``: ``_Sampler.draw``, nearest,
+``steer``, ``choose_parent``, add, ``rewire``, ``try_goal``; segment checks use the clearance
+grid of ``CollisionWorld`` (each tree node keeps its clearance bound) before shapely.
 
 The paper's improvements, each behind its own switch so they can be ablated one by one:
 
