@@ -43,7 +43,7 @@ from dwa_controller.segments import TRACK_CONFIRMED, CollectedEvent, PlanInput, 
 from global_planner import replan as rp
 from global_planner.collision import CollisionSettings, CollisionWorld
 from global_planner.ordering import OrderSettings
-from global_planner.planner import STATUS_PLANNED, BoatMotion, heading_target, plan_mission
+from global_planner.planner import STATUS_PLANNED, BoatMotion, PlanRequest, heading_target, plan_mission
 from global_planner.replan import PlannerNodeSettings, ReplanInputs, ReplanPolicy, leg_settings
 from global_planner.rrt import RrtSettings
 from global_planner.visibility import VisibilityGraph
@@ -201,13 +201,13 @@ class ClosedLoop:
         heading = heading_target(self.policy.plan, ids)
         motion = BoatMotion(b.yaw, tuple(float(v) for v in self.world.boat_ground_velocity()), b.r,
                             turn_rate_radps=s.turn_rate_radps)
-        return plan_mission(self.cworld, np.array([b.x, b.y]), t, d.final_xy, query if ids else None, rrt,
-                            s.boat_speed_mps * s.cruise_speed_fraction, vis=self.vis, track_ids=ids,
-                            order=self.s.order, allow_start_escape=s.allow_start_escape,
-                            reach_tolerance_m=s.reach_tolerance_m,
-                            prefer_first=heading.track_id if heading is not None else None,
-                            prefer_first_xy=heading.xy if heading is not None else None,
-                            sprint_speed_mps=s.boat_speed_mps if s.sprint else None, motion=motion)
+        return plan_mission(PlanRequest(self.cworld, np.array([b.x, b.y]), t, d.final_xy, query if ids else None, rrt,
+                                        s.boat_speed_mps * s.cruise_speed_fraction, vis=self.vis, track_ids=ids,
+                                        order=self.s.order, allow_start_escape=s.allow_start_escape,
+                                        reach_tolerance_m=s.reach_tolerance_m,
+                                        prefer_first=heading.track_id if heading is not None else None,
+                                        prefer_first_xy=heading.xy if heading is not None else None,
+                                        sprint_speed_mps=s.boat_speed_mps if s.sprint else None, motion=motion))
 
     # -------------------------------------------------------------------------------- controller
     def _inputs(self, t: float) -> ControllerInputs:

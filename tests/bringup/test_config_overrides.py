@@ -101,9 +101,6 @@ def test_a_restated_default_and_an_unknown_key_are_caught(tmp_path):
 
 
 FILES = sorted(n for n in NODES if (CONFIG_DIR / f"{n}.yaml").is_file())
-# The RRT and cleaning-order keys of global_planner.yaml are reduced to overrides together with the
-# planner core; until then they restate defaults.
-PENDING = {("global_planner", "RrtSettings"), ("global_planner", "OrderSettings")}
 
 
 @pytest.mark.parametrize("node", FILES)
@@ -112,8 +109,7 @@ def test_parameter_files_name_only_declared_parameters(node):
 
 
 @pytest.mark.parametrize("node,settings", [
-    pytest.param(n, c.__name__, marks=[pytest.mark.xfail(strict=True, reason="pending")] if (n, c.__name__) in PENDING else [])
-    for n in FILES for c in dict.fromkeys(cls for _p, cls in node_bindings(NODES[n]))])
+    (n, c.__name__) for n in FILES for c in dict.fromkeys(cls for _p, cls in node_bindings(NODES[n]))])
 def test_parameter_files_hold_overrides_only(node, settings):
     same = [key for key, cls in restated(node)[0] if cls == settings]
     assert not same, f"{node}.yaml restates {settings} defaults (delete them, or change the default): {same}"

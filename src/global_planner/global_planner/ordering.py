@@ -37,6 +37,7 @@ import numpy as np
 from drift_predictor.query import Intercept
 
 from .collision import CollisionWorld, check
+from .tracks import TrackTable
 
 
 @dataclass(frozen=True)
@@ -86,6 +87,36 @@ class Skipped:
     reason: str
 
 
+@dataclass(frozen=True, eq=False)
+class Meetings:
+    """RouteTimer.legs: the meetings of one target from several departures."""
+    t_s: np.ndarray                    # (M,) meeting times [s], NaN where there is none
+    xy: np.ndarray                     # (M, 2) meeting points [m]
+
+
+@dataclass(frozen=True)
+class Route:
+    """RouteTimer.route: a timed order."""
+    final_time_s: float                # arrival at the final target [s] (inf when infeasible)
+    intercepts: tuple                  # the intercepts up to the first infeasible leg
+
+
+@dataclass(frozen=True)
+class Retimed:
+    """RouteTimer.retime: an order timed with detour ratios between the actual points."""
+    final_time_s: float
+    visits: tuple[Visit, ...]
+    skipped: tuple[Skipped, ...]
+
+
+@dataclass(frozen=True)
+class ScoredOrder:
+    """The best order of the exact search, with its size and final arrival time."""
+    order: tuple[int, ...]             # target indices (into RouteTimer.ids)
+    size: int
+    final_time_s: float
+
+
 @dataclass(frozen=True)
 class OrderResult:
     visits: tuple[Visit, ...]          # in visiting order
@@ -114,6 +145,7 @@ class RouteTimer:
         self.wait_step_s = float(wait_step_s)
         self.max_wait_s = float(max_wait_s)
         self.spare_time_s = float(spare_time_s)
+        self.tracks = TrackTable(query)
         ids = list(query.track_ids()) if track_ids is None else [int(i) for i in track_ids]
         self.skipped: list[Skipped] = []
         self.ids: list[int] = []
@@ -131,6 +163,8 @@ class RouteTimer:
         self.sites = sites
         self.ratio = self._ratios(sites)
         self.last_reason: dict[int, str] = {}
+        self._legs: dict[tuple, tuple] = {}      # leg() memo: (site, k, t, x, y) -> (intercept, reason)
+        self._intercepts: dict[tuple, object] = {}   # intercept() memo: (tid, t, x, y, ratio) -> intercept
 
     # ------------------------------------------------------------------ detour ratios
     def _ratios(self, pts: np.ndarray) -> np.ndarray:
@@ -183,48 +217,86 @@ class RouteTimer:
         return True
 
     def _reachable_free(self, tid: int, ic, from_xy, t_s: float, speed: float):
-        """The earliest meeting at a usable point: the intercept itself when it is free, else the
-        first later moment the floater has drifted to a usable point the boat can be at by then (it
-        waits or follows): scanned in wait_step_s steps, then bisected to the exact moment. Exact
-        moments keep arrival times monotone (FIFO), so the DP stays exact with intercepts near reefs."""
+        """The earliest meeting at a usable point: the intercept itself when it is usable, else
+        the first later moment the floater has drifted to a usable point the boat can be at by
+        then (it waits or follows), see _wait_until_usable."""
         if ic is None or self.world is None or self._usable(ic.xy):
             return ic
-        limit = min(self.query.limit_s(tid), ic.t_s + self.max_wait_s)
-        from_xy = np.asarray(from_xy, dtype=float)
-
-        def ok(t: float) -> bool:
-            xy, _ = self.query.position(tid, t)
-            return self._usable(xy) and float(np.hypot(*(np.asarray(xy) - from_xy))) <= speed * (t - t_s) + 1e-9
-
-        # the scan, vectorised: every wait step up to the limit at once
-        ts = float(ic.t_s) + self.wait_step_s * np.arange(1, int((limit - float(ic.t_s)) / self.wait_step_s) + 1)
-        if ts.size == 0:
-            return ic
-        pts = np.array([self.query.position(tid, float(t))[0] for t in ts], dtype=float).reshape(-1, 2)
-        good = self.world.points_usable(pts, self.reach_tolerance_m) & \
-            (np.hypot(pts[:, 0] - from_xy[0], pts[:, 1] - from_xy[1]) <= speed * (ts - t_s) + 1e-9)
-        hit = np.flatnonzero(good)
-        if hit.size == 0:
+        t, xy = np.array([float(ic.t_s)]), np.asarray(ic.xy, dtype=float).reshape(1, 2).copy()
+        if not self._wait_until_usable(tid, t, xy, np.asarray(from_xy, dtype=float).reshape(1, 2),
+                                       np.array([float(t_s)]), np.array([float(speed)]))[0]:
             return ic                  # still blocked: _feasible reports it
-        k = int(hit[0])
-        lo, hi = (float(ts[k - 1]) if k > 0 else float(ic.t_s)), float(ts[k])
-        for _ in range(20):            # wait_step_s / 2**20: microseconds
-            mid = 0.5 * (lo + hi)
-            lo, hi = (lo, mid) if ok(mid) else (mid, hi)
-        xy, cov = self.query.position(tid, hi)
-        return type(ic)(tid, float(hi), np.asarray(xy, dtype=float), np.asarray(cov, dtype=float))
+        xy_t, cov = self.query.position(tid, float(t[0]))
+        return type(ic)(tid, float(t[0]), np.asarray(xy_t, dtype=float), np.asarray(cov, dtype=float))
+
+    def _wait_until_usable(self, tid: int, t: np.ndarray, xy: np.ndarray, from_xy: np.ndarray, t_s: np.ndarray,
+                           speed: np.ndarray) -> np.ndarray:
+        """For meetings (t (M,), xy (M, 2)) at points that are not usable, with the boat leaving
+        from_xy at t_s at speed: the first later moment the floater is at a usable point the boat
+        can be at by then, scanned in wait_step_s steps up to max_wait_s (and the prediction's
+        limit), then narrowed to the exact moment (16 parts, 5 times: wait_step_s / 16**5; exact
+        moments keep arrival times monotone, FIFO, so the DP stays exact with intercepts near reefs). t and xy are updated in place
+        where one is found; (M,) found."""
+        steps = np.floor((np.minimum(self.query.limit_s(tid), t + self.max_wait_s) - t) / self.wait_step_s)
+        steps = np.where(np.isfinite(steps), np.maximum(steps, 0.0), 0.0).astype(int)
+        found = np.zeros(len(t), dtype=bool)
+        if steps.max(initial=0) == 0:
+            return found
+        k = np.arange(1, steps.max() + 1)
+        ts = t[:, None] + self.wait_step_s * k[None, :]                        # (M, K) the scan
+        good = (k[None, :] <= steps[:, None]) & self._can_meet(tid, ts, from_xy, t_s, speed)
+        found = good.any(axis=1)
+        rows = np.flatnonzero(found)
+        first = np.argmax(good[rows], axis=1)
+        lo = np.where(first > 0, ts[rows, np.maximum(first - 1, 0)], t[rows])
+        hi = ts[rows, first]
+        frac = np.arange(1, 16) / 16.0
+        for _ in range(5):                                                       # wait_step_s / 16**5
+            mid = lo[:, None] + (hi - lo)[:, None] * frac[None, :]                # (R, 15) inside the bracket
+            ok = self._can_meet(tid, mid, from_xy[rows], t_s[rows], speed[rows])
+            i = np.where(ok.any(axis=1), np.argmax(ok, axis=1), 15)              # the first that can meet
+            r = np.arange(len(rows))
+            hi = np.where(i < 15, mid[r, np.minimum(i, 14)], hi)
+            lo = np.where(i > 0, mid[r, np.maximum(i - 1, 0)], lo)
+        t[rows] = hi
+        xy[rows] = self.tracks.positions(tid, hi)
+        return found
+
+    def _can_meet(self, tid: int, ts: np.ndarray, from_xy: np.ndarray, t_s: np.ndarray, speed: np.ndarray) -> np.ndarray:
+        """(M, K): at ts[i, j] the floater is at a usable point the boat (from from_xy[i] at t_s[i]
+        at speed[i]) can be at by then."""
+        pts = self.tracks.positions(tid, ts.ravel()).reshape(*ts.shape, 2)
+        usable = self.world.points_usable(pts.reshape(-1, 2), self.reach_tolerance_m).reshape(ts.shape)
+        dist = np.hypot(pts[..., 0] - from_xy[:, None, 0], pts[..., 1] - from_xy[:, None, 1])
+        return usable & (dist <= speed[:, None] * (ts - t_s[:, None]) + 1e-9)
 
     def _usable(self, xy) -> bool:
-        return bool(self.world.points_usable(np.asarray(xy, dtype=float).reshape(1, 2), self.reach_tolerance_m)[0])
+        return self.world.point_usable(xy, self.reach_tolerance_m)
 
     def intercept(self, tid: int, from_xy, t_s: float, ratio: float):
-        """Earliest usable meeting with the boat at speed / ratio, or None."""
-        speed = self.speed / ratio
-        ic = self.query.earliest_intercept(tid, from_xy, speed, t_s)
-        return self._reachable_free(tid, ic, from_xy, t_s, speed)
+        """Earliest usable meeting with the boat at speed / ratio, or None (memoised)."""
+        key = (tid, float(t_s), float(from_xy[0]), float(from_xy[1]), float(ratio))
+        if key not in self._intercepts:
+            speed = self.speed / ratio
+            ic = self.query.earliest_intercept(tid, from_xy, speed, t_s)
+            self._intercepts[key] = self._reachable_free(tid, ic, from_xy, t_s, speed)
+        return self._intercepts[key]
 
     def leg(self, from_site: int, from_xy, t_s: float, k: int):
-        """Intercept of target index k (into self.ids) from a site, or None (reason in last_reason)."""
+        """Intercept of target index k (into self.ids) from a site, or None (reason in last_reason).
+        Memoised: the same leg asked again (orders sharing a prefix) is answered from the memo."""
+        tid = self.ids[k]
+        key = (from_site, k, float(t_s), float(from_xy[0]), float(from_xy[1]))
+        hit = self._legs.get(key)
+        if hit is None:
+            ic = self._leg(from_site, from_xy, t_s, k)
+            hit = (ic, None if ic is not None else self.last_reason.get(tid))
+            self._legs[key] = hit
+        elif hit[1] is not None:
+            self.last_reason[tid] = hit[1]
+        return hit[0]
+
+    def _leg(self, from_site: int, from_xy, t_s: float, k: int):
         tid = self.ids[k]
         r = self.ratio[from_site, k + 1]
         if not math.isfinite(r):
@@ -233,21 +305,77 @@ class RouteTimer:
         ic = self.intercept(tid, from_xy, t_s, r)
         return ic if self._feasible(tid, ic) else None
 
+    def legs(self, ks: np.ndarray, from_sites: np.ndarray, from_xy: np.ndarray, t_s: np.ndarray) -> Meetings:
+        """leg(from_sites[i], from_xy[i], t_s[i], ks[i]) for M legs at once ((M,) target indices,
+        sites, times, (M, 2) points), the same rules with one vectorised intercept solve per
+        target (TrackTable) and the checks of all of them together; NaN where leg() gives None (a
+        reason in last_reason)."""
+        ks, from_sites = np.asarray(ks), np.asarray(from_sites)
+        m = len(ks)
+        t, xy = np.full(m, np.nan), np.full((m, 2), np.nan)
+        ratio = self.ratio[from_sites, ks + 1]
+        speed = self.speed / ratio
+        for k in np.unique(ks):
+            tid = self.ids[int(k)]
+            rows = (ks == k).nonzero()[0]
+            reach = rows[np.isfinite(ratio[rows])]
+            if len(reach) < len(rows):
+                self.last_reason[tid] = "not reachable around the obstacles"
+            t[reach] = self.tracks.earliest_intercepts(tid, from_xy[reach], speed[reach], t_s[reach])
+            met = reach[np.isfinite(t[reach])]
+            if len(met) < len(reach):
+                self.last_reason[tid] = "no intercept before the end of its prediction from this leg"
+            xy[met] = self.tracks.positions(tid, t[met])
+        idx = np.isfinite(t).nonzero()[0]
+        if self.world is not None and len(idx):
+            tt, pp = t[idx], xy[idx]
+            ok = self._batch_feasible(ks[idx], tt, pp, from_xy[idx], t_s[idx], speed[idx])
+            t[idx], xy[idx] = np.where(ok, tt, np.nan), pp
+        return Meetings(t, xy)
+
+    def _batch_feasible(self, ks: np.ndarray, t: np.ndarray, xy: np.ndarray, from_xy: np.ndarray, t_s: np.ndarray,
+                        speed: np.ndarray) -> np.ndarray:
+        """_reachable_free and _feasible for the intercepts (t, xy) of legs() (targets ks):
+        meetings at points that are not usable wait for the floater (t and xy updated in place);
+        (M,) feasible."""
+        world, reach = self.world, self.reach_tolerance_m
+        wait = ~world.points_usable(xy, reach)
+        for k in np.unique(ks[wait]):
+            rows = (wait & (ks == k)).nonzero()[0]
+            tw, xyw = t[rows], xy[rows]
+            self._wait_until_usable(self.ids[int(k)], tw, xyw, from_xy[rows], t_s[rows], speed[rows])
+            t[rows], xy[rows] = tw, xyw
+        ok = world.snappable(xy, reach)
+        for a in (~ok).nonzero()[0]:
+            self.last_reason[self.ids[int(ks[a])]] = f"intercept {world.where_blocked(xy[a])}"
+        if self.spare_time_s > 0.0:
+            later = np.empty_like(xy)
+            for k in np.unique(ks):
+                rows = (ks == k).nonzero()[0]
+                later[rows] = self.tracks.positions(self.ids[int(k)], t[rows] + self.spare_time_s)
+            late = ok & ~world.points_usable(later, reach)
+            for a in late.nonzero()[0]:
+                self.last_reason[self.ids[int(ks[a])]] = (
+                    f"no time to spare: {self.spare_time_s:g} s after the intercept the floater is out of reach "
+                    f"({world.where_blocked(later[a])})")
+            ok &= ~late
+        return ok
+
     def final_time(self, from_site: int, from_xy, t_s: float) -> float:
         r = self.ratio[from_site, len(self.ids) + 1]
         return t_s + r * float(np.hypot(*(self.final_xy - np.asarray(from_xy)))) / self.speed
 
-    def route(self, order: Sequence[int]) -> tuple[float, list]:
+    def route(self, order: Sequence[int]) -> Route:
         """Final arrival time and intercepts for target indices in this order (inf if infeasible)."""
         site, xy, t = 0, self.boat_xy, self.t0_s
         out = []
         for k in order:
             ic = self.leg(site, xy, t, k)
             if ic is None:
-                return math.inf, out
+                return Route(math.inf, tuple(out))
             out.append(ic)
             site, xy, t = k + 1, np.asarray(ic.xy, dtype=float), float(ic.t_s)
-        return self.final_time(site, xy, t), out
+        return Route(self.final_time(site, xy, t), tuple(out))
 
     def detour_intercept(self, tid: int, from_xy, t_s: float):
         """Intercept with the detour ratio measured between from_xy and the intercept itself (two
@@ -276,7 +404,7 @@ class RouteTimer:
         if not (math.isfinite(r) and math.isfinite(limit)) or limit <= t_s:
             return None
         ts = t_s + self.wait_step_s * np.arange(0, int((limit - t_s) / self.wait_step_s) + 1)
-        pts = np.array([self.query.position(tid, float(t))[0] for t in ts], dtype=float).reshape(-1, 2)
+        pts = self.tracks.positions(tid, ts)
         reach = np.hypot(pts[:, 0] - from_xy[0], pts[:, 1] - from_xy[1]) * r <= self.speed * (ts - t_s) + 1e-9
         gap = np.hypot(pts[:, 0] - near_xy[0], pts[:, 1] - near_xy[1])
         good = reach & (gap <= radius_m)
@@ -289,7 +417,7 @@ class RouteTimer:
         ic = Intercept(tid, float(ts[k]), np.asarray(xy, dtype=float), np.asarray(cov, dtype=float))
         return ic if self._feasible(tid, ic) else None
 
-    def retime(self, order: Sequence[int]) -> tuple[float, list[Visit], list[Skipped]]:
+    def retime(self, order: Sequence[int]) -> Retimed:
         """Time the order again with detour ratios measured between the actual points (two fixed-
         point passes per leg); targets that became infeasible are skipped with the reason."""
         xy, t = self.boat_xy, self.t0_s
@@ -303,20 +431,21 @@ class RouteTimer:
             visits.append(Visit(tid, float(ic.t_s), np.asarray(ic.xy, dtype=float), np.asarray(ic.cov, dtype=float)))
             xy, t = np.asarray(ic.xy, dtype=float), float(ic.t_s)
         r = self.detour_ratio(xy, self.final_xy)
-        return t + r * float(np.hypot(*(self.final_xy - xy))) / self.speed, visits, skipped
+        return Retimed(t + r * float(np.hypot(*(self.final_xy - xy))) / self.speed, tuple(visits), tuple(skipped))
 
 
 def _exact(timer: RouteTimer, first: int | None = None) -> list[int]:
     """Held-Karp on earliest arrival: the largest collectable set, then the earliest finish
     (orders starting with target index ``first`` only, when given)."""
-    return _exact_scored(timer, first)[0]
+    return list(_exact_scored(timer, first).order)
 
 
-def _exact_scored(timer: RouteTimer, first: int | None = None) -> tuple[list[int], int, float]:
-    """_exact with the best order's size and final arrival time."""
+def _exact_scored(timer: RouteTimer, first: int | None = None) -> ScoredOrder:
+    """_exact with the best order's size and final arrival time. Layer by layer (the states
+    with one target more), every next target's legs from all states of a layer in one go."""
     n = len(timer.ids)
     if n == 0:
-        return [], 0, math.inf
+        return ScoredOrder((), 0, math.inf)
     full = 1 << n
     t_at = np.full((full, n), math.inf)
     xy_at = np.zeros((full, n, 2))
@@ -326,23 +455,45 @@ def _exact_scored(timer: RouteTimer, first: int | None = None) -> tuple[list[int
         if ic is not None:
             t_at[1 << k, k] = ic.t_s
             xy_at[1 << k, k] = ic.xy
-    for mask in range(1, full):
-        for j in range(n):
-            if not (mask >> j) & 1 or not math.isfinite(t_at[mask, j]):
-                continue
-            for k in range(n):
-                if (mask >> k) & 1:
-                    continue
-                ic = timer.leg(j + 1, xy_at[mask, j], t_at[mask, j], k)
-                if ic is None:
-                    continue
-                m2 = mask | (1 << k)
-                if ic.t_s < t_at[m2, k]:
-                    t_at[m2, k] = ic.t_s
-                    xy_at[m2, k] = ic.xy
-                    prev[m2, k] = j
+    size = np.array([bin(m).count("1") for m in range(full)])
+    for layer in range(1, n):
+        masks = np.flatnonzero(size == layer)
+        rows, sj = np.nonzero(np.isfinite(t_at[masks]))
+        if len(rows):
+            _extend_layer(timer, masks[rows], sj, t_at, xy_at, prev)
+    return _best_final(timer, t_at, xy_at, prev)
+
+
+def _extend_layer(timer: RouteTimer, sm: np.ndarray, sj: np.ndarray, t_at: np.ndarray, xy_at: np.ndarray,
+                  prev: np.ndarray) -> None:
+    """Held-Karp step from the states (mask sm[i], last target sj[i]) of one layer: every target k
+    outside a mask is met next from the mask's best last target (earliest meeting, ties to the
+    lowest j); all of the layer's legs at once."""
+    n = len(timer.ids)
+    ks = np.arange(n)
+    out = ((sm[:, None] >> ks[None, :]) & 1) == 0                     # (S, n): k is not in the mask yet
+    st, k = out.nonzero()
+    if not len(st):
+        return
+    mk, jk = sm[st], sj[st]
+    met = timer.legs(k, jk + 1, xy_at[mk, jk], t_at[mk, jk])
+    m2 = mk | (1 << k)
+    done = set()
+    for a in np.lexsort((jk, met.t_s)):           # earliest first, then the lowest j; NaN (no leg) last
+        if not math.isfinite(met.t_s[a]):
+            break
+        key = (int(m2[a]), int(k[a]))
+        if key in done:
+            continue
+        done.add(key)
+        t_at[key], xy_at[key], prev[key] = met.t_s[a], met.xy[a], jk[a]
+
+
+def _best_final(timer: RouteTimer, t_at: np.ndarray, xy_at: np.ndarray, prev: np.ndarray) -> ScoredOrder:
+    """The state with the most targets, then the earliest arrival at the final target, and its order."""
+    n = len(timer.ids)
     best = (-1, math.inf, 0, -1)       # (size, final time, mask, last)
-    for mask in range(1, full):
+    for mask in range(1, 1 << n):
         size = bin(mask).count("1")
         for j in range(n):
             if not math.isfinite(t_at[mask, j]):
@@ -351,7 +502,7 @@ def _exact_scored(timer: RouteTimer, first: int | None = None) -> tuple[list[int
             if size > best[0] or (size == best[0] and tf < best[1]):
                 best = (size, tf, mask, j)
     if best[0] < 0:
-        return [], 0, math.inf
+        return ScoredOrder((), 0, math.inf)
     order = []
     mask, j = best[2], best[3]
     while j >= 0:
@@ -359,7 +510,7 @@ def _exact_scored(timer: RouteTimer, first: int | None = None) -> tuple[list[int
         pj = int(prev[mask, j])
         mask &= ~(1 << j)
         j = pj
-    return order[::-1], best[0], best[1]
+    return ScoredOrder(tuple(order[::-1]), best[0], best[1])
 
 
 def _heuristic(timer: RouteTimer, passes: int) -> list[int]:
@@ -383,19 +534,19 @@ def _heuristic(timer: RouteTimer, passes: int) -> list[int]:
         best_c, best_o = math.inf, None
         for i in range(len(order) + 1):
             cand = order[:i] + [k] + order[i:]
-            c = timer.route(cand)[0]
+            c = timer.route(cand).final_time_s
             if c < best_c:
                 best_c, best_o = c, cand
         if best_o is not None:
             order = best_o
-    cost = timer.route(order)[0]
+    cost = timer.route(order).final_time_s
     for _ in range(passes):
         improved = False
         m = len(order)
         for i in range(m - 1):                    # 2-opt: reverse order[i..j]
             for j in range(i + 1, m):
                 cand = order[:i] + order[i:j + 1][::-1] + order[j + 1:]
-                c = timer.route(cand)[0]
+                c = timer.route(cand).final_time_s
                 if c < cost - 1e-9:
                     order, cost, improved = cand, c, True
         for i in range(m):                        # or-opt: move one target elsewhere
@@ -404,13 +555,13 @@ def _heuristic(timer: RouteTimer, passes: int) -> list[int]:
                     continue
                 cand = order[:i] + order[i + 1:]
                 cand.insert(j, order[i])
-                c = timer.route(cand)[0]
+                c = timer.route(cand).final_time_s
                 if c < cost - 1e-9:
                     order, cost, improved = cand, c, True
         for k in [x for x in range(n) if x not in order]:   # swap in a target the order left out
             for i in range(m):
                 cand = order[:i] + [k] + order[i + 1:]
-                c = timer.route(cand)[0]
+                c = timer.route(cand).final_time_s
                 if c < cost - 1e-9:
                     order, cost, improved = cand, c, True
                     break
@@ -429,17 +580,22 @@ def order_targets(query, boat_xy, t0_s: float, speed_mps: float, final_xy, *,
     heading for (hysteresis, see the module docstring)."""
     timer = RouteTimer(query, boat_xy, t0_s, speed_mps, final_xy, world=world, vis=vis, track_ids=track_ids,
                        reach_tolerance_m=reach_tolerance_m, spare_time_s=settings.spare_time_s)
+    return order_with(timer, settings, prefer_first)
+
+
+def order_with(timer: RouteTimer, settings: OrderSettings = OrderSettings(),
+               prefer_first: int | None = None) -> OrderResult:
+    """order_targets with a RouteTimer the caller keeps (its memo serves the legs planned next)."""
     n = len(timer.ids)
     if n == 0:
-        tf, _, _ = timer.retime([])
-        return OrderResult((), tuple(timer.skipped), tf, "none")
+        return OrderResult((), tuple(timer.skipped), timer.retime([]).final_time_s, "none")
     if n <= settings.exact_max_targets:
-        order, size, tf = _exact_scored(timer)
-        method = "exact"
+        best = _exact_scored(timer)
+        order, method = list(best.order), "exact"
         if prefer_first is not None and prefer_first in timer.ids and order and timer.ids[order[0]] != prefer_first:
-            kept, size_k, tf_k = _exact_scored(timer, timer.ids.index(prefer_first))
-            if kept and size_k >= size and tf_k <= tf + settings.switch_gain_s:
-                order, method = kept, "exact, current target kept"
+            kept = _exact_scored(timer, timer.ids.index(prefer_first))
+            if kept.order and kept.size >= best.size and kept.final_time_s <= best.final_time_s + settings.switch_gain_s:
+                order, method = list(kept.order), "exact, current target kept"
     else:
         order, method = _heuristic(timer, settings.improve_passes), "heuristic"
     skipped = list(timer.skipped)
@@ -448,20 +604,20 @@ def order_targets(query, boat_xy, t0_s: float, speed_mps: float, final_xy, *,
             tid = timer.ids[k]
             why = timer.last_reason.get(tid, "not reachable in any order")
             skipped.append(Skipped(tid, f"not collectable in any order: {why}"))
-    tf, visits, late = timer.retime(order)
-    return OrderResult(tuple(visits), tuple(skipped + late), tf, method)
+    rt = timer.retime(order)
+    return OrderResult(rt.visits, tuple(skipped) + rt.skipped, rt.final_time_s, method)
 
 
-def brute_force_order(timer: RouteTimer) -> tuple[list[int], float]:
+def brute_force_order(timer: RouteTimer) -> ScoredOrder:
     """Reference for tests: the best order over all permutations of all subsets (most targets,
     then earliest finish), with the same timing as the DP."""
     n = len(timer.ids)
-    best, best_key = [], (0, timer.route([])[0])
+    best, best_key = [], (0, timer.route([]).final_time_s)
     for size in range(n, 0, -1):
         for perm in permutations(range(n), size):
-            c = timer.route(list(perm))[0]
+            c = timer.route(list(perm)).final_time_s
             if math.isfinite(c) and (size > best_key[0] or (size == best_key[0] and c < best_key[1])):
                 best, best_key = list(perm), (size, c)
         if best and len(best) == size:
             break
-    return best, best_key[1]
+    return ScoredOrder(tuple(best), len(best), best_key[1])
