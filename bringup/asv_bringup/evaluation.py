@@ -17,7 +17,7 @@ Keys (times are sim seconds unless the name says wall; ``None`` when the bag lac
 - ``cross_track_error_m_mean`` / ``_max``: distance of the true boat position (``/sim/odom``) to
   the latest ``/planner/path`` received before it, over the mission (first path to mission end);
 - ``plan_count`` (``/planner/plan`` messages = plans made), ``replans`` (``plan_count - 1``),
-  ``replan_reasons`` ({reason: count}), ``planning_time_s_median`` / ``_max`` (the plans' own
+  ``replan_reasons`` ({reason: count}), ``planning_time_s_median`` / ``_p95`` / ``_max`` (the plans' own
   ``planning_time_s``, wall time);
 - ``dwa_cycles``, ``dwa_cycle_time_ms_median`` / ``_p99`` (``/dwa/evaluation`` cycle_time_s, wall);
 - prediction error at collection time: for each ``/asv/collected`` event at t_c, the floater
@@ -446,6 +446,7 @@ def metrics(d: RunData, *, lead_s: float = LEAD_S) -> dict:
     out["replan_reasons"] = dict(Counter(p.reason or "(none)" for p in d.plans))
     pt = np.array([p.planning_time_s for p in d.plans])
     out["planning_time_s_median"] = _r(np.median(pt), 4) if len(pt) else None
+    out["planning_time_s_p95"] = _r(np.percentile(pt, 95), 4) if len(pt) else None
     out["planning_time_s_max"] = _r(pt.max(), 4) if len(pt) else None
 
     cyc = d.dwa_cycle_s

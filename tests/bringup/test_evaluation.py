@@ -321,6 +321,7 @@ def test_planning_and_controller_timing(evaluated):
     assert m["plan_count"] == 2 and m["replans"] == 1
     assert m["replan_reasons"] == {"initial": 1, "collected": 1}
     assert m["planning_time_s_median"] == pytest.approx(0.2) and m["planning_time_s_max"] == pytest.approx(0.3)
+    assert m["planning_time_s_p95"] == pytest.approx(0.1 + 0.95 * 0.2)      # linear between the two plans
     assert m["dwa_cycles"] == 100
     assert m["dwa_cycle_time_ms_median"] == pytest.approx(50.5)
     assert m["dwa_cycle_time_ms_p99"] == pytest.approx(np.percentile(CYCLES_MS, 99), abs=0.01)
