@@ -275,3 +275,15 @@ def test_lockstep_call_at_holds_its_barrier_until_done(lockstep_node):
     node.lockstep_wake()
     ros.wait_for(lambda: answers(readies, 2), 10.0, "barrier 2 after the call finished")
     assert state["calls"][-1] == pytest.approx(0.3)
+
+
+@pytest.mark.integration
+def test_lockstep_node_has_no_parameter_services_and_no_qos_event_waitables(lockstep_node):
+    """Every entity costs every executor wait: in lockstep the parameters are fixed (no parameter
+    services) and no QoS-event handler is left in the wait set (the node's own publishers and
+    subscriptions, the lockstep topics and Node.__init__'s parameter-event publisher)."""
+    _ros, node, _readies, _send_tick, _pub_x = lockstep_node
+    names = [s.srv_name for s in node.services]
+    assert not [n for n in names if "parameter" in n], names
+    assert list(node.waitables) == []
+    assert {s.topic_name for s in node.subscriptions} >= {"/x", "/lockstep/tick/participant"}

@@ -374,7 +374,8 @@ class _Participant:
         self._lock = threading.RLock()
         Node.create_subscription(node, self._Tick, tick_topic(self.name), self._on_tick, READER_QOS,
                                  callback_group=self.group, event_callbacks=no_event_callbacks("sub"))
-        self._ready_pub = Node.create_publisher(node, self._Ready, READY_TOPIC, READY_QOS)
+        self._ready_pub = Node.create_publisher(node, self._Ready, READY_TOPIC, READY_QOS,
+                                                event_callbacks=no_event_callbacks("pub"))
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._register_timer = Node.create_timer(node, 0.05, self._try_register, callback_group=self.group,
                                                  clock=self._steady)
@@ -586,12 +587,25 @@ def drop_parameter_services(node: Node) -> None:
     """In lockstep a node's parameters are fixed for the run (a change mid-mission would land at a
     machine-dependent moment): its six parameter services go. Every entity in a node's wait set
     costs every executor wait."""
-    prefix = node.get_fully_qualified_name().rstrip("/") + "/"
+    prefix = node.get_fully_qualified_name().strip("/") + "/"
     names = {prefix + n for n in ("describe_parameters", "get_parameter_types", "get_parameters",
                                   "list_parameters", "set_parameters", "set_parameters_atomically")}
     for srv in list(node.services):
-        if srv.srv_name in names:
+        if srv.srv_name.lstrip("/") in names:         # rclpy keeps the name relative ("node/get_...")
             node.destroy_service(srv)
+    drop_event_handlers(node, node._parameter_event_publisher)
+
+
+def drop_event_handlers(node: Node, entity) -> None:
+    """Remove the default QoS-event handlers rclpy made for a publisher or subscription created
+    without ``event_callbacks`` (``Node.__init__``'s parameter-event publisher): each is a waitable
+    every executor wait builds into its wait set."""
+    if entity is None:
+        return
+    for handler in list(entity.event_handlers):
+        node.remove_waitable(handler)
+        handler.destroy()
+    entity.event_handlers = []
 
 
 def gate_registration(msg_type, node_name: str):

@@ -230,14 +230,17 @@ class SimNode(Node):
 
     def _lockstep_init(self) -> None:
         lockstep.drop_parameter_services(self)
+        lockstep.drop_event_handlers(self, self._pub_clock)
         self._pub_ticks: dict[str, object] = {}                # node -> its tick publisher
-        self.create_subscription(LockstepReady, lockstep.READY_TOPIC, self._on_ready, lockstep.READER_QOS)
+        self.create_subscription(LockstepReady, lockstep.READY_TOPIC, self._on_ready, lockstep.READER_QOS,
+                                 event_callbacks=lockstep.no_event_callbacks("sub"))
         self._ls_started = False
         self._ls_finished = False
         self._ls_pace: tuple[float, float] | None = None       # (sim s, wall s) at the release
         self._ls_wait_wall = time.monotonic()
         self._ls_logged = 0.0
-        self._pub_stalled = self.create_publisher(LockstepTick, lockstep.STALLED_TOPIC, lockstep.TICK_QOS)
+        self._pub_stalled = self.create_publisher(LockstepTick, lockstep.STALLED_TOPIC, lockstep.TICK_QOS,
+                                                  event_callbacks=lockstep.no_event_callbacks("pub"))
         # the start polls at 20 Hz (MAVLink clients, registrations, the release); later a 2 ms retry runs
         # only while the bridge's MAVLink frame is on its way or the pace is capped
         self._ls_start = self.create_timer(0.05, self._lockstep_run)
