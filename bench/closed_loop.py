@@ -28,7 +28,7 @@ import time  # noqa: E402
 from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 
 from asv_bringup.closed_loop import ClosedLoop, LoopSettings  # noqa: E402
-from asv_sim.scenario import SCENARIO_DIR, load_scenario, resolve_scenario  # noqa: E402
+from asv_world.scenario import SCENARIO_DIR, load_scenario, resolve_scenario  # noqa: E402
 from dwa_controller.controller import ControllerConfig  # noqa: E402
 
 

@@ -31,8 +31,8 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from asv_sim.flow import FlowModel, VortexFlow  # noqa: E402
-from asv_sim.scenario import DEFAULT_SCENARIO, load_scenario, resolve_scenario  # noqa: E402
+from asv_world.flow import FlowModel, VortexFlow  # noqa: E402
+from asv_world.scenario import DEFAULT_SCENARIO, load_scenario, resolve_scenario  # noqa: E402
 from dwa_controller.costmap import GridCurrent, build_distance_field  # noqa: E402
 from dwa_controller.critics import ObstacleSet, default_critics  # noqa: E402
 from dwa_controller.dwa import BoatState, DwaPlanner, DwaSettings, LocalProblem  # noqa: E402

@@ -59,7 +59,7 @@ from datetime import datetime  # noqa: E402
 
 from asv_bringup import mission_stats as ms  # noqa: E402
 from asv_bringup.random_scenario import generate, random_seed  # noqa: E402
-from asv_sim.scenario import SCENARIO_DIR, load_scenario  # noqa: E402
+from asv_world.scenario import SCENARIO_DIR, load_scenario  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 RUN_ALL = REPO / "bringup" / "run_all.py"

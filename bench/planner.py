@@ -72,7 +72,7 @@ import numpy as np  # noqa: E402
 import shapely  # noqa: E402
 import yaml  # noqa: E402
 
-from asv_sim.scenario import load_scenario, parse_scenario  # noqa: E402
+from asv_world.scenario import load_scenario, parse_scenario  # noqa: E402
 from drift_predictor.query import PredictionQuery, TrackPrediction  # noqa: E402
 from global_planner.collision import CollisionSettings, CollisionWorld  # noqa: E402
 from global_planner.node import PlannerNodeSettings  # noqa: E402

@@ -49,7 +49,7 @@ import numpy as np  # noqa: E402
 import shapely  # noqa: E402
 from shapely.ops import unary_union  # noqa: E402
 
-from asv_sim.scenario import load_scenario, resolve_scenario  # noqa: E402
+from asv_world.scenario import load_scenario, resolve_scenario  # noqa: E402
 from drift_predictor.field import FieldSettings, FlowSamples, fit_field, fit_uniform  # noqa: E402
 from drift_predictor.prediction import MODES, PredictionSettings, TrackState, predict  # noqa: E402
 from drift_predictor.query import PredictionQuery  # noqa: E402

@@ -20,7 +20,7 @@ import json  # noqa: E402
 import math  # noqa: E402
 import time  # noqa: E402
 
-from asv_sim.scenario import DEFAULT_SCENARIO, load_scenario, resolve_scenario  # noqa: E402
+from asv_world.scenario import DEFAULT_SCENARIO, load_scenario, resolve_scenario  # noqa: E402
 from asv_sim.world import World  # noqa: E402
 
 GOAL_RTF = 50.0

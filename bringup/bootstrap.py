@@ -33,7 +33,7 @@ BUILD = REPO / "build"
 REQUIREMENTS = REPO / "requirements.txt"
 MSG_PKG = REPO / "src" / "asv_uav_msgs"
 ENV_MARK = "ASV_UAV_ENV"
-PY_PACKAGES = ("asv_common", "asv_sim", "asv_mavlink", "uav_flow_sensor", "drift_predictor", "global_planner", "dwa_controller")
+PY_PACKAGES = ("asv_common", "asv_world", "asv_sim", "asv_mavlink", "uav_flow_sensor", "drift_predictor", "global_planner", "dwa_controller")
 EXIT_BOOTSTRAP_FAILED = 3
 
 

@@ -57,7 +57,7 @@ def last_mission_status(bag_dir: Path) -> dict:
 @pytest.mark.integration
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_mission_end_to_end(scenario, domain_id, tmp_path):
-    from asv_sim.scenario import load_scenario, resolve_scenario
+    from asv_world.scenario import load_scenario, resolve_scenario
     timeout_s = load_scenario(resolve_scenario(scenario)).timeout_s
     out = tmp_path / scenario
     cmd = [sys.executable, str(REPO / "bringup" / "run_all.py"), "--scenario", scenario, "--lockstep",

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from asv_sim.scenario import Scenario
+from asv_world.scenario import Scenario
 from asv_sim.world import ACTIVE, RUNNING, STARTING, MissionSnapshot, World
 from drift_predictor.prediction import PredictionSettings
 from drift_predictor.query import PredictionQuery, TrackPrediction

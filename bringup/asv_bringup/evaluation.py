@@ -187,7 +187,7 @@ def load_scenario_of(bag_path: Path):
     if not path or not Path(path).is_file():
         return None
     try:
-        from asv_sim.scenario import load_scenario
+        from asv_world.scenario import load_scenario
         return load_scenario(path)
     except (ValueError, OSError):
         return None

@@ -217,7 +217,7 @@ def scenario_file(ns: argparse.Namespace, now: datetime | None = None) -> Path:
     """The scenario file of --scenario. ``random:SEED`` is generated (asv_bringup.random_scenario)
     and written to OUT/scenario.yaml, so that the run can be repeated with --scenario
     OUT/scenario.yaml; without --out, ns.out is set here to runs/<stamp>-random_<SEED>."""
-    from asv_sim.scenario import ScenarioError, resolve_scenario
+    from asv_world.scenario import ScenarioError, resolve_scenario
     from .random_scenario import random_seed, write_scenario
 
     try:
@@ -233,7 +233,7 @@ def scenario_file(ns: argparse.Namespace, now: datetime | None = None) -> Path:
 
 def resolve_options(ns: argparse.Namespace, now: datetime | None = None):
     """Validate the flags and load the scenario. Returns (RunOptions, Scenario); UsageError."""
-    from asv_sim.scenario import ScenarioError, load_scenario
+    from asv_world.scenario import ScenarioError, load_scenario
 
     path = scenario_file(ns, now)
     try:
@@ -1000,7 +1000,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     ns = parser.parse_args(argv)
     if ns.list_scenarios:
-        from asv_sim.scenario import list_scenarios
+        from asv_world.scenario import list_scenarios
         rows = list_scenarios()
         width = max((len(n) for n, _ in rows), default=0)
         for name, desc in rows:

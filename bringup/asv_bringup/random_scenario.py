@@ -1,7 +1,7 @@
 """Random scenarios from a seed (pure numpy + shapely): ``--scenario random:SEED``.
 
 :func:`generate_data` draws, from ``numpy.random.default_rng(seed)`` alone (the same seed gives the
-same scenario on every machine), the mapping :func:`asv_sim.scenario.parse_scenario` accepts:
+same scenario on every machine), the mapping :func:`asv_world.scenario.parse_scenario` accepts:
 
 - an area of ``side_range_m`` per side (origin (0, 0));
 - ``reef_count`` reefs: star-shaped polygons around a random centre, inside the area, at least
@@ -9,7 +9,7 @@ same scenario on every machine), the mapping :func:`asv_sim.scenario.parse_scena
 - the start and the final target in free water, at least ``free_clearance_m`` from every reef and
   the area edge, at least ``start_target_min_fraction`` of the area diagonal apart and connected
   (visibility graph);
-- the flow: a sum of the existing term types (:data:`asv_sim.flow.FLOW_TERM_TYPES`), each term
+- the flow: a sum of the existing term types (:data:`asv_world.flow.FLOW_TERM_TYPES`), each term
   drawn with its own probability and range, redrawn while its largest speed over the area and
   the first ``flow_check_s`` exceeds ``max_flow_speed_mps``;
 - ``obstacle_count`` moving obstacles of the existing types: waypoint loops that stay clear of
@@ -46,7 +46,7 @@ from shapely.geometry import LineString, Point, Polygon, box
 
 from asv_common.spec import require, spec
 
-from asv_sim.scenario import Scenario, ScenarioError, parse_scenario
+from asv_world.scenario import Scenario, ScenarioError, parse_scenario
 from asv_sim.world import LOST, World
 
 RANDOM_PREFIX = "random:"

@@ -153,7 +153,7 @@ class RerunNode(Node):
         import rerun as rr
         scenario = None
         if s.scenario_path:
-            from asv_sim.scenario import load_scenario
+            from asv_world.scenario import load_scenario
             scenario = load_scenario(s.scenario_path)
         self.rec = rr.RecordingStream(viz.APPLICATION_ID)
         sinks = []

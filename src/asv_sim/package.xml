@@ -3,11 +3,12 @@
 <package format="3">
   <name>asv_sim</name>
   <version>0.1.0</version>
-  <description>Simulated ASV: scenario files, 3-DOF vessel and world truth, MAVLink 2 autopilot (ArduPilot Rover boat style).</description>
+  <description>Simulated ASV: 3-DOF vessel and world truth, MAVLink 2 autopilot (ArduPilot Rover boat style).</description>
   <maintainer email="maintainers@asv-uav-cleanup.org">ASV-UAV cleanup maintainers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>asv_common</exec_depend>
+  <exec_depend>asv_world</exec_depend>
   <exec_depend>asv_uav_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

@@ -11,7 +11,7 @@ setup(
     zip_safe=True,
     maintainer="ASV-UAV cleanup maintainers",
     maintainer_email="maintainers@asv-uav-cleanup.org",
-    description="Simulated ASV: scenario files, 3-DOF vessel and world truth, MAVLink 2 autopilot (ArduPilot Rover boat style).",
+    description="Simulated ASV: 3-DOF vessel and world truth, MAVLink 2 autopilot (ArduPilot Rover boat style).",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

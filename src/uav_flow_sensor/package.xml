@@ -9,7 +9,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>asv_common</exec_depend>
   <exec_depend>asv_uav_msgs</exec_depend>
-  <exec_depend>asv_sim</exec_depend>
+  <exec_depend>asv_world</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>

@@ -16,7 +16,7 @@ from std_srvs.srv import SetBool, Trigger
 from asv_common import qos
 from asv_common.timeutil import to_sec
 from asv_common.frames import body_to_world, quaternion_to_yaw, wrap_pi
-from asv_sim.scenario import load_scenario
+from asv_world.scenario import load_scenario
 from asv_uav_msgs.msg import VehicleState
 from rostest_helpers import REPO
 

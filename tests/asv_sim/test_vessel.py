@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from asv_sim.scenario import parse_scenario
+from asv_world.scenario import parse_scenario
 from asv_sim.vessel import Vessel, VesselParams, VesselState
 
 DT = 0.05

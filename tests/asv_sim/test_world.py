@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from shapely.geometry import Point, Polygon
 
-from asv_sim.scenario import parse_scenario
+from asv_world.scenario import parse_scenario
 from asv_sim.world import ACTIVE, COLLECTED, COMPLETED, LOST, RUNNING, STARTING, TIMEOUT, World, _ReefGeometry
 
 BASE = {

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from asv_bringup.random_scenario import generate
-from asv_sim.scenario import SCENARIO_DIR, load_scenario
+from asv_world.scenario import SCENARIO_DIR, load_scenario
 
 REPO = Path(__file__).resolve().parents[2]
 BENCH = REPO / "bench" / "missions.py"

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from asv_bringup.closed_loop import ClosedLoop, LoopSettings, truth_query
-from asv_sim.scenario import load_scenario, resolve_scenario
+from asv_world.scenario import load_scenario, resolve_scenario
 from asv_sim.world import World
 from dwa_controller.critics import ApfSettings
 

@@ -25,7 +25,7 @@ import yaml
 from asv_bringup import orchestrator as orch
 from asv_bringup import summary as summ
 from asv_bringup.random_scenario import generate
-from asv_sim.scenario import SCENARIO_DIR, load_scenario
+from asv_world.scenario import SCENARIO_DIR, load_scenario
 
 REPO = Path(__file__).resolve().parents[2]
 RUN_ALL = REPO / "bringup" / "run_all.py"

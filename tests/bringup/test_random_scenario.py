@@ -12,8 +12,8 @@ import pytest
 from shapely.geometry import LineString, Point, box
 
 from asv_bringup import random_scenario as rs
-from asv_sim.flow import FLOW_TERM_TYPES
-from asv_sim.scenario import ScenarioError, load_scenario, parse_scenario
+from asv_world.flow import FLOW_TERM_TYPES
+from asv_world.scenario import ScenarioError, load_scenario, parse_scenario
 from asv_sim.world import ACTIVE, World
 
 SETTINGS = rs.RandomScenarioSettings()
@@ -70,7 +70,8 @@ def _check_leg(s, vis, from_xy, from_s, leg, speed_fraction):
     area) is short enough for the boat at the assumed speed."""
     speed = speed_fraction * s.max_speed_mps
     assert leg.catch_s <= leg.lost_s - SETTINGS.catch_margin_s
-    length, path = vis.shortest_path(from_xy, leg.catch_xy)
+    sp = vis.shortest_path(from_xy, leg.catch_xy)
+    length, path = sp.length_m, sp.path
     assert length == pytest.approx(leg.distance_m, abs=1e-6)
     line = LineString(path)
     assert min(line.distance(r.shape) for r in s.reefs) >= s.hull_radius_m

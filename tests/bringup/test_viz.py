@@ -97,7 +97,7 @@ def test_every_mapped_topic_has_an_importable_type():
 # ---- logging into a recording --------------------------------------------------------------------
 
 def test_logger_writes_the_expected_entities_and_values(tmp_path, strict):
-    from asv_sim.scenario import load_scenario
+    from asv_world.scenario import load_scenario
     from visualization_msgs.msg import Marker, MarkerArray
     from geometry_msgs.msg import Point
     scen_path = tmp_path / "s.yaml"

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from asv_sim.flow import AcceleratingFlow, FlowModel, PeriodicFlow, UniformFlow, VortexFlow
+from asv_world.flow import AcceleratingFlow, FlowModel, PeriodicFlow, UniformFlow, VortexFlow
 from drift_predictor.field import (ESTIMATED, NO_ESTIMATE, FieldSettings, FlowSamples, GridSpec,
                                    NoFlowEstimate, SampleStore, component_std, fit_field, fit_uniform,
                                    select_for_fit)

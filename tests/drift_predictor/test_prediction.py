@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from asv_sim.flow import FlowModel, UniformFlow, VortexFlow
+from asv_world.flow import FlowModel, UniformFlow, VortexFlow
 from drift_predictor.field import (ESTIMATED, FlowSamples, NoFlowEstimate, UniformEstimate, fit_field,
                                    fit_uniform)
 from drift_predictor.prediction import (MODES, PredictionSettings, TrackState, confirmed, predict,

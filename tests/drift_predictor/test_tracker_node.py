@@ -16,7 +16,7 @@ from rosgraph_msgs.msg import Clock
 
 from asv_common import qos
 from asv_common.timeutil import from_sec, to_sec
-from asv_sim.scenario import DEFAULT_SCENARIO, resolve_scenario
+from asv_world.scenario import DEFAULT_SCENARIO, resolve_scenario
 from asv_uav_msgs.msg import (FloaterCollected, FloaterDetection, FloaterDetectionArray, FloaterTrack,
                               FloaterTrackArray, WaterMap)
 

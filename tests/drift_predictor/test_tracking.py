@@ -1,11 +1,11 @@
-"""Floater tracker against simulated truth (asv_sim.flow.FlowModel) seen by the UAV camera model."""
+"""Floater tracker against simulated truth (asv_world.flow.FlowModel) seen by the UAV camera model."""
 import math
 
 import numpy as np
 import pytest
 
-from asv_sim.flow import FlowModel, UniformFlow, VortexFlow
-from asv_sim.scenario import DEFAULT_SCENARIO, load_scenario, resolve_scenario
+from asv_world.flow import FlowModel, UniformFlow, VortexFlow
+from asv_world.scenario import DEFAULT_SCENARIO, load_scenario, resolve_scenario
 from drift_predictor.tracking import (DetectionFrame, GridFlow, Tracker, TrackerSettings, TrackStatus,
                                       ou_model)
 from uav_flow_sensor.camera import CameraSettings, capture

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from asv_sim.scenario import load_scenario, resolve_scenario
+from asv_world.scenario import load_scenario, resolve_scenario
 from dwa_closed_loop import MovingDisc, run_closed_loop
 from dwa_controller.costmap import build_distance_field
 from dwa_controller.critics import ApfSettings, default_critics

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import shapely
 
-from asv_sim.flow import FlowModel, VortexFlow
+from asv_world.flow import FlowModel, VortexFlow
 from dwa_controller.costmap import GridCurrent, build_distance_field
 from dwa_controller.critics import ObstacleSet, default_critics
 from dwa_controller.dwa import (BoatState, DwaPlanner, DwaSettings, LocalProblem, dynamic_window,

@@ -8,7 +8,7 @@ import pytest
 from shapely.geometry import Point
 from gp_testmaps import assert_path_clear
 
-from asv_sim.scenario import load_scenario
+from asv_world.scenario import load_scenario
 from drift_predictor.query import PredictionQuery, TrackPrediction
 from global_planner.collision import CollisionWorld
 from global_planner.planner import (STATUS_PLANNED, STATUS_SKIPPED, BoatMotion, PlanRequest, catch_reach_m,

@@ -14,7 +14,7 @@ from shapely.geometry import LineString
 
 from asv_common import qos
 from asv_common.timeutil import from_sec, to_sec
-from asv_sim.scenario import load_scenario
+from asv_world.scenario import load_scenario
 from asv_uav_msgs.msg import (CleaningPlan, CleaningTarget, DriftPrediction, DriftPredictionArray,
                               PredictedPoint, ReplanRequest, WaterMap)
 from global_planner.collision import CollisionSettings, CollisionWorld

@@ -9,7 +9,7 @@ import pytest
 from gp_testmaps import CLEARANCE, assert_path_clear, random_free_point, random_world
 from shapely.geometry import LineString, Point, Polygon, box
 
-from asv_sim.scenario import load_scenario
+from asv_world.scenario import load_scenario
 from global_planner.collision import CollisionSettings, CollisionWorld, polyline_length
 import shapely
 

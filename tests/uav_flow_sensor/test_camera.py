@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import shapely
 
-from asv_sim.scenario import DEFAULT_SCENARIO, load_scenario, resolve_scenario
+from asv_world.scenario import DEFAULT_SCENARIO, load_scenario, resolve_scenario
 from uav_flow_sensor.camera import CameraSettings, capture, footprint
 from uav_flow_sensor.mapping import water_map_from_scenario, water_region
 

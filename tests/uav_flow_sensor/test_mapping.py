@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import shapely
 
-from asv_sim.scenario import list_scenarios, load_scenario, resolve_scenario
+from asv_world.scenario import list_scenarios, load_scenario, resolve_scenario
 from uav_flow_sensor.mapping import (FREE, OCCUPIED, MappingSettings, occupancy_grid, water_map_from_scenario,
                                      water_region)
 

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from asv_sim.flow import AcceleratingFlow, FlowModel, PeriodicFlow, UniformFlow
+from asv_world.flow import AcceleratingFlow, FlowModel, PeriodicFlow, UniformFlow
 from uav_flow_sensor.radar import UNKNOWN_DIRECTION_STD_RAD, RadarSettings, measure
 
 N = 3000

@@ -16,7 +16,7 @@ from std_srvs.srv import Trigger
 
 from asv_common import qos
 from asv_common.timeutil import to_sec
-from asv_sim.scenario import DEFAULT_SCENARIO, load_scenario, resolve_scenario
+from asv_world.scenario import DEFAULT_SCENARIO, load_scenario, resolve_scenario
 from asv_uav_msgs.msg import FloaterDetectionArray, FloaterTrack, FloaterTrackArray, FlowSampleArray, WaterMap
 from uav_flow_sensor.node import scenario_overrides
 from uav_flow_sensor.survey import SurveyFlight, SurveySettings, lawnmower

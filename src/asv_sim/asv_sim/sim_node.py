@@ -48,7 +48,7 @@ from asv_uav_msgs.msg import (DynamicObstacle, DynamicObstacleArray, FloaterColl
 
 from .autopilot import Autopilot, AutopilotSettings, AutopilotTelemetry
 from asv_common.frames import world_to_body, yaw_to_quaternion
-from .scenario import ScenarioError, load_scenario, resolve_scenario
+from asv_world.scenario import ScenarioError, load_scenario, resolve_scenario
 from .world import ACTIVE, World
 
 EXIT_BAD_CONFIG = 2

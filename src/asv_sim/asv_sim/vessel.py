@@ -68,7 +68,7 @@ class VesselParams:
 
     @classmethod
     def from_scenario(cls, scenario, **overrides) -> "VesselParams":
-        """Limits and hull size from a Scenario (asv_sim.scenario); other fields default."""
+        """Limits and hull size from a Scenario (asv_world.scenario); other fields default."""
         kw = dict(max_speed_mps=scenario.max_speed_mps, max_accel_mps2=scenario.max_accel_mps2,
                   hull_radius_m=scenario.hull_radius_m)
         kw.update(overrides)

@@ -29,7 +29,7 @@ import numpy as np
 
 from asv_common.status import MissionState, TrackStatus
 
-from .scenario import Scenario
+from asv_world.scenario import Scenario
 from .vessel import Vessel, VesselParams, VesselState
 
 # floater status in the world: asv_uav_msgs/FloaterTrack's numbers (an active floater is CONFIRMED)

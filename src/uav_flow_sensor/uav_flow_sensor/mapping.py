@@ -62,7 +62,7 @@ class GridData:
 
 
 def water_map_from_scenario(scenario) -> WaterMapData:
-    """Boundary and reefs of an asv_sim.scenario.Scenario, as the UAV maps them."""
+    """Boundary and reefs of an asv_world.scenario.Scenario, as the UAV maps them."""
     x0, y0, x1, y1 = scenario.area
     boundary = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)
     return WaterMapData(boundary=boundary,

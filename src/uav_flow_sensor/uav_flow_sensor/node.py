@@ -44,7 +44,7 @@ from asv_common.spec import require, spec
 from asv_common.timeutil import from_sec, now_sec, to_sec
 from asv_common.validate import RejectCounter, check_header, finite
 from asv_common.frames import yaw_to_quaternion
-from asv_sim.scenario import DEFAULT_SCENARIO, load_scenario, resolve_scenario
+from asv_world.scenario import DEFAULT_SCENARIO, load_scenario, resolve_scenario
 from asv_uav_msgs.msg import (FloaterDetection, FloaterDetectionArray, FloaterTrack,
                               FloaterTrackArray, FlowSample, FlowSampleArray, SurveyRequest, WaterMap)
 

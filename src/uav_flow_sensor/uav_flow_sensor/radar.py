@@ -74,7 +74,7 @@ def dwell_mean_velocity(flow, xy: np.ndarray, t_end_s: float, dwell_s: float) ->
 
 def measure(flow, xy, t_end_s: float, settings: RadarSettings,
             rng: np.random.Generator) -> FlowReading | None:
-    """One radar reading at xy completed at t_end_s; flow is the truth (asv_sim.flow.FlowModel).
+    """One radar reading at xy completed at t_end_s; flow is the truth (asv_world.flow.FlowModel).
 
     None on dropout. See the module docstring for the noise model.
     """

@@ -1,4 +1,4 @@
-"""Scenario loading and validation (asv_sim.scenario): every bad case names the file and the field;
+"""Scenario loading and validation (asv_world.scenario): every bad case names the file and the field;
 and the sim node refuses a bad scenario with a clear error and a non-zero exit status."""
 import copy
 import math
@@ -6,7 +6,7 @@ import math
 import pytest
 import yaml
 
-from asv_sim.scenario import ScenarioError, list_scenarios, load_scenario, resolve_scenario
+from asv_world.scenario import ScenarioError, list_scenarios, load_scenario, resolve_scenario
 
 VALID = {
     "description": "test scenario",
