@@ -148,8 +148,9 @@ class ClosedLoop:
             hull_radius_m=gp.hull_radius_m, safety_margin_m=gp.safety_margin_m))
         self.vis = VisibilityGraph(self.cworld)
         boundary = list(scenario.area_shape.exterior.coords)[:-1]
+        ns = self.s.controller.node
         self.field = build_distance_field(boundary, [list(r.polygon) for r in scenario.reefs],
-                                          self.s.controller.node.map_resolution_m)
+                                          ns.map_resolution_m, max_cells=ns.map_max_cells)
         self.controller = LocalController(self.s.controller)
         self.policy = ReplanPolicy(gp)
         self._plan: Stamped[PlanInput] | None = None

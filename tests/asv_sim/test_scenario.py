@@ -60,6 +60,25 @@ BAD_CASES = {
     "negative speed": ((("boat", "max_speed_mps"), -0.8), "boat.max_speed_mps", "must be"),
     "string for a number": ((("mission", "timeout_s"), "long"), "mission.timeout_s", "expected a number"),
     "target outside the area": ((("mission", "final_target"), [11.0, 2.0]), "mission.final_target", "outside"),
+    # caps (module docstring of asv_sim.scenario)
+    "latitude past 85": ((("home",), {"latitude_deg": 85.5}), "home.latitude_deg", "must be <= 85"),
+    "latitude -90": ((("home",), {"latitude_deg": -90.0}), "home.latitude_deg", "must be >= -85"),
+    "area wider than 2 km": ((("area", "x_max"), 2000.5), "area.x_max", "cap of 2000 m"),
+    "area taller than 2 km": ((("area", "y_min"), -1995.0), "area.y_max", "cap of 2000 m"),
+    "too many floaters": ((("floaters", "positions"), [[2.0, 8.0]] * 1001), "floaters.positions", "cap of 1000"),
+    "too many reefs": ((("reefs",), [{"polygon": [[3.0, 3.0], [5.0, 3.0], [5.0, 5.0]]}] * 201), "reefs", "cap of 200"),
+    "reef with too many vertices": ((("reefs", 0, "polygon"), [[3.0 + 1e-3 * i, 3.0] for i in range(1001)]),
+                                    "reefs[0].polygon", "1001 vertices: more than the cap of 1000"),
+    "too many reef vertices in all": ((("reefs",), [{"polygon": [[4.0 + 0.9 * math.cos(k * 2 * math.pi / 1000),
+                                                                  4.0 + 0.9 * math.sin(k * 2 * math.pi / 1000)]
+                                                                 for k in range(1000)]}] * 21),
+                                      "reefs[20].polygon", "cap of 20000 in all"),
+    "too many obstacles": ((("obstacles",), [{"radius_m": 0.2, "start": [5, 8], "velocity_mps": [0, 0]}] * 51),
+                           "obstacles", "cap of 50"),
+    "too many waypoints": ((("obstacles",), [{"radius_m": 0.2, "waypoints": [[5, 8], [6, 8]] * 51, "speed_mps": 0.1}]),
+                           "obstacles[0].waypoints", "cap of 100"),
+    "too many segments": ((("mission", "segments"), [{"final_target": [9.0, 2.0]}] * 51), "mission.segments", "cap of 50"),
+    "too many flow terms": ((("flow",), [{"type": "uniform", "velocity_mps": [0.0, 0.01]}] * 17), "flow", "cap of 16"),
 }
 
 
@@ -84,6 +103,24 @@ def test_not_yaml_and_missing_file(tmp_path):
     assert ei.value.file == str(p)
     with pytest.raises(ScenarioError, match="no such scenario file"):
         load_scenario(tmp_path / "nope.yaml")
+
+
+def test_values_at_the_caps_load(tmp_path):
+    """The caps themselves are allowed: latitude +-85, a 2 km side, 1000 floaters."""
+    data = mutate((("home",), {"latitude_deg": -85.0, "longitude_deg": 180.0}))
+    data["area"] = {"x_min": -1000.0, "y_min": 0.0, "x_max": 1000.0, "y_max": 2000.0}
+    data["floaters"]["positions"] = [[-900.0 + 1.7 * i, 1500.0] for i in range(1000)]
+    sc = load_scenario(write(tmp_path, data))
+    assert sc.home_lat_deg == -85.0 and len(sc.floaters) == 1000 and sc.area[2] - sc.area[0] == 2000.0
+
+
+def test_oversized_file_is_refused_before_parsing(tmp_path):
+    from asv_sim.scenario import MAX_FILE_BYTES
+    p = tmp_path / "huge.yaml"
+    p.write_text("description: x\n# " + "x" * MAX_FILE_BYTES + "\n")
+    with pytest.raises(ScenarioError, match="larger than the cap") as ei:
+        load_scenario(p)
+    assert ei.value.field_path == "<file>"
 
 
 def test_valid_scenario_values(tmp_path):

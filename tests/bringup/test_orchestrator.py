@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import re
 import signal
@@ -18,6 +19,7 @@ import time
 from datetime import datetime
 from pathlib import Path
 
+import numpy as np
 import psutil
 import pytest
 import yaml
@@ -339,6 +341,48 @@ def test_bad_scenario_is_refused_before_anything_starts(tmp_path):
     assert not out.exists()                                         # nothing was started or written
     r = _run_cli("--scenario", "no_such_scenario_h3b", "--out", str(out))
     assert r.returncode == 2 and "no_such_scenario_h3b.yaml" in r.stderr and not out.exists()
+
+
+def _oversized(kind: str) -> tuple[dict, str]:
+    """The default scenario made too big in one way; (data, the field the refusal must name)."""
+    data = yaml.safe_load(DEFAULT_SCENARIO.read_text())
+    if kind == "latitude 90":
+        data["home"] = {"latitude_deg": 90.0, "longitude_deg": 0.0}
+        return data, "home.latitude_deg"
+    if kind == "1e9 m area":
+        data["area"]["x_max"] = 1e9
+        return data, "area.x_max"
+    if kind == "100000 floaters":
+        data["floaters"]["positions"] = [[1.0 + (i % 80) * 0.1, 6.0 + (i // 80) * 1e-3] for i in range(100_000)]
+        return data, "floaters.positions"
+    data["reefs"] = [{"name": "big", "polygon": "RING"}]      # written as flow text below (200 000 vertices)
+    return data, "reefs[0].polygon"
+
+
+def _write_yaml(path: Path, data: dict) -> None:
+    text = yaml.dump(data, Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper), default_flow_style=None)
+    if "RING" in text:
+        a = np.linspace(0.0, 2.0 * np.pi, 200_000, endpoint=False)
+        ring = ", ".join(f"[{x:.4f}, {y:.4f}]" for x, y in zip(5.0 + 1.5 * np.cos(a), 5.0 + 1.5 * np.sin(a)))
+        text = text.replace("RING", f"[{ring}]")
+    path.write_text(text)
+
+
+@pytest.mark.parametrize("kind", ["latitude 90", "1e9 m area", "100000 floaters", "200000-vertex reef"])
+def test_oversized_scenario_is_refused_quickly(tmp_path, kind):
+    """Each refused with exit 2 naming the field, by run_all.py (within the 60 s the CLI gets) and
+    by resolve_options (UsageError), before anything starts."""
+    data, field = _oversized(kind)
+    path = tmp_path / "oversized.yaml"
+    _write_yaml(path, data)
+    out = tmp_path / "out"
+    r = _run_cli("--scenario", str(path), "--out", str(out), timeout=60)
+    assert r.returncode == 2, r.stderr[-2000:]
+    assert str(path) in r.stderr and field in r.stderr, r.stderr
+    assert ("must be <= 85" if kind == "latitude 90" else "cap of") in r.stderr, r.stderr
+    assert not out.exists()
+    with pytest.raises(orch.UsageError, match=re.escape(field)):
+        _opts(tmp_path, path)
 
 
 def test_malformed_random_scenario_is_refused(tmp_path):

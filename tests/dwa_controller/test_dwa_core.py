@@ -290,3 +290,24 @@ def test_hold_threatened_by_an_approaching_obstacle_only():
     assert not hold_threatened(s, (0.0, 0.0), passing, 0.15)      # clearance 0.45 m
     assert hold_threatened(s, (0.0, 0.0), passing, 0.5)
     assert not hold_threatened(s, (0.0, 0.0), None, 0.15)
+
+
+def test_distance_field_of_the_lake_map_respects_the_cap():
+    """bench_lake (1 km, 30 islands) at the default 0.05 m would be 4e8 nodes (3 GB): coarsened to
+    the cap, and still the signed distance to the nearest island or bank at its nodes."""
+    from asv_sim.scenario import load_scenario, resolve_scenario
+    sc = load_scenario(resolve_scenario("bench_lake"))
+    boundary = list(sc.area_shape.exterior.coords)[:-1]
+    f = build_distance_field(boundary, [list(r.polygon) for r in sc.reefs], 0.05, max_cells=250_000)
+    assert f.shape[0] * f.shape[1] <= 250_000 and f.resolution_m > 0.05
+    free = sc.area_shape.difference(shapely.union_all([r.shape for r in sc.reefs]))
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(0.0, 1000.0, (200, 2))
+    exact = np.array([free.boundary.distance(shapely.Point(p)) * (1 if free.contains(shapely.Point(p)) else -1) for p in pts])
+    assert np.max(np.abs(f.lookup(pts) - exact)) <= 0.75 * f.resolution_m      # bilinear of a 1-Lipschitz field
+
+
+@pytest.mark.parametrize("bad", [[(0.0, 0.0), (10.0, 0.0), (10.0, math.nan)], [(0.0, 0.0), (math.inf, 0.0), (5.0, 5.0)]])
+def test_distance_field_refuses_non_finite_coordinates(bad):
+    with pytest.raises(ValueError, match="non-finite"):
+        build_distance_field([(-5, -5), (20, -5), (20, 20), (-5, 20)], [bad])

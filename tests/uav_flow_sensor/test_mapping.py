@@ -51,7 +51,7 @@ def test_big_maps_get_coarser_cells():
     boundary = np.array([[0.0, 0.0], [1000.0, 0.0], [1000.0, 1000.0], [0.0, 1000.0]])
     island = np.array([[100.0, 100.0], [300.0, 100.0], [300.0, 200.0]])
     g = occupancy_grid(boundary, [island], MappingSettings(resolution_m=0.1, max_cells=10_000))
-    assert g.width * g.height <= 10_000 and g.resolution_m == pytest.approx(12.8)   # 0.1 doubled 7 times
+    assert g.width * g.height <= 10_000 and g.resolution_m == pytest.approx(10.0)   # sqrt(area / max_cells)
     centres = (np.arange(g.width) + 0.5) * g.resolution_m
     inside = g.data[np.ix_(centres < 1000.0, centres < 1000.0)]          # the last column/row overhangs: occupied
     assert np.all(g.data[:, centres > 1000.0] == OCCUPIED)

@@ -35,9 +35,25 @@ map frame, ENU, origin at ``home``; speeds in m/s; times in s)::
     uav: {...}                                                 # optional overrides of UAV parameters
     sim: {dt_s: 0.05}                                          # optional
 
+Caps (a scenario beyond them would crash or swamp the nodes; each is refused naming the field,
+and sizes are checked before any geometry is built, so a refusal takes seconds):
+
+    file size                   <= 8 MiB (parsed with libyaml's C loader when available)
+    |home.latitude_deg|         <= 85 (the autopilot's GPS encoding and the local tangent plane)
+    area side (x and y)         <= 2000 m
+    reefs                       <= 200, each <= 1000 vertices, <= 20000 vertices in all
+    floaters.positions          <= 1000
+    obstacles                   <= 50, each <= 100 waypoints
+    mission.segments            <= 50
+    flow terms                  <= 16
+
+Grids over the area (the DWA distance field, /sim/flow_truth, /predictor/flow_field, the UAV's
+/map) are sized by asv_common.grid.capped_grid: each node coarsens its cells to its memory cap
+(and logs it) instead of allocating a grid the area would make too big.
+
 Anything wrong (missing or unknown field, invalid polygon, start, target or floater inside a
-reef or outside the area, NaN, unknown flow term) raises :class:`ScenarioError` naming the file
-and the field.
+reef or outside the area, NaN, unknown flow term, a cap exceeded) raises :class:`ScenarioError`
+naming the file and the field.
 """
 from __future__ import annotations
 
@@ -53,6 +69,19 @@ from shapely.validation import explain_validity
 from .flow import FLOW_TERM_TYPES, FlowModel
 
 SCENARIO_DIR = Path(__file__).resolve().parents[3] / "bringup" / "scenarios"
+# the caps of the schema (module docstring)
+MAX_FILE_BYTES = 8 << 20
+MAX_ABS_LATITUDE_DEG = 85.0
+MAX_AREA_SIDE_M = 2000.0
+MAX_REEFS = 200
+MAX_REEF_VERTICES = 1000
+MAX_TOTAL_REEF_VERTICES = 20_000
+MAX_FLOATERS = 1000
+MAX_OBSTACLES = 50
+MAX_OBSTACLE_WAYPOINTS = 100
+MAX_SEGMENTS = 50
+MAX_FLOW_TERMS = 16
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 DEFAULT_SCENARIO = "uniform_0p10"
 PAPER_HOME = (29.7495, 107.2625)
 
@@ -162,6 +191,14 @@ class _Reader:
             self.fail(where, f"expected [x, y], got {v!r}")
         return (self.number(v[0], f"{where}[0]"), self.number(v[1], f"{where}[1]"))
 
+    def items(self, v: Any, where: str, cap: int, what: str = "entries") -> list:
+        """A list of at most cap items (checked before anything is built from them)."""
+        if not isinstance(v, list):
+            self.fail(where, "expected a list")
+        if len(v) > cap:
+            self.fail(where, f"{len(v)} {what}: more than the cap of {cap}")
+        return v
+
     def text(self, v: Any, where: str) -> str:
         if not isinstance(v, str) or not v.strip():
             self.fail(where, f"expected a non-empty string, got {v!r}")
@@ -174,8 +211,11 @@ def load_scenario(path: str | Path) -> Scenario:
     file = str(p)
     if not p.is_file():
         raise ScenarioError(file, "<file>", "no such scenario file")
+    size = p.stat().st_size
+    if size > MAX_FILE_BYTES:
+        raise ScenarioError(file, "<file>", f"{size} bytes: larger than the cap of {MAX_FILE_BYTES} bytes")
     try:
-        data = yaml.safe_load(p.read_text())
+        data = yaml.load(p.read_text(), Loader=_YAML_LOADER)
     except yaml.YAMLError as exc:
         raise ScenarioError(file, "<yaml>", f"not valid YAML: {exc}") from exc
     return parse_scenario(data, file=file, name=p.stem)
@@ -192,22 +232,31 @@ def parse_scenario(data: Any, *, file: str = "<memory>", name: str = "scenario")
     area = tuple(r.number(a[k], f"area.{k}") for k in ("x_min", "y_min", "x_max", "y_max"))
     if area[2] <= area[0] or area[3] <= area[1]:
         r.fail("area", f"x_max/y_max must exceed x_min/y_min, got {area}")
+    for axis, lo, hi in (("x", 0, 2), ("y", 1, 3)):
+        if area[hi] - area[lo] > MAX_AREA_SIDE_M:
+            r.fail(f"area.{axis}_max", f"the area is {area[hi] - area[lo]:g} m along {axis}: more than the cap "
+                   f"of {MAX_AREA_SIDE_M:g} m a side")
     area_shape = box(*area)
 
     home = r.mapping(top.get("home", {}), "home", set(), {"latitude_deg", "longitude_deg"})
-    lat = r.number(home.get("latitude_deg", PAPER_HOME[0]), "home.latitude_deg", -90.0, 90.0)
+    lat = r.number(home.get("latitude_deg", PAPER_HOME[0]), "home.latitude_deg", -MAX_ABS_LATITUDE_DEG,
+                   MAX_ABS_LATITUDE_DEG)
     lon = r.number(home.get("longitude_deg", PAPER_HOME[1]), "home.longitude_deg", -180.0, 180.0)
 
     reefs = []
-    reef_list = top.get("reefs", []) or []
-    if not isinstance(reef_list, list):
-        r.fail("reefs", "expected a list")
+    reef_list = r.items(top.get("reefs", []) or [], "reefs", MAX_REEFS, "reefs")
+    total_vertices = 0
     for i, item in enumerate(reef_list):
         w = f"reefs[{i}]"
         rd = r.mapping(item, w, {"polygon"}, {"name"})
         pts = rd["polygon"]
         if not isinstance(pts, list) or len(pts) < 3:
             r.fail(f"{w}.polygon", "needs at least 3 points [[x, y], ...]")
+        r.items(pts, f"{w}.polygon", MAX_REEF_VERTICES, "vertices")
+        total_vertices += len(pts)
+        if total_vertices > MAX_TOTAL_REEF_VERTICES:
+            r.fail(f"{w}.polygon", f"{total_vertices} reef vertices so far: more than the cap of "
+                   f"{MAX_TOTAL_REEF_VERTICES} in all")
         poly_pts = [r.vec2(q, f"{w}.polygon[{j}]") for j, q in enumerate(pts)]
         if poly_pts[0] == poly_pts[-1]:
             poly_pts = poly_pts[:-1]
@@ -245,6 +294,7 @@ def parse_scenario(data: Any, *, file: str = "<memory>", name: str = "scenario")
     if seg_list is not None:
         if not isinstance(seg_list, list) or not seg_list:
             r.fail("mission.segments", "expected a non-empty list")
+        r.items(seg_list, "mission.segments", MAX_SEGMENTS, "segments")
         for i, sg in enumerate(seg_list):
             w = f"mission.segments[{i}]"
             sd = r.mapping(sg, w, {"final_target"}, {"resurvey"})
@@ -265,15 +315,14 @@ def parse_scenario(data: Any, *, file: str = "<memory>", name: str = "scenario")
     f = r.mapping(top["floaters"], "floaters", {"positions"}, {"random_walk_std"})
     if not isinstance(f["positions"], list):
         r.fail("floaters.positions", "expected a list of [x, y]")
+    r.items(f["positions"], "floaters.positions", MAX_FLOATERS, "floaters")
     floaters = tuple(r.vec2(q, f"floaters.positions[{i}]") for i, q in enumerate(f["positions"]))
     for i, q in enumerate(floaters):
         check_free(q, f"floaters.positions[{i}]")
     rw = r.number(f.get("random_walk_std", 0.003), "floaters.random_walk_std", 0.0, 1.0)
 
     obstacles = []
-    obs_list = top.get("obstacles", []) or []
-    if not isinstance(obs_list, list):
-        r.fail("obstacles", "expected a list")
+    obs_list = r.items(top.get("obstacles", []) or [], "obstacles", MAX_OBSTACLES, "obstacles")
     for i, od in enumerate(obs_list):
         w = f"obstacles[{i}]"
         od = r.mapping(od, w, {"radius_m"}, {"start", "velocity_mps", "waypoints", "speed_mps"})
@@ -284,6 +333,7 @@ def parse_scenario(data: Any, *, file: str = "<memory>", name: str = "scenario")
             wps = od["waypoints"]
             if not isinstance(wps, list) or len(wps) < 2:
                 r.fail(f"{w}.waypoints", "needs at least 2 points")
+            r.items(wps, f"{w}.waypoints", MAX_OBSTACLE_WAYPOINTS, "waypoints")
             wp = tuple(r.vec2(q, f"{w}.waypoints[{j}]") for j, q in enumerate(wps))
             for j, q in enumerate(wp):
                 if not area_shape.contains(Point(q)):
@@ -306,6 +356,7 @@ def parse_scenario(data: Any, *, file: str = "<memory>", name: str = "scenario")
     flow_list = top.get("flow", []) or []
     if not isinstance(flow_list, list):
         r.fail("flow", "expected a list of flow terms")
+    r.items(flow_list, "flow", MAX_FLOW_TERMS, "flow terms")
     for i, fd in enumerate(flow_list):
         w = f"flow[{i}]"
         if not isinstance(fd, dict) or "type" not in fd:

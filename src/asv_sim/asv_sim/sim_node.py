@@ -40,6 +40,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
 from asv_common import lockstep, qos
+from asv_common.grid import capped_grid
 from asv_common.node_main import run_node
 from asv_common.params import SettingsBinding, spec
 from asv_common.timeutil import from_ns, from_sec
@@ -69,6 +70,8 @@ class SimSettings:
     mission_status_rate_hz: float = field(default=5.0, metadata=spec("/sim/mission_status rate [1/sim s]", 0.1, 100.0))
     flow_truth_rate_hz: float = field(default=1.0, metadata=spec("/sim/flow_truth rate [1/sim s]", 0.01, 100.0))
     flow_truth_resolution_m: float = field(default=0.5, metadata=spec("/sim/flow_truth cell size [m]", 0.05, 100.0, read_only=True))
+    flow_truth_max_cells: int = field(default=40_000, metadata=spec(
+        "most /sim/flow_truth cells: a bigger area gets coarser cells (logged)", 4, 100_000_000, read_only=True))
     obstacle_sensor_rate_hz: float = field(default=10.0, metadata=spec("/asv/obstacles rate [1/sim s]", 0.1, 100.0))
     obstacle_sensor_range_m: float = field(default=6.0, metadata=spec("lidar range from the boat centre to an obstacle's edge [m]", 0.0, 1000.0))
     obstacle_sensor_noise_m: float = field(default=0.02, metadata=spec("lidar position noise, 1 sigma [m]", 0.0, 10.0))
@@ -180,8 +183,10 @@ class SimNode(Node):
 
     def _make_flow_grid(self, res: float):
         x0, y0, x1, y1 = self.scenario.area
-        w = max(1, int(math.ceil((x1 - x0) / res - 1e-9)))
-        h = max(1, int(math.ceil((y1 - y0) / res - 1e-9)))
+        size = capped_grid(x1 - x0, y1 - y0, res, self._sim.settings.flow_truth_max_cells)
+        res, w, h = size.resolution_m, size.width, size.height
+        if size.coarsened:
+            self.get_logger().info(size.describe("/sim/flow_truth"))
         xs = x0 + (np.arange(w) + 0.5) * res
         ys = y0 + (np.arange(h) + 0.5) * res
         gx, gy = np.meshgrid(xs, ys)          # row-major: j (y) rows, i (x) columns

@@ -58,6 +58,7 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve, solve_triangular
 from scipy.optimize import minimize_scalar
 
+from asv_common.grid import DEFAULT_MAX_GRID_CELLS, capped_grid
 from asv_common.spec import require, spec
 
 NO_ESTIMATE = 0          # = FlowField.STATE_NO_ESTIMATE = DriftPredictionArray.FLOW_NONE
@@ -875,11 +876,12 @@ class GridSpec:
         require(self.width >= 0 and self.height >= 0, "width", "width and height must be >= 0")
 
     @classmethod
-    def covering(cls, x_min: float, y_min: float, x_max: float, y_max: float, resolution_m: float) -> "GridSpec":
-        """The smallest grid of resolution_m cells from (x_min, y_min) covering up to (x_max, y_max)."""
-        w = max(1, int(math.ceil((x_max - x_min) / resolution_m - 1e-9)))
-        h = max(1, int(math.ceil((y_max - y_min) / resolution_m - 1e-9)))
-        return cls(float(x_min), float(y_min), float(resolution_m), w, h)
+    def covering(cls, x_min: float, y_min: float, x_max: float, y_max: float, resolution_m: float,
+                 max_cells: int = DEFAULT_MAX_GRID_CELLS) -> "GridSpec":
+        """The smallest grid of resolution_m cells from (x_min, y_min) covering up to (x_max, y_max);
+        coarser cells when it would need more than max_cells (asv_common.grid.capped_grid)."""
+        size = capped_grid(x_max - x_min, y_max - y_min, resolution_m, max_cells)
+        return cls(float(x_min), float(y_min), float(size.resolution_m), size.width, size.height)
 
     def centres(self) -> np.ndarray:
         """(height, width, 2) cell centres."""

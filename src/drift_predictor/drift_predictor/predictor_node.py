@@ -54,6 +54,8 @@ class PredictorNodeSettings:
     publish_period_s: float = field(default=0.5, metadata=spec(
         "period of the flow-field and prediction publication [s sim]", 0.05, 60.0, read_only=True))
     grid_resolution_m: float = field(default=0.5, metadata=spec("cell size of /predictor/flow_field [m]", 0.05, 10.0))
+    grid_max_cells: int = field(default=40_000, metadata=spec(
+        "most /predictor/flow_field cells: a bigger area gets coarser cells (logged) [-]", 4, 10_000_000))
     max_sample_age_s: float = field(default=600.0, metadata=spec(
         "samples older than this on arrival are rejected [s]", 1.0, 1e6))
     max_future_s: float = field(default=1.0, metadata=spec(
@@ -75,6 +77,7 @@ class PredictorNodeSettings:
         for name in ("max_future_s", "area_tolerance_m", "samples_margin_m"):
             v = getattr(self, name)
             require(math.isfinite(v) and v >= 0.0, name, f"must be finite and >= 0, got {v}")
+        require(self.grid_max_cells >= 4, "grid_max_cells", f"must be >= 4, got {self.grid_max_cells}")
 
 
 class DriftPredictorNode(LockstepNode):
@@ -87,6 +90,7 @@ class DriftPredictorNode(LockstepNode):
                                                on_change=lambda _s: self._invalidate_fit())
         self._node = SettingsBinding(self, PredictorNodeSettings, prefix="node.")
         self._store = SampleStore()
+        self._coarse_logged = 0.0           # the coarsened flow-field resolution last logged
         self._fitted_version = -1
         self._field = NoFlowEstimate(self._pred.settings.no_flow_speed_std_mps)
         self._uniform = self._field
@@ -208,16 +212,22 @@ class DriftPredictorNode(LockstepNode):
             self.get_logger().debug(text)
 
     def _grid_spec(self) -> GridSpec | None:
-        res = self._node.settings.grid_resolution_m
+        res, cap = self._node.settings.grid_resolution_m, self._node.settings.grid_max_cells
         if self._boundary is not None:
-            return GridSpec.covering(*self._boundary.bounds, res)
-        s = self._store.samples
-        if len(s) == 0:
-            return None
-        m = self._node.settings.samples_margin_m
-        lo = np.floor((s.xy.min(axis=0) - m) / res) * res
-        hi = np.ceil((s.xy.max(axis=0) + m) / res) * res
-        return GridSpec.covering(lo[0], lo[1], hi[0], hi[1], res)
+            spec_ = GridSpec.covering(*self._boundary.bounds, res, max_cells=cap)
+        else:
+            s = self._store.samples
+            if len(s) == 0:
+                return None
+            m = self._node.settings.samples_margin_m
+            lo = np.floor((s.xy.min(axis=0) - m) / res) * res
+            hi = np.ceil((s.xy.max(axis=0) + m) / res) * res
+            spec_ = GridSpec.covering(lo[0], lo[1], hi[0], hi[1], res, max_cells=cap)
+        if spec_.resolution_m > res and spec_.resolution_m != self._coarse_logged:
+            self._coarse_logged = spec_.resolution_m
+            self.get_logger().info(f"/predictor/flow_field: {spec_.width} x {spec_.height} cells of "
+                                   f"{spec_.resolution_m:.3g} m (coarsened from {res} m: grid_max_cells {cap})")
+        return spec_
 
     def _publish(self) -> None:
         now = now_sec(self)

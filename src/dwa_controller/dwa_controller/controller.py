@@ -70,6 +70,8 @@ class NodeSettings:
     tracks_timeout_s: float = field(default=5.0, metadata=_spec("track lists older than this are not used [sim s]", 0.1, 1e6))
     replan_min_interval_s: float = field(default=3.0, metadata=_spec("least time between two replan requests of one reason [sim s]", 0.0, 1e4))
     map_resolution_m: float = field(default=0.05, metadata=_spec("distance-field cell size [m]", 0.01, 5.0))
+    map_max_cells: int = field(default=1_000_000, metadata=_spec(
+        "most distance-field grid nodes: a bigger map gets coarser cells (logged) [-]", 4, 100_000_000))
     evaluation_every_n: int = field(default=5, metadata=_spec(
         "publish /dwa/evaluation (every sample: serialising it costs ~10-25 ms) every n-th cycle (0 = never)", 0, 1000))
     marker_rollouts: int = field(default=12, metadata=_spec("rollouts drawn in /dwa/markers besides the best", 0, 1000))
@@ -92,6 +94,7 @@ class NodeSettings:
         for name in ("plan_timeout_s", "replan_min_interval_s", "hold_evade_margin_m", "surge_model_tolerance_mps"):
             v = getattr(self, name)
             _require(math.isfinite(v) and v >= 0.0, name, f"must be finite and >= 0, got {v}")
+        _require(self.map_max_cells >= 4, "map_max_cells", f"must be >= 4, got {self.map_max_cells}")
         _require(self.evaluation_every_n >= 0, "evaluation_every_n", f"must be >= 0, got {self.evaluation_every_n}")
         _require(self.marker_rollouts >= 0, "marker_rollouts", f"must be >= 0, got {self.marker_rollouts}")
         _require(self.markers_every_n >= 0, "markers_every_n", f"must be >= 0, got {self.markers_every_n}")

@@ -22,6 +22,8 @@ import shapely
 from shapely.geometry import Polygon, box
 from shapely.ops import unary_union
 
+from asv_common.grid import DEFAULT_MAX_GRID_CELLS, capped_grid
+
 
 def _pad2(grid: np.ndarray) -> np.ndarray:
     """At least 2 x 2 nodes (edge values repeated), so the bilinear stencil always fits."""
@@ -107,13 +109,19 @@ class DistanceField:
 
 def build_distance_field(boundary: Sequence[Sequence[float]] | None,
                          obstacles: Sequence[Sequence[Sequence[float]]],
-                         resolution_m: float = 0.05, margin_m: float = 1.0) -> DistanceField:
+                         resolution_m: float = 0.05, margin_m: float = 1.0,
+                         max_cells: int = DEFAULT_MAX_GRID_CELLS) -> DistanceField:
     """Signed distance field of the free water: inside `boundary` (a polygon, or None for
-    unbounded water around the obstacles) and outside every obstacle polygon."""
+    unbounded water around the obstacles) and outside every obstacle polygon. A field that would
+    need more than max_cells grid nodes gets coarser cells (asv_common.grid.capped_grid: the
+    field's resolution_m says which); non-finite coordinates raise ValueError."""
     if not (math.isfinite(resolution_m) and resolution_m > 0.0):
         raise ValueError(f"resolution_m: must be > 0, got {resolution_m}")
     if not (math.isfinite(margin_m) and margin_m >= 0.0):
         raise ValueError(f"margin_m: must be >= 0, got {margin_m}")
+    coords = [c for p in obstacles for q in p for c in q] + ([c for q in boundary for c in q] if boundary else [])
+    if not all(math.isfinite(float(c)) for c in coords):
+        raise ValueError("non-finite boundary or obstacle coordinate")
     polys = [Polygon(p).buffer(0) for p in obstacles if len(p) >= 3]
     polys = [p for p in polys if not p.is_empty and p.area > 0.0]
     blocked = unary_union(polys) if polys else None
@@ -129,8 +137,8 @@ def build_distance_field(boundary: Sequence[Sequence[float]] | None,
         bounds = water.bounds
     free = water.difference(blocked) if blocked is not None else water
     x0, y0 = bounds[0] - margin_m, bounds[1] - margin_m
-    w = int(math.ceil((bounds[2] + margin_m - x0) / resolution_m)) + 1
-    h = int(math.ceil((bounds[3] + margin_m - y0) / resolution_m)) + 1
+    size = capped_grid(bounds[2] + margin_m - x0, bounds[3] + margin_m - y0, resolution_m, max_cells, nodes=True)
+    resolution_m, w, h = size.resolution_m, size.width, size.height
     xs = x0 + resolution_m * np.arange(w)
     ys = y0 + resolution_m * np.arange(h)
     gx, gy = np.meshgrid(xs, ys)

@@ -119,7 +119,7 @@ class DwaControllerNode(LockstepNode):
         new = self._controller.config.node
         if new.rate_hz != old.rate_hz:
             self._make_timer()
-        if new.map_resolution_m != old.map_resolution_m:
+        if (new.map_resolution_m, new.map_max_cells) != (old.map_resolution_m, old.map_max_cells):
             self._map_dirty = self._map_msg is not None
 
     def _make_timer(self) -> None:
@@ -290,13 +290,17 @@ class DwaControllerNode(LockstepNode):
         boundary = [(p.x, p.y) for p in msg.boundary.points]
         obstacles = [[(p.x, p.y) for p in poly.points] for poly in msg.obstacles if len(poly.points) >= 3]
         try:
+            ns = self._controller.config.node
             self._field = build_distance_field(boundary if len(boundary) >= 3 else None, obstacles,
-                                               self._controller.config.node.map_resolution_m)
+                                               ns.map_resolution_m, max_cells=ns.map_max_cells)
         except ValueError as exc:
             self._rejects.reject("/uav/water_map", str(exc))
             return
-        self.get_logger().info(f"distance field {self._field.shape[1]}x{self._field.shape[0]} for "
-                               f"{len(obstacles)} obstacle(s) in {1e3 * (time.perf_counter() - t0):.0f} ms")
+        coarse = (f" (coarsened from {ns.map_resolution_m} m: map_max_cells {ns.map_max_cells})"
+                  if self._field.resolution_m > ns.map_resolution_m else "")
+        self.get_logger().info(f"distance field {self._field.shape[1]}x{self._field.shape[0]} of "
+                               f"{self._field.resolution_m:.3g} m{coarse} for {len(obstacles)} obstacle(s) in "
+                               f"{1e3 * (time.perf_counter() - t0):.0f} ms")
 
     def _publish_replan(self, now: float, reason: int, detail: str) -> None:
         m = ReplanRequest()

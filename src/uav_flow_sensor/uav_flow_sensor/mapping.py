@@ -19,6 +19,7 @@ import shapely
 from shapely.geometry import Polygon
 from shapely.ops import unary_union
 
+from asv_common.grid import capped_grid
 from asv_common.spec import require, spec
 
 OCCUPIED = 100
@@ -28,13 +29,13 @@ FREE = 0
 @dataclass(frozen=True)
 class MappingSettings:
     resolution_m: float = field(default=0.1, metadata=spec("occupancy grid cell size [m]", 0.01, 10.0))
-    max_cells: int = field(default=4_000_000, metadata=spec("largest grid; bigger maps get coarser cells", 1, 100_000_000))
+    max_cells: int = field(default=4_000_000, metadata=spec("largest grid; bigger maps get coarser cells", 4, 100_000_000))
 
     def __post_init__(self) -> None:
         require(math.isfinite(self.resolution_m) and self.resolution_m > 0.0, "resolution_m",
                 f"must be finite and > 0, got {self.resolution_m}")
-        require(isinstance(self.max_cells, int) and self.max_cells >= 1, "max_cells",
-                f"must be an integer >= 1, got {self.max_cells!r}")
+        require(isinstance(self.max_cells, int) and self.max_cells >= 4, "max_cells",
+                f"must be an integer >= 4, got {self.max_cells!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -84,11 +85,8 @@ def occupancy_grid(boundary: np.ndarray, obstacles, settings: MappingSettings) -
     b = np.asarray(boundary, dtype=float)
     x0, y0 = b.min(axis=0)
     x1, y1 = b.max(axis=0)
-    res = settings.resolution_m
-    while math.ceil((x1 - x0) / res - 1e-9) * math.ceil((y1 - y0) / res - 1e-9) > settings.max_cells:
-        res *= 2.0
-    width = max(1, int(math.ceil((x1 - x0) / res - 1e-9)))
-    height = max(1, int(math.ceil((y1 - y0) / res - 1e-9)))
+    size = capped_grid(float(x1 - x0), float(y1 - y0), settings.resolution_m, settings.max_cells)
+    res, width, height = size.resolution_m, size.width, size.height
     cx = x0 + (np.arange(width) + 0.5) * res
     cy = y0 + (np.arange(height) + 0.5) * res
     gx, gy = np.meshgrid(cx, cy)              # (height, width)

@@ -326,6 +326,10 @@ class UavFlowSensorNode(LockstepNode):
         self._pub_water.publish(msg)
 
         grid = occupancy_grid(wm.boundary, wm.obstacles, self._mapping.settings)
+        if grid.resolution_m > self._mapping.settings.resolution_m:
+            self.get_logger().info(f"/map: {grid.width} x {grid.height} cells of {grid.resolution_m:.3g} m (coarsened "
+                                   f"from {self._mapping.settings.resolution_m} m: max_cells "
+                                   f"{self._mapping.settings.max_cells})", once=True)
         og = OccupancyGrid()
         og.header = msg.header
         og.info.map_load_time = msg.header.stamp
