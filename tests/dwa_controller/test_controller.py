@@ -69,6 +69,39 @@ def test_missing_or_bad_inputs_stop_the_boat(case, kw, reason, warn):
     assert [(e.level, reason in e.text) for e in out.events] == [("warning" if warn else "info", True)]
 
 
+_BAD_INPUTS = {
+    "obstacle": lambda t, bad: dict(obstacles=Stamped(t, ObstacleSet(np.array([[1.5, bad]]), np.zeros((1, 2)), np.array([0.3])))),
+    "obstacle stamp": lambda t, bad: dict(obstacles=Stamped(bad, ObstacleSet(np.array([[1.5, 0.0]]), np.zeros((1, 2)), np.array([0.3])))),
+    "current": lambda t, bad: dict(current=Stamped(t, np.array([0.0, bad]))),
+    "current grid": lambda t, bad: dict(current=Stamped(t, lambda xy: np.full(np.shape(xy), bad))),
+    "track": lambda t, bad: dict(tracks=Stamped(t, {3: TrackInfo(3, (bad, 1.0), TRACK_CONFIRMED)})),
+    "collection event": lambda t, bad: dict(collected=(CollectedEvent(t, (bad, 0.0)),)),
+    "time": lambda t, bad: dict(now_s=bad),
+}
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+@pytest.mark.parametrize("what", sorted(_BAD_INPUTS))
+def test_non_finite_inputs_stop_the_boat_with_a_reason(what, bad):
+    """The node filters first; the core fails closed too: a zero command naming what was wrong."""
+    out = LocalController().step(inputs(5.0, **_BAD_INPUTS[what](5.0, bad)))
+    assert out.mode == MODE_STOPPED and (out.v_mps, out.w_radps) == (0.0, 0.0), what
+    assert "non-finite" in out.stop_reason, out.stop_reason
+    assert [e.level for e in out.events if "zero command" in e.text] == ["warning"]
+    fine = LocalController().step(inputs(5.0, **_BAD_INPUTS[what](5.0, 0.0)) if what != "time" else inputs(5.0))
+    assert fine.mode == MODE_DWA and fine.stop_reason is None, what        # the same input, finite: it drives
+
+
+def test_a_non_finite_goal_from_a_track_stops_the_boat():
+    """A plan whose intercept track reports a NaN position: the local goal would be NaN; the DWA
+    fault reaches the controller's output as a stop."""
+    plan = Stamped(0.0, PlanInput(2, np.array([[0.0, 0.0], [4.0, 0.0], [8.0, 0.0]]), (1, 2), (7,)))
+    ctl = LocalController()
+    bad = ctl.step(inputs(5.0, plan=plan, tracks=Stamped(5.0, {7: TrackInfo(7, (math.nan, 0.0), TRACK_CONFIRMED)})))
+    assert bad.mode == MODE_STOPPED and (bad.v_mps, bad.w_radps) == (0.0, 0.0)
+    assert "non-finite" in bad.stop_reason
+
+
 @pytest.mark.parametrize("timeout", [0.5, 1.0, 2.0])
 @pytest.mark.parametrize("age_fraction", [0.0, 0.5, 0.99, 1.01, 3.0])
 def test_odometry_older_than_the_timeout_stops_the_boat(timeout, age_fraction):

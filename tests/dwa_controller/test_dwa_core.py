@@ -236,10 +236,54 @@ def test_settings_reject_bad_values(kw, name):
         DwaSettings(**kw)
 
 
-def test_planner_rejects_a_nan_state():
+_OBSTACLE_AHEAD = ObstacleSet(np.array([[1.5, 0.0]]), np.zeros((1, 2)), np.array([0.3]))
+_NAN = math.nan
+
+
+def _flow_grid(value: float):
+    return GridCurrent.from_arrays(-5.0, -5.0, 1.0, 10, 10, np.full(100, 0.1), np.full(100, 0.0)) if math.isfinite(value) \
+        else (lambda xy: np.full(np.shape(xy), value))
+
+
+@pytest.mark.parametrize("bad", [_NAN, math.inf, -math.inf])
+@pytest.mark.parametrize("what", ["obstacle position", "obstacle velocity", "obstacle radius", "obstacle age",
+                                  "goal", "path", "current", "current at the boat", "boat state", "speed cap",
+                                  "goal velocity"])
+def test_planner_fails_closed_on_a_non_finite_input(what, bad):
+    """A NaN/Inf anywhere: a zero command and the reason, never a command that treats the
+    obstacle as absent (with a NaN obstacle ahead every rollout would count as clear)."""
+    ob = _OBSTACLE_AHEAD
+    state = BoatState(0.0, 0.0, 0.0, v=0.6)
+    kw = dict(goal_xy=(5.0, 0.0), obstacles=ob)
+    if what == "obstacle position":
+        kw["obstacles"] = ObstacleSet(np.array([[bad, 0.0]]), ob.vel, ob.radius_m)
+    elif what == "obstacle velocity":
+        kw["obstacles"] = ObstacleSet(ob.xy, np.array([[0.0, bad]]), ob.radius_m)
+    elif what == "obstacle radius":
+        kw["obstacles"] = ObstacleSet(ob.xy, ob.vel, np.array([bad]))
+    elif what == "obstacle age":
+        kw["obstacles"] = ObstacleSet(ob.xy, ob.vel, ob.radius_m, bad)
+    elif what == "goal":
+        kw["goal_xy"] = (5.0, bad)
+    elif what == "path":
+        kw["path_xy"] = np.array([[0.0, 0.0], [bad, 0.0]])
+    elif what == "current":
+        kw["current"] = (bad, 0.0)
+    elif what == "current at the boat":
+        kw["current"] = _flow_grid(bad)
+    elif what == "boat state":
+        state = BoatState(0.0, 0.0, bad, v=0.6)
+    elif what == "speed cap":
+        kw["speed_cap_mps"] = bad
+    else:
+        kw["goal_velocity_mps"] = (bad, 0.0)
     p = DwaPlanner(DwaSettings(), default_critics())
-    with pytest.raises(ValueError):
-        p.plan(BoatState(math.nan, 0.0, 0.0), LocalProblem(goal_xy=(1.0, 0.0)))
+    res = p.plan(state, LocalProblem(**kw))
+    assert (res.v_mps, res.w_radps) == (0.0, 0.0) and res.blocked and res.best_index == -1
+    assert res.fault is not None and f"non-finite {what}" in res.fault, res.fault
+    ok = p.plan(BoatState(0.0, 0.0, 0.0, v=0.6), LocalProblem(goal_xy=(5.0, 0.0), obstacles=ob,
+                                                              current=_flow_grid(0.0)))
+    assert ok.fault is None and ok.v_mps > 0.0 and abs(ok.w_radps) > 0.0    # the same case, finite: it turns away
 
 
 # --- grids ---------------------------------------------------------------------------------------

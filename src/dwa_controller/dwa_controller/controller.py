@@ -173,6 +173,33 @@ class ControllerInputs:
     collected: tuple[CollectedEvent, ...] = ()   # bin-sensor events since the last step
 
 
+def _finite(*values) -> bool:
+    return all(bool(np.all(np.isfinite(np.asarray(v, dtype=float)))) for v in values if v is not None)
+
+
+def input_fault(inp: ControllerInputs) -> str | None:
+    """A non-finite value in the cycle's inputs (the nodes filter first; the core fails closed
+    too): which one, or None. Odometry and time are checked before, the plan by PlanInput."""
+    for name, st in (("plan", inp.plan), ("obstacles", inp.obstacles), ("current", inp.current),
+                     ("tracks", inp.tracks)):
+        if st is not None and not math.isfinite(st.t_s):
+            return f"non-finite {name} stamp"
+    if inp.obstacles is not None:
+        o = inp.obstacles.value
+        if not _finite(o.xy, o.vel, o.radius_m, o.age_s):
+            return "non-finite obstacle"
+    cur = None if inp.current is None else inp.current.value
+    if cur is not None and not callable(cur) and not _finite(cur):
+        return "non-finite current"
+    if callable(cur) and inp.odom is not None and not _finite(cur(np.array([[inp.odom.x, inp.odom.y]]))):
+        return "non-finite current at the boat"
+    if inp.tracks is not None and not all(_finite(t.xy, t.vel) for t in inp.tracks.value.values()):
+        return "non-finite track"
+    if not all(_finite(e.t_s, e.xy) for e in inp.collected):
+        return "non-finite collection event"
+    return None
+
+
 @dataclass(frozen=True)
 class ReplanAsk:
     """A replan request for the planner (asv_uav_msgs/ReplanRequest)."""
@@ -245,7 +272,7 @@ class LocalController:
     # --- the cycle ------------------------------------------------------------------------------
     def step(self, inp: ControllerInputs) -> ControllerOutput:
         self._events, self._replan = [], []
-        self._collected.extend(inp.collected)
+        self._collected.extend(e for e in inp.collected if _finite(e.t_s, e.xy))   # a bad one stops the cycle below
         now = float(inp.now_s)
         why, warn = self._unusable(inp)
         if why is not None:
@@ -270,6 +297,8 @@ class LocalController:
                                speed_cap_mps=None if status.finished else status.speed_cap_mps,
                                goal_velocity_mps=status.goal_velocity_mps, homing=status.homing)
         res = self.planner.plan(state, problem)
+        if res.fault is not None:
+            return self._stop(now, f"DWA input rejected: {res.fault}", warn=True, status=status, new_plan=new_plan)
         started = self._judge(now, xy, res, status)
         return self._output(now, res.v_mps, res.w_radps, MODE_DWA, status=status, dwa=res, state=state,
                             new_plan=new_plan, recovery_started=started)
@@ -294,6 +323,9 @@ class LocalController:
             return why, plan is not None
         if ns.require_map and inp.distance_field is None:
             return "no water map yet (reefs unknown)", False
+        why = input_fault(inp)
+        if why is not None:
+            return f"input rejected: {why}", True
         return None, False
 
     def _on_new_plan(self, plan: PlanInput) -> None:

@@ -311,10 +311,42 @@ class DwaResult:
     total: np.ndarray            # (S,) weighted total, +inf when invalid
     rollouts: Rollouts
     compute_time_s: float
+    fault: str | None = None     # a non-finite input: the command is a stop (fail closed), and why
 
     @property
     def best_xy(self) -> np.ndarray | None:
         return None if self.best_index < 0 else self.rollouts.xy[self.best_index]
+
+
+def _nonfinite(name: str, value) -> str | None:
+    if value is None:
+        return None
+    a = np.asarray(value, dtype=float)
+    return None if bool(np.all(np.isfinite(a))) else f"non-finite {name}"
+
+
+def problem_fault(state: BoatState, problem: LocalProblem) -> str | None:
+    """Why the cycle's inputs cannot be planned on (a NaN or Inf anywhere; None: they can). A
+    NaN obstacle would compare as never in contact, i.e. as absent: the planner must stop instead."""
+    if not state.finite():
+        return f"non-finite boat state {state}"
+    obs = problem.obstacles
+    checks = [("goal", problem.goal_xy), ("path", problem.path_xy), ("speed cap", problem.speed_cap_mps),
+              ("goal velocity", problem.goal_velocity_mps)]
+    if obs is not None:
+        checks += [("obstacle position", obs.xy), ("obstacle velocity", obs.vel),
+                   ("obstacle radius", obs.radius_m), ("obstacle age", obs.age_s)]
+    if problem.current is not None and not callable(problem.current):
+        checks.append(("current", problem.current))
+    for name, value in checks:
+        why = _nonfinite(name, value)
+        if why is not None:
+            return why
+    if callable(problem.current):
+        here = problem.current(np.array([[state.x, state.y]], dtype=float))
+        if not bool(np.all(np.isfinite(here))):
+            return "non-finite current at the boat"
+    return None
 
 
 @dataclass(frozen=True)
@@ -412,8 +444,9 @@ class DwaPlanner:
     def plan(self, state: BoatState, problem: LocalProblem) -> DwaResult:
         t0 = time.perf_counter()        # (compute_time_s is reported, never decided on)
         s = self.settings
-        if not state.finite():
-            raise ValueError(f"state must be finite, got {state}")
+        fault = problem_fault(state, problem)
+        if fault is not None:
+            return self._stopped(fault, t0)
         cap = problem.speed_cap_mps
         turn_cap = turn_speed_cap(s, state, problem.goal_xy)
         if turn_cap is not None:
@@ -435,6 +468,16 @@ class DwaPlanner:
                          critic_names=tuple(c.name for c in self.critics),
                          critic_weights=tuple(float(x) for x in weights), costs=ev.costs, valid=ev.valid,
                          total=total, rollouts=ev.rollouts, compute_time_s=time.perf_counter() - t0)
+
+    def _stopped(self, fault: str, t0: float) -> DwaResult:
+        """Fail closed: a zero command, no samples, the reason."""
+        none2, none3 = np.zeros((0, 0)), np.zeros((0, 0, 2))
+        ro = Rollouts(np.zeros(0), np.zeros(0), np.zeros(0), none3, none2, none2, none3, np.zeros(2), 0.0)
+        return DwaResult(v_mps=0.0, w_radps=0.0, blocked=True, evading=False, best_index=-1,
+                         window=Window(0.0, 0.0, 0.0, 0.0), critic_names=tuple(c.name for c in self.critics),
+                         critic_weights=tuple(float(c.weight) for c in self.critics),
+                         costs=np.zeros((0, len(self.critics))), valid=np.zeros(0, dtype=bool), total=np.zeros(0),
+                         rollouts=ro, compute_time_s=time.perf_counter() - t0, fault=fault)
 
     def _escape(self, state: BoatState, problem: LocalProblem, ev: "_Evaluation", win: Window,
                 weights: np.ndarray) -> tuple["_Evaluation", Window, np.ndarray, int]:
