@@ -377,3 +377,39 @@ def test_visibility_graph_paths_pass_the_exact_check(world, vis):
         assert np.isfinite(length)
         ok, why = world.path_is_free(path)
         assert ok, (p, why)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize("what", ["start", "final target", "time", "prediction path", "prediction covariance",
+                                  "prediction time", "prefer_first_xy"])
+def test_non_finite_inputs_refuse_the_plan_with_a_reason(world, vis, what, bad):
+    """A NaN/Inf start, target, time or prediction: no plan (success False, nothing to follow)
+    and a reason naming it; the same inputs, finite, give a plan."""
+    def run(value):
+        q = drifting_floaters()
+        start, t0, final, prefer = list(PAPER.start_xy), 0.0, list(PAPER.final_target), None
+        pred = q.prediction(2)
+        object.__setattr__(pred, "t_s", pred.t_s.copy())      # the tracks share one time array
+        if what == "start":
+            start[1] = value if not np.isfinite(value) else start[1]
+        elif what == "final target":
+            final[0] = value if not np.isfinite(value) else final[0]
+        elif what == "time":
+            t0 = value if not np.isfinite(value) else t0
+        elif what == "prediction path":
+            pred.xy[5, 1] = value if not np.isfinite(value) else pred.xy[5, 1]     # in place: past validation
+        elif what == "prediction covariance":
+            pred.cov[0, 0, 0] = value if not np.isfinite(value) else pred.cov[0, 0, 0]
+        elif what == "prediction time":
+            pred.t_s[-1] = value if not np.isfinite(value) else pred.t_s[-1]
+        else:
+            prefer = (value, 1.0) if not np.isfinite(value) else None
+        return plan_mission(world, start, t0, final, q, RRT, SPEED, vis=vis, prefer_first_xy=prefer,
+                            prefer_first=2 if prefer is not None else None)
+    plan = run(bad)
+    assert not plan.success and len(plan.path) == 0 and plan.key_node_indices == ()
+    assert "non-finite" in plan.failure_reason and "not planning" in plan.failure_reason, plan.failure_reason
+    if what.startswith("prediction"):
+        assert "track 2" in plan.failure_reason
+    if np.isnan(bad):
+        assert run(0.0).success

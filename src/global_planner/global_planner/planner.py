@@ -245,6 +245,23 @@ def _fail(reason: str, t_start: float, final_xy, targets=()) -> MissionPlan:
                        math.nan, 0, 0, time.perf_counter() - t_start, reason)
 
 
+def prediction_fault(query, track_ids, t0_s: float) -> str | None:
+    """Why the predictions cannot be planned on (a NaN or Inf in a track's predicted path or
+    covariance, or at t0_s; None: they can). Every requested track is checked, so a bad one
+    refuses the plan rather than being skipped as unreachable."""
+    if query is None:
+        return None
+    ids = list(query.track_ids()) if track_ids is None else list(track_ids)
+    for tid in ids:
+        pred = query.prediction(tid) if hasattr(query, "prediction") else None
+        arrays = [] if pred is None else [pred.t_s, pred.xy, pred.cov]
+        xy, cov = query.position(tid, t0_s)
+        arrays += [xy, cov]
+        if not all(np.all(np.isfinite(np.asarray(a, dtype=float))) for a in arrays):
+            return f"track {tid}: non-finite prediction"
+    return None
+
+
 def _velocity(query, tid: int, t_s: float) -> np.ndarray:
     a, _ = query.position(tid, t_s)
     b, _ = query.position(tid, t_s + 1.0)
@@ -300,10 +317,16 @@ def _plan_mission(world: CollisionWorld, start_xy, t0_s: float, final_xy, query,
     t_start = time.perf_counter()
     start = np.asarray(start_xy, dtype=float).reshape(2)
     final = np.asarray(final_xy, dtype=float).reshape(2)
-    if not (np.all(np.isfinite(start)) and np.all(np.isfinite(final)) and math.isfinite(t0_s)):
-        return _fail("start, final target or time is not finite", t_start, final)
+    for name, value in (("start", start), ("final target", final), ("time", t0_s)):
+        if not np.all(np.isfinite(value)):
+            return _fail(f"non-finite {name} {value}: not planning", t_start, final)
     if not (math.isfinite(speed_mps) and speed_mps > 0.0):
         return _fail(f"boat speed must be > 0, got {speed_mps}", t_start, final)
+    if prefer_first_xy is not None and not np.all(np.isfinite(np.asarray(prefer_first_xy, dtype=float))):
+        return _fail("non-finite prefer_first_xy: not planning", t_start, final)
+    why = prediction_fault(query, track_ids, t0_s)
+    if why is not None:
+        return _fail(f"{why}: not planning", t_start, final)
     prefix: list[np.ndarray] = []          # moves before the planned path: lead, escape
     escaped = False
     t_lead = 0.0

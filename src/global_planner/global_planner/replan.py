@@ -153,6 +153,8 @@ class ReplanInputs:
     query: object | None = None                # drift_predictor.query.PredictionQuery (None: no predictions)
     map_changed: bool = False                  # the water map was (re)built since the last cycle
     events: tuple[str, ...] = ()               # reasons noted since the last cycle (see the module doc)
+    mission_segment: int | None = None         # the mission's current segment as the simulator reports it
+                                               # (MissionStatus.segment_index; None: not known, a real boat)
 
 
 @dataclass(frozen=True)
@@ -180,6 +182,7 @@ class ReplanPolicy:
         self.plan: MissionPlan | None = None   # the plan being followed
         self.plan_id = 0                       # ids of accepted plans: 1, 2, ...
         self.segment = 0
+        self._resumed = False                  # the mission segment was taken from the mission status
         self._plan_ids: set[int] = set()       # the targets the current plan was made for
         self._plan_t_s = -math.inf
         self._last_attempt_s = -math.inf
@@ -203,6 +206,10 @@ class ReplanPolicy:
             return ReplanDecision(False, segment=self.segment, warning="no final_targets_xy set; not planning")
         ids = tuple(inp.target_ids)
         boat = np.asarray(inp.boat_xy, dtype=float).reshape(2)
+        if not np.all(np.isfinite(boat)):
+            return ReplanDecision(False, segment=self.segment, warning=f"non-finite boat position {boat}: not planning")
+        if self._resume_segment(inp.mission_segment, len(finals)):
+            reasons.append(f"resumed at mission segment {self.segment} (a restart)")
         if self.plan is None and not ids and now < s.first_plan_wait_s:
             return ReplanDecision(False, segment=self.segment)   # the first survey frames are on their way
         urgent = bool(reasons) or self.plan is None
@@ -224,6 +231,18 @@ class ReplanPolicy:
         self._pending.clear()
         self._last_attempt_s = now
         return ReplanDecision(True, final_xy, self.segment, ids, "; ".join(reasons), survey)
+
+    def _resume_segment(self, mission_segment: int | None, n_segments: int) -> bool:
+        """A planner (re)started mid-mission takes the mission's segment from the simulator's
+        mission status instead of starting again at segment 0: once, before its first plan (later
+        the planner's own rule advances the segments, as without a simulator); never backwards."""
+        if self.plan is not None or self._resumed or mission_segment is None:
+            return False
+        self._resumed = True
+        if mission_segment <= self.segment:
+            return False
+        self.segment = min(int(mission_segment), n_segments - 1)
+        return True
 
     def _advance_segment(self, boat: np.ndarray, ids: tuple[int, ...], finals) -> bool:
         """The next segment: the current final target reached with nothing left to collect."""
