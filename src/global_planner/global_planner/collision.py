@@ -15,8 +15,13 @@ such chords passed 0.7495 m from the reef and failed the exact check). The area 
 mitre joins for the same reason (it is never smaller than the exact inset).
 
 Point and segment checks are vectorised against one prepared shapely geometry (``blocked``:
-the buffered reefs plus everything outside the inset area). ``path_is_free`` is the final check of
-every returned path with freshly built exact geometry and true distances to the raw reefs.
+the buffered reefs plus everything outside the inset area). A segment check first tries the
+clearance grid (``ClearanceGrid``: exact distances to ``blocked`` at the nodes of a grid over the
+area, built once per world): a segment whose ends are farther from ``blocked``, together, than
+the segment is long lies in the union of the two free discs round its ends, so it is free without
+asking shapely; the other segments get the exact test. The answer is the exact test's either way.
+``path_is_free`` is the final check of every returned path with freshly built exact geometry and
+true distances to the raw reefs.
 """
 from __future__ import annotations
 
@@ -34,6 +39,13 @@ def check(cond: bool, field_name: str, message: str) -> None:
     """Raise ValueError naming the field (used by the settings dataclasses of this package)."""
     if not cond:
         raise ValueError(f"{field_name}: {message}")
+
+
+@dataclass(frozen=True)
+class PathCheck:
+    """Result of CollisionWorld.path_is_free."""
+    ok: bool
+    reason: str = ""              # why not ('' when ok)
 
 
 @dataclass(frozen=True)
@@ -84,8 +96,48 @@ def circumscribing_distance(reefs: Sequence[Polygon], clearance_m: float, quad_s
     return d
 
 
+class ClearanceGrid:
+    """Exact distances to a blocked region at the nodes of a square grid over bounds; anywhere a
+    lower bound of the true distance: the nearest node's distance minus the way to that node (the
+    distance is 1-Lipschitz). Nodes inside the region hold 0."""
+
+    def __init__(self, blocked: BaseGeometry, bounds: tuple[float, float, float, float], cells: int) -> None:
+        x0, y0, x1, y1 = bounds
+        self.h = max(x1 - x0, y1 - y0) / cells
+        self.x0, self.y0 = x0, y0
+        self.nx = int(math.ceil((x1 - x0) / self.h)) + 1
+        self.ny = int(math.ceil((y1 - y0) / self.h)) + 1
+        gx = x0 + self.h * np.arange(self.nx)
+        gy = y0 + self.h * np.arange(self.ny)
+        xx, yy = np.meshgrid(gx, gy)                                 # (ny, nx)
+        self.d = shapely.distance(blocked, shapely.points(xx.ravel(), yy.ravel())).reshape(self.ny, self.nx)
+        self._d_list = self.d.tolist()                               # for the scalar lookup
+
+    def lower_bound(self, xy: np.ndarray) -> np.ndarray:
+        """(N,) lower bounds of the distance to the region at the points (N, 2) [m] (may be < 0)."""
+        ix = np.minimum(np.maximum(np.rint((xy[:, 0] - self.x0) / self.h).astype(np.intp), 0), self.nx - 1)
+        iy = np.minimum(np.maximum(np.rint((xy[:, 1] - self.y0) / self.h).astype(np.intp), 0), self.ny - 1)
+        gx = self.x0 + self.h * ix
+        gy = self.y0 + self.h * iy
+        return self.d[iy, ix] - np.hypot(xy[:, 0] - gx, xy[:, 1] - gy)
+
+    def lower_bound_at(self, x: float, y: float) -> float:
+        """lower_bound for one point, with Python floats (the RRT's inner loop)."""
+        ix = min(max(int(round((x - self.x0) / self.h)), 0), self.nx - 1)
+        iy = min(max(int(round((y - self.y0) / self.h)), 0), self.ny - 1)
+        return self._d_list[iy][ix] - math.hypot(x - (self.x0 + self.h * ix), y - (self.y0 + self.h * iy))
+
+
+# a segment is accepted by the grid only with this much to spare [m] (rounding of the distances)
+_GRID_SLACK_M = 1e-9
+_SNAP_ANGLES = np.linspace(0.0, 2.0 * math.pi, 64, endpoint=False)
+_SNAP_RING = np.column_stack([np.cos(_SNAP_ANGLES), np.sin(_SNAP_ANGLES)])      # snap_to_free's candidates
+
+
 class CollisionWorld:
     """Static obstacles (reefs) and the navigable area, buffered for the boat."""
+
+    grid_cells = 64          # clearance grid nodes along the longer side of the area
 
     def __init__(self, boundary, obstacles: Iterable = (), settings: CollisionSettings = CollisionSettings(),
                  names: Sequence[str] | None = None) -> None:
@@ -115,21 +167,28 @@ class CollisionWorld:
         self._box_lo = np.array(self.bounds[:2])
         self._box_hi = np.array(self.bounds[2:])
         self.free_area_m2 = float(self.free.area)
-        # raw obstacle edges (reefs, then the boundary ring) for vectorised nearest points (APF)
-        edge_a, edge_b, owner = [], [], []
-        for k, ring_geom in enumerate([*self.reefs, self.boundary]):
-            for ring in _rings(ring_geom):
-                edge_a.append(ring[:-1])
-                edge_b.append(ring[1:])
-                owner.append(np.full(len(ring) - 1, k))
-        self._edge_a = np.vstack(edge_a)
-        self._edge_d = np.vstack(edge_b) - self._edge_a
-        self._edge_len2 = np.maximum((self._edge_d ** 2).sum(axis=1), 1e-18)
-        self._edge_owner = np.concatenate(owner)
-        self._group_start = np.flatnonzero(np.r_[True, np.diff(self._edge_owner) != 0])
-        self._group_end = np.r_[self._group_start[1:], len(self._edge_owner)]
-        self._owner_box = np.array([g.bounds for g in [*self.reefs, self.boundary]], dtype=float)
-        self.obstacle_count = len(self.reefs) + 1          # reefs + the boundary
+        # raw obstacle edges (reefs, then the boundary ring) for the nearest points (APF)
+        self._shapes = (*self.reefs, self.boundary)
+        self._edges: list[list[tuple[float, float, float, float, float]]] = []
+        for shape in self._shapes:
+            edges = []
+            for ring in _rings(shape):
+                for (ax, ay), (bx, by) in zip(ring[:-1].tolist(), ring[1:].tolist()):
+                    dx, dy = bx - ax, by - ay
+                    edges.append((ax, ay, dx, dy, max(dx * dx + dy * dy, 1e-18)))
+            self._edges.append(edges)
+        self.obstacle_count = len(self._shapes)            # reefs + the boundary
+        self._grid: ClearanceGrid | None = None
+        self._near_groups: dict[tuple[float, int], tuple[int, ...]] = {}
+        self._boundaries = np.array([shp.boundary for shp in self._shapes])
+        self._usable_regions: dict[float, BaseGeometry] = {}
+
+    @property
+    def clearance_grid(self) -> ClearanceGrid:
+        """Distances to ``blocked`` on a grid over the area (built on first use)."""
+        if self._grid is None:
+            self._grid = ClearanceGrid(self.blocked, self.bounds, self.grid_cells)
+        return self._grid
 
     @classmethod
     def from_scenario(cls, scenario, settings: CollisionSettings | None = None) -> "CollisionWorld":
@@ -151,10 +210,28 @@ class CollisionWorld:
         return (xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)
 
     def point_free(self, xy) -> bool:
-        return bool(self.points_free(xy)[0])
+        x, y = float(xy[0]), float(xy[1])
+        x0, y0, x1, y1 = self.bounds
+        return x0 <= x <= x1 and y0 <= y <= y1 and not shapely.intersects_xy(self.blocked, x, y)
 
-    def segments_free(self, a, b) -> np.ndarray:
-        """(N,) bool: the straight segment a[i] -> b[i] keeps the clearance (endpoints included)."""
+    def point_usable(self, xy, max_distance_m: float) -> bool:
+        """points_usable for one point."""
+        if max_distance_m <= 0.0 or self.free.is_empty:
+            return self.point_free(xy)
+        return bool(shapely.contains_xy(self._usable_region(max_distance_m), float(xy[0]), float(xy[1])))
+
+    def _usable_region(self, max_distance_m: float):
+        """The free space grown by max_distance_m (prepared, built once per distance)."""
+        geom = self._usable_regions.get(float(max_distance_m))
+        if geom is None:
+            geom = self.free.buffer(float(max_distance_m))
+            shapely.prepare(geom)
+            self._usable_regions[float(max_distance_m)] = geom
+        return geom
+
+    def segments_free(self, a, b, clear_a=None, clear_b=None) -> np.ndarray:
+        """(N,) bool: the straight segment a[i] -> b[i] keeps the clearance (endpoints included).
+        clear_a, clear_b: the clearance grid's lower bounds at the ends when the caller has them."""
         a = np.asarray(a, dtype=float).reshape(-1, 2)
         b = np.asarray(b, dtype=float).reshape(-1, 2)
         n = max(len(a), len(b))
@@ -164,10 +241,32 @@ class CollisionWorld:
         coords[:, 0] = a
         coords[:, 1] = b
         inside = ((coords >= self._box_lo) & (coords <= self._box_hi)).all(axis=(1, 2))
-        return inside & ~shapely.intersects(self.blocked, shapely.linestrings(coords))
+        grid = self.clearance_grid
+        lb_a = grid.lower_bound(coords[:, 0]) if clear_a is None else clear_a
+        lb_b = grid.lower_bound(coords[:, 1]) if clear_b is None else clear_b
+        span = np.hypot(coords[:, 1, 0] - coords[:, 0, 0], coords[:, 1, 1] - coords[:, 0, 1])
+        out = inside & (lb_a + lb_b > span + _GRID_SLACK_M)
+        ask = (inside & ~out).nonzero()[0]
+        if len(ask):
+            out[ask] = ~shapely.intersects(self.blocked, shapely.linestrings(coords[ask]))
+        return out
 
     def segment_free(self, a, b) -> bool:
-        return bool(self.segments_free(a, b)[0])
+        return self.segment_free_xy(float(a[0]), float(a[1]), float(b[0]), float(b[1]))
+
+    def segment_free_xy(self, ax: float, ay: float, bx: float, by: float, clear_a: float | None = None,
+                        clear_b: float | None = None) -> bool:
+        """segment_free for one segment given by Python floats; clear_a, clear_b: the grid's lower
+        bounds at a and b when the caller has them (the RRT keeps them per tree node)."""
+        x0, y0, x1, y1 = self.bounds
+        if not (x0 <= ax <= x1 and y0 <= ay <= y1 and x0 <= bx <= x1 and y0 <= by <= y1):
+            return False
+        grid = self.clearance_grid
+        ca = grid.lower_bound_at(ax, ay) if clear_a is None else clear_a
+        cb = grid.lower_bound_at(bx, by) if clear_b is None else clear_b
+        if ca + cb > math.hypot(bx - ax, by - ay) + _GRID_SLACK_M:
+            return True
+        return not shapely.intersects(self.blocked, shapely.linestrings(np.array(((ax, ay), (bx, by)))))
 
     def where_blocked(self, xy) -> str:
         """Human-readable reason why a point is not free ('' when it is)."""
@@ -192,16 +291,10 @@ class CollisionWorld:
         per distance. snap_to_free finds such a point by sampling rings, so it can miss a sliver
         this test counts."""
         pts = np.asarray(pts, dtype=float).reshape(-1, 2)
-        ok = self.points_free(pts)
         if max_distance_m <= 0.0 or self.free.is_empty:
-            return ok
-        cache = self.__dict__.setdefault("_usable_regions", {})
-        geom = cache.get(float(max_distance_m))
-        if geom is None:
-            geom = self.free.buffer(float(max_distance_m))
-            shapely.prepare(geom)
-            cache[float(max_distance_m)] = geom
-        return ok | shapely.contains_xy(geom, pts[:, 0], pts[:, 1])
+            return self.points_free(pts)
+        # the free points lie inside the free space (it is open), so inside the grown region too
+        return shapely.contains_xy(self._usable_region(max_distance_m), pts[:, 0], pts[:, 1])
 
     def snap_to_free(self, xy, max_distance_m: float) -> np.ndarray | None:
         """xy itself when free, else the nearest free point found within max_distance_m (rings of
@@ -211,62 +304,87 @@ class CollisionWorld:
             return xy
         if max_distance_m <= 0.0:
             return None
-        ang = np.linspace(0.0, 2.0 * math.pi, 64, endpoint=False)
-        ring = np.column_stack([np.cos(ang), np.sin(ang)])
-        for r in np.linspace(max_distance_m / 8.0, max_distance_m, 8):
-            cand = xy + r * ring
-            ok = self.points_free(cand)
-            if ok.any():
-                return cand[int(np.flatnonzero(ok)[0])]
-        return None
+        cand = self._snap_candidates(xy[None], max_distance_m)[0]
+        ok = np.flatnonzero(self.points_free(cand))          # ring by ring, the first free candidate
+        return cand[int(ok[0])].copy() if len(ok) else None
+
+    def snappable(self, pts, max_distance_m: float) -> np.ndarray:
+        """(N,) snap_to_free(pts[i], max_distance_m) is not None, for many points at once."""
+        pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+        ok = self.points_free(pts)
+        ask = np.flatnonzero(~ok)
+        if len(ask) and max_distance_m > 0.0:
+            cand = self._snap_candidates(pts[ask], max_distance_m)               # (A, C, 2)
+            ok[ask] = self.points_free(cand.reshape(-1, 2)).reshape(cand.shape[:2]).any(axis=1)
+        return ok
+
+    @staticmethod
+    def _snap_candidates(pts: np.ndarray, max_distance_m: float) -> np.ndarray:
+        """(N, 8 * 64, 2): the rings snap_to_free tries round each point, nearest ring first."""
+        rings = np.linspace(max_distance_m / 8.0, max_distance_m, 8)[:, None, None] * _SNAP_RING    # (8, 64, 2)
+        return pts[:, None, :] + rings.reshape(1, -1, 2)
 
     # ---------------------------------------------------------------- exact final check
-    def path_is_free(self, path) -> tuple[bool, str]:
-        """Exact check of a whole polyline with fresh shapely geometry; (ok, reason)."""
+    def path_is_free(self, path) -> PathCheck:
+        """Exact check of a whole polyline with fresh shapely geometry."""
         path = np.asarray(path, dtype=float)
         if path.ndim != 2 or path.shape[1] != 2 or len(path) < 1:
-            return False, "path is not an (N, 2) array with N >= 1"
+            return PathCheck(False, "path is not an (N, 2) array with N >= 1")
         if not np.all(np.isfinite(path)):
-            return False, "path has non-finite coordinates"
+            return PathCheck(False, "path has non-finite coordinates")
         geom = LineString(path) if len(path) >= 2 and np.any(path[1:] != path[:-1]) else Point(path[0])
         if not self.inset.covers(geom):
-            return False, "path leaves the area (inset by the clearance)"
+            return PathCheck(False, "path leaves the area (inset by the clearance)")
         for name, r, buf in zip(self.names, self.reefs, self.buffered):
             if buf.intersects(geom):
-                return False, f"path enters the buffered obstacle '{name}'"
+                return PathCheck(False, f"path enters the buffered obstacle '{name}'")
             d = r.distance(geom)
             if d < self.clearance_m * (1.0 - 1e-9):
-                return False, f"path passes {d:.3f} m from obstacle '{name}' (< {self.clearance_m:.3f} m)"
-        return True, ""
+                return PathCheck(False, f"path passes {d:.3f} m from obstacle '{name}' (< {self.clearance_m:.3f} m)")
+        return PathCheck(True)
 
     # ---------------------------------------------------------------- nearest obstacle points (APF)
     def nearest_obstacle_points(self, q, within_m: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
         """For one point q: the nearest point of each raw obstacle (reefs, then the area boundary)
-        closer than within_m, as ((K, 2) points, (K,) distances [m])."""
-        q = np.asarray(q, dtype=float)
-        if math.isfinite(within_m):
-            # broad phase: obstacles whose bounding box is within reach (the boundary ring always is
-            # a candidate: q is inside it)
-            lo, hi = self._owner_box[:, :2], self._owner_box[:, 2:]
-            gap = np.maximum(np.maximum(lo - q, q - hi), 0.0)
-            cand = (gap ** 2).sum(axis=1) < within_m * within_m
-            cand[-1] = True
-            if not cand.any():
-                return np.zeros((0, 2)), np.zeros(0)
-        else:
-            cand = np.ones(self.obstacle_count, dtype=bool)
-        pts, dists = [], []
-        for g in np.flatnonzero(cand):
-            a, b = self._group_start[g], self._group_end[g]
-            ea, ed = self._edge_a[a:b], self._edge_d[a:b]
-            t = np.clip(((q - ea) * ed).sum(axis=1) / self._edge_len2[a:b], 0.0, 1.0)
-            p = ea + t[:, None] * ed
-            d2 = ((p - q) ** 2).sum(axis=1)
-            k = int(np.argmin(d2))
-            if d2[k] < within_m * within_m:
-                pts.append(p[k])
-                dists.append(math.sqrt(float(d2[k])))
-        return np.asarray(pts, dtype=float).reshape(-1, 2), np.asarray(dists, dtype=float)
+        closer than within_m, as ((K, 2) points, (K,) distances [m]); per obstacle the first of
+        its nearest edges. Only the obstacles the clearance grid's node next to q lists as
+        possibly that close are looked at."""
+        qx, qy = float(q[0]), float(q[1])
+        w2 = within_m * within_m
+        pts, d2s = [], []
+        for g in self._groups_near(qx, qy, within_m):
+            best, bx, by = math.inf, 0.0, 0.0
+            for ax, ay, dx, dy, l2 in self._edges[g]:
+                t = ((qx - ax) * dx + (qy - ay) * dy) / l2
+                t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+                px, py = ax + t * dx, ay + t * dy
+                ex, ey = px - qx, py - qy
+                d2 = ex * ex + ey * ey
+                if d2 < best:
+                    best, bx, by = d2, px, py
+            if best < w2:
+                pts.append((bx, by))
+                d2s.append(best)
+        return np.asarray(pts, dtype=float).reshape(-1, 2), np.sqrt(np.asarray(d2s, dtype=float))
+
+    def _groups_near(self, x: float, y: float, within_m: float) -> tuple[int, ...] | range:
+        """Obstacles that may come closer than within_m to (x, y): those the nearest grid node is
+        closer to than within_m plus the way to the node (every obstacle for an unbounded reach or
+        a point off the grid); kept per node."""
+        grid = self.clearance_grid
+        if not math.isfinite(within_m):
+            return range(self.obstacle_count)
+        ix, iy = round((x - grid.x0) / grid.h), round((y - grid.y0) / grid.h)
+        if not (0 <= ix < grid.nx and 0 <= iy < grid.ny):
+            return range(self.obstacle_count)
+        key = (within_m, iy * grid.nx + ix)
+        near = self._near_groups.get(key)
+        if near is None:
+            node = shapely.points(grid.x0 + grid.h * ix, grid.y0 + grid.h * iy)
+            reach = within_m + grid.h * math.sqrt(0.5) + 1e-9
+            near = tuple(np.flatnonzero(shapely.distance(self._boundaries, node) < reach).tolist())
+            self._near_groups[key] = near
+        return near
 
     def describe(self) -> str:
         return (f"{len(self.reefs)} obstacles, clearance {self.clearance_m:.2f} m, "
