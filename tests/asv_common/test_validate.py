@@ -5,7 +5,7 @@ from builtin_interfaces.msg import Time
 from std_msgs.msg import Header
 
 from asv_common.timeutil import from_sec, to_sec
-from asv_common.validate import RejectCounter, check_header, finite
+from asv_common.validate import FUTURE_TOLERANCE_S, RejectCounter, age_fault, check_header, finite
 
 
 @pytest.mark.parametrize("t", [0.0, 0.05, 1.999999999, 12345.678])
@@ -32,6 +32,30 @@ def test_check_header(frame, stamp, now, max_age, expect):
         assert reason is None
     else:
         assert expect in reason
+
+
+@pytest.mark.parametrize("ahead", [-100.0, -2.0, 0.0, 0.5, 0.999, 1.001, 5.0, 1e9])
+@pytest.mark.parametrize("max_age", [None, 0.0, 3.0])
+def test_a_future_stamp_is_stale_not_fresh(ahead, max_age):
+    """An input stamped `ahead` s after the receiver's clock: fresh only within the skew tolerance;
+    beyond it stale whatever the age limit (it would otherwise stay fresh until the clock caught up)."""
+    now = 100.0
+    why = age_fault("odometry", now + ahead, now, max_age)
+    too_old = max_age is not None and max_age > 0.0 and -ahead > max_age
+    if ahead > FUTURE_TOLERANCE_S:
+        assert why is not None and "future" in why and "stale" in why and "odometry" in why
+    elif too_old:
+        assert why is not None and "stale" in why and "future" not in why
+    else:
+        assert why is None
+    if max_age != 0.0:                      # (check_header's max_age_s 0 means "now only")
+        h = Header(frame_id="map", stamp=from_sec(now + ahead))
+        assert (check_header(h, now, max_age_s=max_age) is None) == (why is None)
+
+
+@pytest.mark.parametrize("stamp, expect", [(None, "no odometry yet"), (math.nan, "non-finite"), (math.inf, "non-finite")])
+def test_a_missing_or_non_finite_stamp_is_never_fresh(stamp, expect):
+    assert expect in age_fault("odometry", stamp, 10.0, 5.0)
 
 
 def test_finite():

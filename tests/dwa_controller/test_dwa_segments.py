@@ -207,7 +207,8 @@ def test_recovery_rotates_towards_the_goal_then_ends():
 
 @pytest.mark.parametrize("stamp,now,timeout,stale", [
     (None, 5.0, 0.5, True), (4.6, 5.0, 0.5, False), (4.4, 5.0, 0.5, True),
-    (0.0, 1e6, 0.0, False), (math.nan, 5.0, 0.5, True)])
+    (0.0, 1e6, 0.0, False), (math.nan, 5.0, 0.5, True),
+    (5.9, 5.0, 0.5, False), (6.1, 5.0, 0.5, True), (1e6, 5.0, 0.0, True)])    # future beyond 1 s: stale
 def test_stale_reason(stamp, now, timeout, stale):
     assert (stale_reason("odometry", stamp, now, timeout) is not None) == stale
 

@@ -18,12 +18,32 @@ from collections import Counter
 from .timeutil import to_sec
 
 
+FUTURE_TOLERANCE_S = 1.0      # a stamp up to this far ahead of the receiver's clock is clock skew [s]
+
+
 def finite(*values: float) -> bool:
     return all(math.isfinite(float(v)) for v in values)
 
 
+def age_fault(what: str, stamp_s: float | None, now_s: float, max_age_s: float | None = None,
+              max_future_s: float = FUTURE_TOLERANCE_S) -> str | None:
+    """Why an input stamped stamp_s is not fresh at now_s (None: it is). Missing (None) or
+    non-finite: never fresh. Older than max_age_s (None or <= 0: no age limit): stale. Ahead of
+    now_s by more than max_future_s: stale too -- a future stamp would otherwise look fresh for as
+    long as the clock takes to catch up with it (a restarted publisher, a bad clock)."""
+    if stamp_s is None:
+        return f"no {what} yet"
+    if not math.isfinite(stamp_s):
+        return f"{what} has a non-finite stamp"
+    if stamp_s - now_s > max_future_s:
+        return f"{what} is stamped {stamp_s - now_s:.2f} s in the future (> {max_future_s} s): stale"
+    if max_age_s is not None and max_age_s > 0.0 and now_s - stamp_s > max_age_s:
+        return f"{what} is stale ({now_s - stamp_s:.2f} s > {max_age_s} s)"
+    return None
+
+
 def check_header(header, now_s: float, *, max_age_s: float | None = None,
-                 max_future_s: float = 1.0, frame_id: str | None = "map") -> str | None:
+                 max_future_s: float = FUTURE_TOLERANCE_S, frame_id: str | None = "map") -> str | None:
     """Return None when the header is usable, else a reason naming what is wrong."""
     if not header.frame_id:
         return "empty frame_id"
@@ -33,7 +53,7 @@ def check_header(header, now_s: float, *, max_age_s: float | None = None,
 
 
 def check_stamp(stamp, now_s: float, *, max_age_s: float | None = None,
-                max_future_s: float = 1.0) -> str | None:
+                max_future_s: float = FUTURE_TOLERANCE_S) -> str | None:
     t = to_sec(stamp)
     if not math.isfinite(t):
         return "non-finite stamp"

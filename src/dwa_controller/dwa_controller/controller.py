@@ -32,6 +32,7 @@ import numpy as np
 
 from asv_common.spec import require as _require
 from asv_common.spec import spec as _spec
+from asv_common.validate import age_fault
 
 from .costmap import DistanceField
 from .critics import CRITIC_TYPES, ObstacleSet, default_critics
@@ -394,7 +395,8 @@ class LocalController:
     # --- pieces ---------------------------------------------------------------------------------
     @staticmethod
     def _fresh(item: Stamped | None, now: float, timeout_s: float):
-        if item is None or now - item.t_s > timeout_s:
+        """The value while fresh (a future stamp is not: asv_common.validate.age_fault)."""
+        if item is None or age_fault("input", item.t_s, now, timeout_s) is not None:
             return None
         return item.value
 

@@ -27,6 +27,7 @@ import numpy as np
 from asv_common.geometry import wrap_angle
 from asv_common.spec import require as _require
 from asv_common.spec import spec as _spec
+from asv_common.validate import age_fault
 
 
 @dataclass(frozen=True)
@@ -58,14 +59,9 @@ class ProgressSettings:
 
 def stale_reason(what: str, stamp_s: float | None, now_s: float, timeout_s: float) -> str | None:
     """Why the input stamped stamp_s is unusable at now_s (None: fresh). timeout_s <= 0 never
-    expires; a missing input (stamp None) or a non-finite stamp is always unusable."""
-    if stamp_s is None:
-        return f"no {what} yet"
-    if not math.isfinite(stamp_s):
-        return f"{what} has a non-finite stamp"
-    if timeout_s > 0.0 and now_s - stamp_s > timeout_s:
-        return f"{what} is stale ({now_s - stamp_s:.2f} s > {timeout_s} s)"
-    return None
+    expires; a missing input (stamp None), a non-finite stamp or one from the future (beyond
+    asv_common.validate.FUTURE_TOLERANCE_S) is always unusable (asv_common.validate.age_fault)."""
+    return age_fault(what, stamp_s, now_s, timeout_s)
 
 
 class ProgressChecker:
