@@ -12,6 +12,10 @@ What a bag directory holds (as ``ros2 bag record -s mcap`` on Jazzy writes it)::
 - :class:`BagWriter` writes the MCAP file and metadata.yaml. Every chunk goes straight to the file
   as soon as it is finished (no user-space buffering), so a writer killed hard leaves a file whose
   finished chunks stay readable (:func:`iter_messages` and :func:`repair_bag` read such files).
+  With ``resume=True`` (a restarted recorder) it continues a bag already in the directory: each
+  unfinished file is re-indexed in place (:func:`reindex_file`, like ``ros2 bag reindex``) and
+  recording goes on in the next file ``bag_<n>.mcap``; metadata.yaml lists every file, the
+  counts summed over them (rosbag2's split bags look the same).
 - :func:`read_topics`, :func:`iter_messages`, :func:`read_run_parameters` read bags (ours or
   rosbag2's), :func:`read_metadata` the metadata.yaml.
 
@@ -21,6 +25,7 @@ Times are integer nanoseconds on the recording node's clock (sim time in this pr
 """
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import io
 import json
@@ -372,8 +377,74 @@ def prepare_bag_dir(bag_dir: Path) -> Path:
     return bag_dir
 
 
+def _file_number(p: Path) -> int:
+    m = re.fullmatch(r".*_(\d+)\.mcap", p.name)
+    return int(m.group(1)) if m else -1
+
+
+def reindex_file(mcap_path: Path, *, compression: str = "zstd", chunk_size: int = 1 << 20) -> bool:
+    """Rewrite an unfinished MCAP file (its writer was killed) as a finished one, in place: the
+    schemas, channels, metadata and the messages of its complete chunks, with a summary and a
+    footer, so that any MCAP reader opens it. False (nothing done) when it is finished already.
+    Streams the records (memory does not grow with the file); the original is replaced only once
+    the new file is complete."""
+    mcap_path = Path(mcap_path)
+    if is_finished(mcap_path):
+        return False
+    tmp = mcap_path.with_name(mcap_path.name + ".reindex")
+    tmp.unlink(missing_ok=True)
+    sink = _DirectSink(tmp)
+    try:
+        w = Writer(sink, chunk_size=int(chunk_size), compression=COMPRESSIONS[compression])
+        w.start(profile="ros2", library=LIBRARY)
+        schema_ids: dict[int, int] = {}
+        channel_ids: dict[int, int] = {}
+        for rec in iter_records(mcap_path):
+            if isinstance(rec, Schema):
+                schema_ids[rec.id] = w.register_schema(name=rec.name, encoding=rec.encoding, data=rec.data)
+            elif isinstance(rec, Channel):
+                channel_ids[rec.id] = w.register_channel(topic=rec.topic, message_encoding=rec.message_encoding,
+                                                         schema_id=schema_ids.get(rec.schema_id, 0),
+                                                         metadata=dict(rec.metadata))
+            elif isinstance(rec, Metadata):
+                w.add_metadata(rec.name, dict(rec.metadata))
+            elif isinstance(rec, Message) and rec.channel_id in channel_ids:
+                w.add_message(channel_id=channel_ids[rec.channel_id], log_time=rec.log_time, data=rec.data,
+                              publish_time=rec.publish_time, sequence=rec.sequence)
+        w.finish()
+    finally:
+        sink.close()
+    os.replace(tmp, mcap_path)
+    return True
+
+
+@dataclass(frozen=True)
+class _EarlierFile:
+    """A finished file of the bag before this writer's (resume)."""
+    entry: dict                      # its metadata.yaml 'files' entry
+    topics: dict[str, TopicRecord]
+    start_ns: int | None
+    end_ns: int | None
+
+
+def _earlier_files(bag_dir: Path) -> list[_EarlierFile]:
+    """The bag's MCAP files in number order, each re-indexed when unfinished."""
+    out = []
+    for p in sorted(bag_dir.glob("*.mcap"), key=_file_number):
+        reindex_file(p)
+        topics = read_topics(p)
+        rng = time_range(p)
+        start, end = (None, None) if rng is None else rng
+        count = sum(t.message_count for t in topics.values())
+        out.append(_EarlierFile({"path": p.name, "starting_time": {"nanoseconds_since_epoch": int(start or 0)},
+                                 "duration": {"nanoseconds": int(max(0, (end or 0) - (start or 0)))},
+                                 "message_count": int(count)}, topics, start, end))
+    return out
+
+
 class BagWriter:
-    """Writes one rosbag2 bag directory: ``bag_0.mcap`` and ``metadata.yaml``.
+    """Writes one rosbag2 bag directory: ``bag_0.mcap`` and ``metadata.yaml`` (``resume``: goes on
+    in the next ``bag_<n>.mcap`` of a bag already there, see the module docstring).
 
     ``add_topic`` registers the schema (once per type) and the channel with rosbag2's channel
     metadata; ``write`` adds one serialized (CDR) message. ``flush`` ends the current chunk and
@@ -382,12 +453,21 @@ class BagWriter:
 
     def __init__(self, bag_dir: Path, *, compression: str = "zstd", chunk_size: int = 1 << 20,
                  custom_data: dict[str, str] | None = None, library: str = LIBRARY,
-                 file_name: str = "bag_0.mcap", prefixes: Iterable[Path] | None = None) -> None:
+                 file_name: str = "bag_0.mcap", prefixes: Iterable[Path] | None = None,
+                 resume: bool = False) -> None:
         if compression not in COMPRESSIONS:
             raise BagError(f"compression '{compression}' is not one of {sorted(COMPRESSIONS)}")
         if chunk_size < 1:
             raise BagError(f"chunk_size must be >= 1 byte, got {chunk_size}")
-        self.bag_dir = prepare_bag_dir(Path(bag_dir))
+        bag_dir = Path(bag_dir)
+        self._earlier: list[_EarlierFile] = []
+        if resume and bag_dir.is_dir() and any(bag_dir.glob("*.mcap")):
+            self.bag_dir = bag_dir
+            self._earlier = _earlier_files(bag_dir)
+            last = max(_file_number(bag_dir / e.entry["path"]) for e in self._earlier)
+            file_name = f"bag_{last + 1}.mcap"
+        else:
+            self.bag_dir = prepare_bag_dir(bag_dir)
         self.file_name = file_name
         self.mcap_path = self.bag_dir / file_name
         self.custom_data = dict(custom_data or {})
@@ -446,8 +526,19 @@ class BagWriter:
         files = [{"path": self.file_name, "starting_time": {"nanoseconds_since_epoch": int(start)},
                   "duration": {"nanoseconds": int(max(0, end - start))},
                   "message_count": int(self.message_count)}]
-        return bag_info_dict(topics=list(self.topics.values()), files=files, start_ns=start, end_ns=end,
-                             message_count=self.message_count, custom_data=self.custom_data)
+        if not self._earlier:
+            return bag_info_dict(topics=list(self.topics.values()), files=files, start_ns=start, end_ns=end,
+                                 message_count=self.message_count, custom_data=self.custom_data)
+        topics: dict[str, TopicRecord] = {}
+        for t in [*(t for e in self._earlier for t in e.topics.values()), *self.topics.values()]:
+            have = topics.setdefault(t.name, dataclasses.replace(t, message_count=0))
+            have.message_count += t.message_count
+        starts = [e.start_ns for e in self._earlier if e.start_ns is not None] + ([start] if self.message_count else [])
+        ends = [e.end_ns for e in self._earlier if e.end_ns is not None] + ([end] if self.message_count else [])
+        count = self.message_count + sum(e.entry["message_count"] for e in self._earlier)
+        return bag_info_dict(topics=list(topics.values()), files=[*(e.entry for e in self._earlier), *files],
+                             start_ns=min(starts, default=0), end_ns=max(ends, default=0), message_count=count,
+                             custom_data=self.custom_data)
 
     def write_metadata(self) -> None:
         write_metadata_yaml(self.bag_dir, self.info())

@@ -9,12 +9,20 @@ One run:
    ``python -m <module> --ros-args -r __node:=<name> [--params-file bringup/config/<name>.yaml]
    [-p use_sim_time:=true] -p k:=v ...`` in its own process group, output in OUT/logs/<name>.log,
    waiting until each node shows up in the ROS graph before starting the next;
-3. supervise: a child that exits is restarted (same command) up to --max-restarts times;
+3. supervise: a child that exits is restarted (same command) up to --max-restarts times --
+   except sim_node once the mission has started: the plant (world, clock, collisions) cannot be
+   restarted mid-mission honestly, so its death ends the run as failed, with the last mission
+   status (collisions included) kept in the summary;
 4. end on /sim/mission_status COMPLETED or TIMEOUT, on sim time past --timeout, or on
    Ctrl-C / SIGTERM; stop the children with SIGINT in reverse start order (recorder last),
    escalating to SIGTERM and SIGKILL, and check with psutil that no process is left;
-5. write OUT/summary.json (plus asv_bringup.evaluation.mission_metrics when that module exists)
-   and print the summary table.
+5. write OUT/summary.json (plus asv_bringup.evaluation.mission_metrics, in a child process, when
+   that module exists) and print the summary table.
+
+Bounded stop: from the first SIGINT/SIGTERM/SIGHUP the orchestrator ends within --stop-budget wall
+seconds (30) whatever the run's size: the node stop phases are cut to fixed shares of the budget
+(STOP_SHARES), the evaluation is skipped or killed when the budget runs out, and summary.json says
+what was cut (``post_processing``).
 
 With ``--lockstep`` every node runs in lockstep time (asv_common.lockstep): sim_node steps only
 when every due node is done, as fast as the computation allows (``--rtf`` caps the pace), and
@@ -66,6 +74,12 @@ RECORD_GRACE_WALL_S = 1.0      # after the final status, before stopping: the re
 HOLD_RTF = 0.01
 MONITOR_NODE = "/run_all"      # the orchestrator's own ROS node; in lockstep the gate of the start
 DEFAULT_LOCKSTEP_GRACE_S = 60.0  # wall seconds a lockstep barrier may wait before the run fails
+DEFAULT_STOP_BUDGET_S = 30.0   # wall seconds from the first stop signal to the orchestrator's exit
+# After a stop signal, the end of each stop phase as a share of the stop budget (the rest is for
+# the evaluation and the summary): the other nodes' SIGINT and SIGTERM phases, the recorder's, SIGKILL.
+STOP_SHARES = {("nodes", signal.SIGINT): 0.30, ("nodes", signal.SIGTERM): 0.40,
+               ("recorder", signal.SIGINT): 0.65, ("recorder", signal.SIGTERM): 0.72, ("any", signal.SIGKILL): 0.80}
+SUMMARY_RESERVE_S = 1.5        # of the stop budget: what writing the summary and exiting may take
 LOCKSTEP_LATENCY_RULE = (
     "lockstep: a plan lands planning_latency_s = {latency} s of sim time after its request (global_planner); "
     "every other node cycle costs no sim time; a message reaches its readers at their next barrier "
@@ -157,6 +171,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="wall seconds a node may take to appear in the ROS graph (default: %(default)s)")
     p.add_argument("--max-restarts", type=int, default=3,
                    help="restarts per node after an unexpected exit (default: %(default)s)")
+    p.add_argument("--stop-budget", type=float, default=DEFAULT_STOP_BUDGET_S, metavar="S",
+                   help="wall seconds from Ctrl-C/SIGTERM to the exit: stopping the nodes and the "
+                        "evaluation are cut to fit (default: %(default)s)")
     return p
 
 
@@ -181,6 +198,7 @@ class RunOptions:
     lockstep: bool = False
     lockstep_grace_s: float = DEFAULT_LOCKSTEP_GRACE_S
     planning_latency_s: float | None = None   # lockstep: passed to the planner (None: its default)
+    stop_budget_s: float = DEFAULT_STOP_BUDGET_S  # wall s from the first stop signal to the exit
 
 
 def select_nodes(nodes_arg: str | None) -> list[NodeSpec]:
@@ -259,6 +277,8 @@ def resolve_options(ns: argparse.Namespace, now: datetime | None = None):
         raise UsageError(f"--mavlink-port must be in 1..65535, got {ns.mavlink_port}")
     if ns.start_timeout <= 0 or ns.max_restarts < 0:
         raise UsageError("--start-timeout must be > 0 and --max-restarts >= 0")
+    if not (math.isfinite(ns.stop_budget) and 2.0 <= ns.stop_budget <= 3600.0):
+        raise UsageError(f"--stop-budget must be in 2..3600 wall seconds, got {ns.stop_budget}")
     nodes = select_nodes(ns.nodes)
     if any(n.name == "sim_node" for n in nodes) and not _port_free(ns.mavlink_port):
         raise UsageError(f"--mavlink-port {ns.mavlink_port}: 127.0.0.1:{ns.mavlink_port} is already in use")
@@ -275,7 +295,7 @@ def resolve_options(ns: argparse.Namespace, now: datetime | None = None):
                       predict=ns.predict, planner=ns.planner, viewer=ns.viewer, out_dir=out_dir,
                       start_timeout_s=ns.start_timeout, max_restarts=ns.max_restarts, flags=flags,
                       lockstep=ns.lockstep, lockstep_grace_s=ns.lockstep_grace,
-                      planning_latency_s=latency if ns.lockstep else None)
+                      planning_latency_s=latency if ns.lockstep else None, stop_budget_s=float(ns.stop_budget))
     return opts, scenario
 
 
@@ -306,7 +326,8 @@ def node_overrides(scenario, opts: RunOptions, metadata_json: str) -> dict[str, 
                            "hull_radius_m": float(scenario.hull_radius_m),
                            "capture_radius_m": float(scenario.capture_radius_m),
                            "arrive_radius_m": float(scenario.arrive_radius_m)},
-        "recorder": {"output_dir": str(opts.out_dir / "bag"), "metadata_json": metadata_json},
+        # resume: a restarted recorder continues the run's bag (the run refuses an existing one at its start)
+        "recorder": {"output_dir": str(opts.out_dir / "bag"), "metadata_json": metadata_json, "resume": True},
         **({"rerun_viewer": _viewer_parameters(opts)} if opts.viewer else {}),
     }
     if opts.lockstep:
@@ -513,12 +534,15 @@ def _running(p: psutil.Process) -> bool:
 def stop_children(children: list[Child], say: Callable[[str], None], *, sigint_timeout_s: float = 10.0,
                   recorder_timeout_s: float = 20.0, sigterm_timeout_s: float = 4.0,
                   hurry: Callable[[], bool] = lambda: False,
-                  idle: Callable[[], None] = lambda: time.sleep(0.05)) -> list[int]:
+                  idle: Callable[[], None] = lambda: time.sleep(0.05),
+                  until: Callable[[float], float] = lambda share: math.inf) -> list[int]:
     """SIGINT in reverse start order (the recorder last, on its own), then SIGTERM, then SIGKILL.
 
     ``idle()`` runs while waiting (the orchestrator spins its ROS node there, so the last mission
-    status before sim_node stops still arrives). Returns the pids that had to be killed by the
-    final orphan sweep (normally empty)."""
+    status before sim_node stops still arrives). ``until(share)``: the monotonic time by which a
+    phase ends at the latest (STOP_SHARES; infinite until a stop signal arrives, then that share
+    of the stop budget). Returns the pids that had to be killed by the final orphan sweep
+    (normally empty)."""
     for c in children:
         c.stopping = True
         c.remember_descendants()
@@ -536,7 +560,10 @@ def stop_children(children: list[Child], say: Callable[[str], None], *, sigint_t
                     say(f"{c.name} still running: sending {signal.Signals(sig).name}")
                 c.signal(sig)
             deadline = time.monotonic() + timeout
-            while live and time.monotonic() < deadline and not (hurry() and sig != signal.SIGKILL):
+            share = STOP_SHARES[("any", sig)] if sig == signal.SIGKILL else \
+                STOP_SHARES[("recorder" if is_rec else "nodes", sig)]
+            while (live and time.monotonic() < min(deadline, until(share))
+                   and not (hurry() and sig != signal.SIGKILL)):
                 live = [c for c in live if c.alive()]
                 idle()
             live = [c for c in live if c.alive()]
@@ -720,6 +747,9 @@ class Run:
         self.wall_start = time.monotonic()
         self._last_progress = 0.0
         self._sim_run_cmd: list[str] | None = None
+        self.released = False                      # the mission started (sim_node released)
+        self.signal_at: float | None = None        # monotonic time of the first stop signal
+        self.post_processing: dict[str, str] = {}  # what the stop budget cut (summary.json)
         self.startup_wall_s: float | None = None
         self.latency_rule = ("real time: compute takes wall time, i.e. rtf x that in sim time"
                              if not opts.lockstep else LOCKSTEP_LATENCY_RULE.format(latency=opts.planning_latency_s))
@@ -732,12 +762,18 @@ class Run:
         self._log.flush()
 
     def _on_signal(self, signum, _frame) -> None:
+        if self.signal_at is None:
+            self.signal_at = time.monotonic()
         self.signals.append(signum)
         if len(self.signals) == 2:
             self.say("stopping, please wait (a third Ctrl-C kills the nodes at once)")
 
     def _hurry(self) -> bool:
         return len(self.signals) >= 3
+
+    def _until(self, share: float) -> float:
+        """The monotonic time by which share of the stop budget is used up (inf before a signal)."""
+        return math.inf if self.signal_at is None else self.signal_at + share * self.opts.stop_budget_s
 
     @property
     def interrupted(self) -> bool:
@@ -751,11 +787,17 @@ class Run:
         return json.dumps(summary_mod.jsonable(meta), sort_keys=True)
 
     def _supervise(self, starting: Child | None = None) -> str | None:
-        """Restart children that exited (not the one being started). Returns a failure or None."""
+        """Restart children that exited (not the one being started). Returns a failure or None.
+        sim_node after the mission's start is not restarted: a new plant would start the world
+        and its clock from zero and forget the collisions before it."""
         for c in self.children:
             if c is starting or c.alive() or c.stopping:
                 continue
             rc = c.returncode
+            if c.name == "sim_node" and self.released:
+                return (f"sim_node exited (code {rc}) during the mission: a simulator cannot be restarted "
+                        f"mid-mission (world and clock would start again from zero), so the run failed; the "
+                        f"mission status before its exit is kept; last lines of {c.log_path}:\n{c.log_tail()}")
             if c.restarts >= self.opts.max_restarts:
                 return (f"{c.name} exited (code {rc}) and was restarted {c.restarts} times already: giving up; "
                         f"last lines of {c.log_path}:\n{c.log_tail()}")
@@ -811,6 +853,7 @@ class Run:
             if reason is not None and not self.interrupted:
                 raise StartError(f"could not release sim_node ({what}): {reason}")
         sim.cmd = self._sim_run_cmd
+        self.released = True
         self.monitor.clock_first = None          # the achieved rtf is measured from here
         t = self.monitor.clock_s
         self.say(f"simulator released: {what} at sim t = " + (f"{t:.2f} s" if t is not None else "?"))
@@ -899,7 +942,7 @@ class Run:
             outcome, failure, nodes_started = self._run()
             self.node_cpu_s = {c.name: c.cpu_s() for c in self.children}
             idle = (lambda: self.monitor.spin_once(0.05)) if self.monitor is not None else (lambda: time.sleep(0.05))
-            killed = stop_children(self.children, self.say, hurry=self._hurry, idle=idle)
+            killed = stop_children(self.children, self.say, hurry=self._hurry, idle=idle, until=self._until)
             if self.monitor is not None:
                 self.monitor.close()
             return self._finish(outcome, failure, nodes_started, killed)
@@ -966,6 +1009,8 @@ class Run:
             node_restarts={c.name: c.restarts for c in self.children}, nodes_started=nodes_started,
             failure=failure)
         self._merge_evaluation(s)
+        if self.post_processing:
+            s["post_processing"] = dict(self.post_processing)
         path = summary_mod.write_summary(self.opts.out_dir / "summary.json", s)
         print(summary_mod.format_table(s), file=self.out, flush=True)
         self.say(f"summary: {path}")
@@ -975,19 +1020,71 @@ class Run:
         return EXIT_OK if s["success"] else EXIT_FAIL
 
     def _merge_evaluation(self, s: dict) -> None:
-        """asv_bringup.evaluation.mission_metrics(OUT) (it reads OUT/bag), when both exist."""
+        """asv_bringup.evaluation.mission_metrics(OUT) (it reads OUT/bag), when both exist, in a child
+        process the stop budget can cut: skipped when the budget is already used up, killed when it
+        runs out (post_processing in the summary says which)."""
         if importlib.util.find_spec("asv_bringup.evaluation") is None or not self.opts.record:
             return
-        try:
-            evaluation = importlib.import_module("asv_bringup.evaluation")
-            metrics = evaluation.mission_metrics(self.opts.out_dir)
-            conflicts = summary_mod.merge_metrics(s, summary_mod.jsonable(dict(metrics)))
-            if conflicts:
-                self.say(f"evaluation metrics {conflicts} disagree with the last /sim/mission_status: "
-                         "kept the mission status values")
-        except Exception as exc:  # noqa: BLE001 - evaluation must not lose the summary
-            s["evaluation_error"] = f"{type(exc).__name__}: {exc}"
+        metrics = self._run_evaluation(s)
+        if metrics is None:
+            return
+        conflicts = summary_mod.merge_metrics(s, summary_mod.jsonable(dict(metrics)))
+        if conflicts:
+            self.say(f"evaluation metrics {conflicts} disagree with the last /sim/mission_status: "
+                     "kept the mission status values")
+
+    def _evaluation_end(self) -> float:
+        return self._until(1.0) - SUMMARY_RESERVE_S
+
+    def _run_evaluation(self, s: dict) -> dict | None:
+        budget = f"--stop-budget {self.opts.stop_budget_s:.0f} s from the stop signal"
+        if time.monotonic() >= self._evaluation_end():
+            self.post_processing["evaluation"] = f"skipped: no time left ({budget})"
+            self.say(f"evaluation skipped: {budget} used up")
+            return None
+        cmd = [sys.executable, "-m", "asv_bringup.evaluation", str(self.opts.out_dir)]
+        t0 = time.monotonic()
+        with open(self.logs_dir / "evaluation.log", "w") as err:
+            proc = subprocess.Popen(cmd, cwd=REPO, env=child_env(self.domain_id), stdout=subprocess.PIPE,
+                                    stderr=err, stdin=subprocess.DEVNULL, start_new_session=True)
+            try:
+                out, _ = _communicate_until(proc, self._evaluation_end)
+            except subprocess.TimeoutExpired:
+                _kill_group(proc)
+                self.post_processing["evaluation"] = (f"cut after {time.monotonic() - t0:.1f} s ({budget}): "
+                                                      "no evaluation metrics, recording.rrd or plots")
+                self.say(f"evaluation cut: {self.post_processing['evaluation']}")
+                return None
+        if proc.returncode != 0:
+            s["evaluation_error"] = f"exit {proc.returncode}; see {self.logs_dir / 'evaluation.log'}"
             self.say(f"evaluation.mission_metrics failed: {s['evaluation_error']}")
+            return None
+        try:
+            return json.loads(out)
+        except json.JSONDecodeError as exc:
+            s["evaluation_error"] = f"unreadable metrics: {exc}"
+            return None
+
+
+def _communicate_until(proc: subprocess.Popen, end: Callable[[], float]) -> tuple[bytes, bytes]:
+    """proc.communicate() in short slices until it is done or end() (re-read: a signal may move
+    it closer) has passed (then TimeoutExpired)."""
+    while True:
+        left = end() - time.monotonic()
+        if left <= 0.0:
+            raise subprocess.TimeoutExpired(proc.args, 0.0)
+        try:
+            return proc.communicate(timeout=min(left, 0.2))
+        except subprocess.TimeoutExpired:
+            continue
+
+
+def _kill_group(proc: subprocess.Popen) -> None:
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.wait(timeout=5)
 
 
 # --------------------------------------------------------------------------------------------

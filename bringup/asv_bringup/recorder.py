@@ -13,6 +13,9 @@
   writes the queue into the bag (bag.BagWriter: chunks go to disk as they fill, and at least every
   ``flush_period_s``), so a SIGKILL loses at most the unfinished chunk.
 - On SIGINT/SIGTERM/shutdown the MCAP is finished (summary, footer) and metadata.yaml written.
+- ``resume:=true`` (the orchestrator's restart after a crash or a SIGKILL): a bag already in
+  output_dir is continued -- its unfinished file re-indexed in place, the recording going on in
+  a new file of the same bag, listed in metadata.yaml (bag.BagWriter resume).
 """
 from __future__ import annotations
 
@@ -34,7 +37,10 @@ from asv_common.validate import RejectCounter
 @dataclass(frozen=True)
 class RecorderSettings:
     output_dir: str = field(default="", metadata=spec(
-        "bag directory to create (must not exist or be empty)", read_only=True))
+        "bag directory to create (must not exist or be empty, unless resume)", read_only=True))
+    resume: bool = field(default=False, metadata=spec(
+        "continue a bag already in output_dir (a restart): re-index its unfinished file, record into "
+        "the next file of the same bag", read_only=True))
     metadata_json: str = field(default="", metadata=spec(
         "run parameters and seed as a JSON object; stored as MCAP metadata 'run_parameters' and "
         "metadata.yaml custom_data", read_only=True))
@@ -112,7 +118,7 @@ class RecorderNode(Node):
         custom = bag.run_parameters_map(s.metadata_json)
         try:
             self._bag = bag.BagWriter(s.output_dir, compression=s.compression, chunk_size=s.chunk_size,
-                                      custom_data=custom)
+                                      custom_data=custom, resume=s.resume)
         except bag.BagError as exc:
             raise RuntimeError(f"recorder: {exc}") from exc
         self._topics: dict[str, _Topic] = {}

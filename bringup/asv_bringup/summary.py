@@ -74,7 +74,7 @@ def build_summary(*, run: Mapping[str, Any], outcome: str, status: Mapping[str, 
         raise ValueError(f"outcome must be one of {OUTCOMES}, got {outcome!r}")
     s: dict[str, Any] = dict(run)
     s["outcome"] = outcome
-    s["success"] = mission_success(status)
+    s["success"] = mission_success(status) and outcome != "failed"   # a failed run never succeeds
     for key in _STATUS_FIELDS.values():
         s[key] = None
     s["mission_state"] = None

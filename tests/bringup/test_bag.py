@@ -529,3 +529,49 @@ def test_iter_records_stream(tmp_path):
     with open(w.mcap_path, "rb") as f:
         theirs = sorted((m.channel_id, m.log_time, m.data) for _, _, m in make_reader(f).iter_messages())
     assert ours == theirs and len(ours) == len(sent)
+
+
+@pytest.mark.parametrize("where", ["header_only", "at_chunk_end", "mid_next_chunk", "finished"])
+def test_a_resumed_bag_continues_in_a_new_file_every_file_readable(tmp_path, where):
+    """A writer killed at `where` (its file cut there), then a writer resuming the bag: the killed
+    file is re-indexed in place (rosbags and mcap_ros2 open it), the rest goes into bag_1.mcap,
+    metadata.yaml lists both with the counts summed, and every message on disk reads back."""
+    from std_msgs.msg import String
+    w, sizes, header_size = _write_with_sizes(tmp_path / "run", 60, chunk_size=600)
+    flushes = [i for i in range(1, len(sizes)) if sizes[i] > sizes[i - 1]]
+    k = flushes[1]
+    if where == "finished":
+        w.close()
+        kept = 60
+    else:
+        full = w.mcap_path.read_bytes()
+        cut = {"header_only": header_size, "at_chunk_end": sizes[k],
+               "mid_next_chunk": (sizes[k] + sizes[flushes[2]]) // 2}[where]
+        kept = 0 if where == "header_only" else k + 1
+        w.close()
+        (tmp_path / "run" / "bag_0.mcap").write_bytes(full[:cut])     # as a SIGKILL leaves it
+    r = bag.BagWriter(tmp_path / "run", chunk_size=600, custom_data={"seed": "1"}, resume=True)
+    assert r.file_name == "bag_1.mcap" and bag.is_finished(tmp_path / "run" / "bag_0.mcap")
+    cid = r.add_topic("/chatter", "std_msgs/msg/String")
+    later = [f"after the restart {i}" for i in range(25)]
+    for i, text in enumerate(later):
+        r.write(cid, 10_000_000 + i * 1000, serialize_message(String(data=text)))
+    r.close()
+    before = [f"message number {i:04d} " + "x" * 40 for i in range(kept)]
+    info = bag.read_metadata(tmp_path / "run")
+    assert info["relative_file_paths"] == ["bag_0.mcap", "bag_1.mcap"]
+    assert [f["message_count"] for f in info["files"]] == [kept, 25] and info["message_count"] == kept + 25
+    assert [t["message_count"] for t in info["topics_with_message_count"]] == [kept + 25]
+    _, got = rosbags_decode_all(tmp_path / "run")
+    assert [p["data"] for _, _, p in got] == before + later
+    for name, texts in (("bag_0.mcap", before), ("bag_1.mcap", later)):
+        assert [p["data"] for _, _, p in mcap_decode_all(tmp_path / "run" / name)] == texts
+    assert [m.log_time_ns for m in bag.iter_messages(tmp_path / "run")][:kept] == [i * 1000 for i in range(kept)]
+    assert not list((tmp_path / "run").glob("*.reindex"))
+
+
+def test_reindex_leaves_a_finished_file_alone(tmp_path):
+    w, _, _ = _write_with_sizes(tmp_path / "bag", 10, chunk_size=600)
+    w.close()
+    before = w.mcap_path.read_bytes()
+    assert bag.reindex_file(w.mcap_path) is False and w.mcap_path.read_bytes() == before

@@ -132,7 +132,7 @@ def test_overrides_carry_the_scenario_and_flags(tmp_path):
     assert ov["dwa_controller"] == {"max_speed_mps": 0.6, "max_accel_mps2": 0.5, "hull_radius_m": 0.3,
                                     "capture_radius_m": 0.4, "arrive_radius_m": 0.5}
     assert ov["drift_predictor"] == {"mode": "uniform"}
-    assert ov["recorder"] == {"output_dir": str(tmp_path / "out" / "bag"), "metadata_json": '{"k": 1}'}
+    assert ov["recorder"] == {"output_dir": str(tmp_path / "out" / "bag"), "metadata_json": '{"k": 1}', "resume": True}
     # --timeout overrides the scenario's; the recorder starts first
     opts2, _ = _opts(tmp_path, scen, "--timeout", "9")
     assert orch.node_overrides(scenario, opts2, "{}")["sim_node"]["timeout_s"] == 9.0
