@@ -24,6 +24,7 @@ import psutil
 import pytest
 import yaml
 
+from asv_bringup import bag
 from asv_bringup import orchestrator as orch
 from asv_bringup import summary as summ
 from asv_bringup.random_scenario import generate
@@ -673,3 +674,132 @@ def test_lockstep_run_names_the_node_that_holds_a_barrier(orchestrator):
     assert s["lockstep"] is True and "planning_latency_s = 0.3 s" in s["latency_rule"]
     assert s["sim_duration_s"] > 0.0                       # it did run until the bridge stopped
     assert not [p.pid for p in run.seen.values() if _alive(p)], "orphaned child processes"
+
+
+# ------------------------------------------------------------------------------------------
+# faults: a killed recorder, a dead simulator, a bounded stop
+
+
+def _sim_time(run: Orchestrator) -> float:
+    """The last sim time of the progress lines (0 before the first)."""
+    times = re.findall(r"\[run_all\] sim\s+([\d.]+) s", run.output())
+    return float(times[-1]) if times else 0.0
+
+
+def _wait_sim_time(run: Orchestrator, t_s: float, wall_s: float = 180.0) -> None:
+    deadline = time.monotonic() + wall_s
+    while _sim_time(run) < t_s:
+        assert time.monotonic() < deadline and run.proc.poll() is None, run.output()[-3000:]
+        run.children()
+        time.sleep(0.2)
+
+
+@needs_recorder
+@pytest.mark.integration
+@pytest.mark.timeout(900)
+def test_recorder_killed_mid_mission_restarts_into_the_same_bag_and_the_mission_ends(orchestrator):
+    """SIGKILL of the recorder 20 s into a lockstep mission: restarted, it continues the bag in a
+    new file; the mission runs to its end; every file of the bag is read by rosbags (the bag) and
+    by mcap_ros2 (each file, through its summary), the counts in metadata.yaml are the files'."""
+    from mcap.reader import make_reader
+    from test_bag import mcap_decode_all, rosbags_decode_all
+
+    run = orchestrator("--scenario", "static", "--lockstep", "--timeout", "150")
+    _wait_sim_time(run, 20.0)
+    rec = run.child("asv_bringup.recorder")
+    assert rec is not None
+    rec.kill()
+    rc = run.wait(600)
+    s = run.summary()
+    assert s["outcome"] == "completed", run.output()[-3000:]
+    assert rc == (0 if s["success"] else 1)
+    assert s["node_restarts"]["recorder"] == 1 and len(s["node_pids"]["recorder"]) == 2
+    assert "evaluation_error" not in s, s.get("evaluation_error")
+    bag_dir = Path(s["bag"])
+    info = bag.read_metadata(bag_dir)
+    assert info["relative_file_paths"] == ["bag_0.mcap", "bag_1.mcap"], info["relative_file_paths"]
+    per_file = []
+    for name in info["relative_file_paths"]:
+        with open(bag_dir / name, "rb") as fh:
+            assert make_reader(fh).get_summary() is not None, f"{name} not finished (no summary)"
+        per_file.append(mcap_decode_all(bag_dir / name))
+    assert [f["message_count"] for f in info["files"]] == [len(m) for m in per_file]
+    assert all(len(m) > 100 for m in per_file)
+    _, everything = rosbags_decode_all(bag_dir)
+    assert len(everything) == info["message_count"] == sum(len(m) for m in per_file)
+    last = [p for t, _, p in per_file[1] if t == "/sim/mission_status"][-1]
+    assert last["state"] == 2 and last["collected"] == s["collected"]      # the end is in the new file
+
+
+@needs_sim
+@pytest.mark.integration
+def test_sim_node_death_ends_the_run_as_failed_with_its_collisions_kept(ros, orchestrator):
+    """The boat driven east into reef_a (a contact), then SIGKILL of sim_node: not restarted (a new
+    world would start from zero and forget the contact); the run fails at once (exit 1), the
+    summary keeps the last mission status (the collision, the distance)."""
+    from geometry_msgs.msg import TwistStamped
+    from rosgraph_msgs.msg import Clock
+    from asv_common import qos
+    from asv_uav_msgs.msg import MissionStatus
+
+    run = orchestrator("--nodes", "sim_node,mavlink_bridge", "--no-record", "--rtf", "4")
+    seen: list = []
+    clock = [None]
+    ros.node.create_subscription(MissionStatus, "/sim/mission_status", seen.append, qos.STATE)
+    ros.node.create_subscription(Clock, "/clock", lambda m: clock.__setitem__(0, m.clock), qos.CLOCK)
+    pub = ros.node.create_publisher(TwistStamped, "/asv/cmd_vel", qos.COMMAND)
+
+    def send():
+        if clock[0] is not None:
+            msg = TwistStamped()
+            msg.header.stamp, msg.header.frame_id = clock[0], "base_link"
+            msg.twist.linear.x = 0.5                       # east from (1, 1): reef_a at x = 3
+            pub.publish(msg)
+
+    ros.node.create_timer(0.1, send)
+    _wait_graph(ros, {"sim_node", "mavlink_bridge"}, run)
+    ros.wait_for(lambda: bool(seen) and seen[-1].collisions >= 1, 90, "the boat against reef_a")
+    sim = run.child("asv_sim.sim_node")
+    sim.kill()
+    killed_at = time.monotonic()
+    ros.wait_for(lambda: run.proc.poll() is not None, 40, "run_all.py ending")   # (spins: the last statuses)
+    rc = run.wait(5)
+    s = run.summary()
+    assert rc == 1 and s["outcome"] == "failed" and s["success"] is False, run.output()[-3000:]
+    assert "sim_node exited" in s["failure"] and "cannot be restarted mid-mission" in s["failure"]
+    assert s["node_restarts"]["sim_node"] == 0 and len(s["node_pids"]["sim_node"]) == 1
+    assert s["sim_clock_resets"] == 0
+    last = seen[-1]
+    assert s["collisions"] == last.collisions >= 1 and s["reef_collisions"] == last.reef_collisions >= 1
+    assert s["path_length_m"] == pytest.approx(last.distance_travelled_m, abs=0.05)
+    assert s["mission_time_s"] == pytest.approx(last.elapsed_s, abs=0.6)
+    assert time.monotonic() - killed_at < 40.0
+    assert not [p.pid for p in run.seen.values() if _alive(p)], "orphaned child processes"
+
+
+@needs_recorder
+@pytest.mark.integration
+@pytest.mark.parametrize("budget", [None, 3.0])
+def test_sigterm_ends_the_run_within_the_stop_budget(orchestrator, budget):
+    """SIGTERM in a whole-stack lockstep mission: every node and the orchestrator end within the
+    stop budget (30 s by default); with a budget too short for the evaluation, the summary says it
+    was skipped or cut instead of running on."""
+    args = ["--scenario", "uniform_0p05", "--lockstep", "--timeout", "150"]
+    run = orchestrator(*args, *(["--stop-budget", str(budget)] if budget else []))
+    _wait_sim_time(run, 25.0)
+    run.children()
+    t0 = time.monotonic()
+    os.kill(run.proc.pid, signal.SIGTERM)
+    limit = budget or orch.DEFAULT_STOP_BUDGET_S
+    rc = run.wait(limit + 30.0)
+    took = time.monotonic() - t0
+    assert rc == 128 + signal.SIGTERM
+    assert took < limit + 1.0, (took, run.output()[-3000:])        # the interpreter's own exit: < 1 s
+    assert not [p.pid for p in run.seen.values() if _alive(p)], "orphaned child processes"
+    s = run.summary()
+    assert s["outcome"] == "interrupted"
+    if budget is None:
+        assert "post_processing" not in s and s.get("recording_rrd"), s.get("post_processing")
+    else:
+        assert s["post_processing"]["evaluation"].startswith(("cut after", "skipped")), s["post_processing"]
+        assert "recording_rrd" not in s
