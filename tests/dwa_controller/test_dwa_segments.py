@@ -132,6 +132,31 @@ def test_a_new_plan_id_resets_and_the_same_one_does_not():
     assert m.index == 0 and not m.finished
 
 
+@pytest.mark.parametrize("other", [
+    PlanInput(3, PATH + 0.5, (2, 4, 6), (7, 9)),                 # another path
+    PlanInput(3, PATH, (2, 6), (9,)),                            # other key nodes and targets
+    PlanInput(3, PATH, (2, 4, 6), (9, 7))])                      # the targets in another order
+def test_the_same_plan_id_with_another_plan_resets(other):
+    """A restarted planner numbers its plans from 1 again: its plan with an id the controller
+    follows already is still a new plan when it differs."""
+    m = manager()
+    m.update((1.0, 0.0), 0.0, tracks(t7=(TRACK_COLLECTED, (4.0, 0.0)), t9=(TRACK_CONFIRMED, (4, 4))))
+    assert m.index == 1
+    assert m.set_plan(other) and m.index == 0 and m.plan is other
+
+
+def test_a_controller_started_mid_mission_resumes_at_the_first_target_left():
+    """A restarted controller gets the latched plan from its start: the targets collected before
+    its restart (COLLECTED in the track list) or gone (LOST, no longer listed) are passed at the
+    first cycle, the boat heads for the first one left, never back to the start of the plan."""
+    m = manager()
+    s = m.update((4.1, 3.0), 50.0, tracks(t7=(TRACK_COLLECTED, (4.0, 0.0)), t9=(TRACK_CONFIRMED, (4.0, 4.2))))
+    assert s.index == 1 and s.track_id == 9 and [d.reason for d in s.done] == ["track_collected"]
+    gone = manager()
+    s = gone.update((7.0, 4.0), 90.0, tracks(t9=(TRACK_LOST, (4.0, 4.2))))
+    assert s.index == 2 and s.is_final and [d.reason for d in s.done] == ["track_lost", "track_lost"]
+
+
 def test_no_plan_is_inactive():
     s = SegmentManager(SET).update((0.0, 0.0), 0.0)
     assert not s.active and s.goal_xy is None

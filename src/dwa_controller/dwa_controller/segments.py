@@ -186,6 +186,11 @@ def point_at(p: np.ndarray, s_cum: np.ndarray, s: float) -> np.ndarray:
     return p[k] + f * (p[k + 1] - p[k])
 
 
+def _same_plan(a: PlanInput, b: PlanInput) -> bool:
+    return (a.plan_id == b.plan_id and a.key_node_indices == b.key_node_indices
+            and a.target_track_ids == b.target_track_ids and np.array_equal(a.path_xy, b.path_xy))
+
+
 class SegmentManager:
     """Follows a plan's key nodes one segment at a time."""
 
@@ -207,12 +212,14 @@ class SegmentManager:
         return 0 if self.plan is None else len(self.plan.key_node_indices)
 
     def set_plan(self, plan: PlanInput | None) -> bool:
-        """Take a plan; a different plan_id (or the first plan) restarts the segments. -> reset?"""
+        """Take a plan; a different plan (or the first plan) restarts the segments. -> reset?
+        The same plan_id with another path or other key nodes is a different plan: a restarted
+        planner numbers its plans from 1 again."""
         if plan is None:
             self.plan = None
             self.finished = False
             return True
-        if self.plan is not None and plan.plan_id == self.plan.plan_id:
+        if self.plan is not None and _same_plan(plan, self.plan):
             return False
         self.plan = plan
         self.index = 0
