@@ -529,9 +529,12 @@ class BagWriter:
         if not self._earlier:
             return bag_info_dict(topics=list(self.topics.values()), files=files, start_ns=start, end_ns=end,
                                  message_count=self.message_count, custom_data=self.custom_data)
-        topics: dict[str, TopicRecord] = {}
+        # one entry per distinct channel description: readers (rosbags) match a file's channels to
+        # these by topic, type and offered QoS, and a restarted recorder may see other publishers' QoS
+        topics: dict[tuple, TopicRecord] = {}
         for t in [*(t for e in self._earlier for t in e.topics.values()), *self.topics.values()]:
-            have = topics.setdefault(t.name, dataclasses.replace(t, message_count=0))
+            key = (t.name, t.type, dump_qos_yaml(t.offered_qos_profiles), t.type_description_hash)
+            have = topics.setdefault(key, dataclasses.replace(t, message_count=0))
             have.message_count += t.message_count
         starts = [e.start_ns for e in self._earlier if e.start_ns is not None] + ([start] if self.message_count else [])
         ends = [e.end_ns for e in self._earlier if e.end_ns is not None] + ([end] if self.message_count else [])

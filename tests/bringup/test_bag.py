@@ -575,3 +575,27 @@ def test_reindex_leaves_a_finished_file_alone(tmp_path):
     w.close()
     before = w.mcap_path.read_bytes()
     assert bag.reindex_file(w.mcap_path) is False and w.mcap_path.read_bytes() == before
+
+
+def test_a_resumed_bag_whose_topic_qos_changed_reads_whole_with_rosbags(tmp_path):
+    """The restarted recorder sees other publishers (other offered QoS) for a topic: metadata.yaml
+    lists the topic once per description, so rosbags, which matches each file's channels to those
+    entries by QoS, still yields every message of both files."""
+    from std_msgs.msg import String
+    first = bag.BagWriter(tmp_path / "b", custom_data={"seed": "1"})
+    cid = first.add_topic("/rosout", "std_msgs/msg/String", [bag.qos_dict(depth=0, durability="transient_local")])
+    for i in range(7):
+        first.write(cid, i, serialize_message(String(data=f"a{i}")))
+    first.flush()                                   # then killed: no close
+    second = bag.BagWriter(tmp_path / "b", custom_data={"seed": "1"}, resume=True)
+    cid = second.add_topic("/rosout", "std_msgs/msg/String", [bag.qos_dict(depth=0, durability="transient_local"),
+                                                             bag.qos_dict(depth=0)])
+    for i in range(5):
+        second.write(cid, 100 + i, serialize_message(String(data=f"b{i}")))
+    second.close()
+    info = bag.read_metadata(tmp_path / "b")
+    assert [(t["topic_metadata"]["name"], t["message_count"]) for t in info["topics_with_message_count"]] == \
+        [("/rosout", 7), ("/rosout", 5)]
+    _, got = rosbags_decode_all(tmp_path / "b")
+    assert [p["data"] for _, _, p in got] == [f"a{i}" for i in range(7)] + [f"b{i}" for i in range(5)]
+    assert bag.read_topics(tmp_path / "b")["/rosout"].message_count == 12
