@@ -224,3 +224,37 @@ def test_point_to_polyline_distance():
     assert point_to_polyline_distance(np.array([5.0, 4.0]), path) == pytest.approx(math.sqrt(2.0))
     assert point_to_polyline_distance(np.array([1.0, 1.0]), path[:1]) == pytest.approx(math.sqrt(2.0))
     assert point_to_polyline_distance(np.array([1.0, 1.0]), path[:0]) == math.inf
+
+
+THREE = PlannerNodeSettings(final_targets_xy=(10.0, 0.0, 10.0, 10.0, 0.0, 10.0))
+
+
+@pytest.mark.parametrize("mission_segment, expect", [(None, 0), (0, 0), (1, 1), (2, 2), (7, 2)])
+def test_a_restarted_planner_resumes_at_the_mission_segment(mission_segment, expect):
+    """A planner (re)started mid-mission plans for the segment the simulator's mission status
+    reports (clamped to the last), not segment 0 again; without a status (a real boat) from 0."""
+    policy = ReplanPolicy(THREE)
+    d = step(policy, 30.0, boat=(5.0, 5.0), mission_segment=mission_segment)
+    assert d.plan and d.segment == expect == policy.segment
+    assert tuple(d.final_xy) == THREE.final_targets[expect]
+    assert ("resumed at mission segment" in d.reason) == (expect > 0), d.reason
+
+
+def test_the_mission_segment_is_taken_once_before_the_first_plan_only():
+    """After its first plan the planner advances the segments by its own rule (as on a real boat):
+    a later mission status does not move it, neither forward nor back."""
+    policy = ReplanPolicy(THREE)
+    d, _ = planned(policy, 30.0, boat=(5.0, 5.0), mission_segment=1)
+    assert d.segment == 1
+    for seg in (0, 2):
+        d = step(policy, 40.0 + seg, boat=(5.0, 5.0), mission_segment=seg)
+        assert d.segment == 1 and policy.segment == 1
+    fresh = ReplanPolicy(THREE)
+    planned(fresh, 30.0, boat=(5.0, 5.0), mission_segment=0)
+    assert step(fresh, 35.0, boat=(5.0, 5.0), mission_segment=2).segment == 0
+
+
+@pytest.mark.parametrize("bad", [(math.nan, 0.0), (0.0, math.inf)])
+def test_a_non_finite_boat_position_is_not_planned_on(bad):
+    d = step(ReplanPolicy(SETTINGS), 30.0, boat=bad, ids=(1,), query=static_query({1: (5.0, 1.0)}))
+    assert not d.plan and "non-finite boat position" in d.warning
