@@ -528,6 +528,7 @@ class SimNode(Node):
         m.min_clearance_reef_m = float(ms.min_clearance_reef_m)
         m.min_clearance_obstacle_m = float(ms.min_clearance_obstacle_m)
         m.final_target_reached = bool(ms.final_target_reached)
+        m.segment_index = int(ms.segment_index)
         return m
 
     def destroy_node(self):

@@ -1,4 +1,5 @@
-# Mission progress, from the simulator's ground truth (evaluation only; the control stack never reads it).
+# Mission progress, from the simulator's ground truth (evaluation only; the control stack never reads it,
+# but for segment_index when the planner restarts mid-mission).
 uint8 STATE_STARTING = 0
 uint8 STATE_RUNNING = 1
 uint8 STATE_COMPLETED = 2          # every floater collected or lost and the final target reached
@@ -18,3 +19,5 @@ uint32 obstacle_collisions
 float64 min_clearance_reef_m       # smallest hull-to-reef distance so far [m]
 float64 min_clearance_obstacle_m   # smallest hull-to-moving-obstacle distance so far [m]
 bool final_target_reached
+uint32 segment_index              # the mission segment under way (index into the scenario's segments); the
+                                   # planner reads it only to resume there after a restart

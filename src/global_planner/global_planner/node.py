@@ -2,7 +2,8 @@
 
 Subscribes ``/uav/water_map`` (LATCHED), ``/predictor/predictions`` (STATE), ``/tracker/tracks``
 (STATE), ``/asv/odom`` (STATE), ``/asv/collected`` (STATE), ``/dwa/replan_request`` (COMMAND),
-``/uav/survey_status`` (LATCHED); publishes ``/planner/plan`` (asv_uav_msgs/CleaningPlan,
+``/uav/survey_status`` (LATCHED), ``/sim/mission_status`` (STATE; only its segment_index, so that
+a planner restarted mid-mission resumes at the mission's segment); publishes ``/planner/plan`` (asv_uav_msgs/CleaningPlan,
 LATCHED) and ``/planner/path`` (nav_msgs/Path, LATCHED, frame ``map``). Uses sim time.
 
 Callbacks validate and cache; a timer at ``rate_hz`` asks :class:`replan.ReplanPolicy` whether
@@ -46,7 +47,8 @@ from asv_common.validate import RejectCounter, check_header, finite
 from drift_predictor.conversions import from_msg as predictions_from_msg
 from drift_predictor.query import PredictionQuery
 from asv_uav_msgs.msg import (CleaningPlan, CleaningTarget, DriftPredictionArray, FloaterCollected,
-                              FloaterTrack, FloaterTrackArray, ReplanRequest, SurveyRequest, WaterMap)
+                              FloaterTrack, FloaterTrackArray, MissionStatus, ReplanRequest, SurveyRequest,
+                              WaterMap)
 
 from .collision import CollisionSettings, CollisionWorld
 from .planner import STATUS_PLANNED, BoatMotion, MissionPlan, PlanRequest, heading_target, plan_mission
@@ -79,6 +81,7 @@ class GlobalPlannerNode(LockstepNode):
         self._track_status: dict[int, int] | None = None
         self._events: list[str] = []             # reasons noted by the callbacks since the last cycle
         self._survey_idle: str | None = None
+        self._mission_segment: int | None = None  # from /sim/mission_status (None: no simulator)
         # plan state (when to plan: the policy; the plan itself: self._policy.plan)
         self._policy = ReplanPolicy(s)
         self._worker: threading.Thread | None = None
@@ -95,6 +98,7 @@ class GlobalPlannerNode(LockstepNode):
         self.create_subscription(FloaterCollected, "/asv/collected", self._on_collected, qos.STATE)
         self.create_subscription(ReplanRequest, "/dwa/replan_request", self._on_replan_request, qos.COMMAND)
         self.create_subscription(String, "/uav/survey_status", self._on_survey_status, qos.LATCHED)
+        self.create_subscription(MissionStatus, "/sim/mission_status", self._on_mission_status, qos.STATE)
         self._survey_pub = self.create_publisher(SurveyRequest, "/uav/survey_request", qos.COMMAND)
         self._timer = self.create_timer(1.0 / s.rate_hz, self._tick)
         self.get_logger().info(f"global_planner: variant {s.variant}, {len(s.final_targets)} final target(s), "
@@ -180,6 +184,13 @@ class GlobalPlannerNode(LockstepNode):
                  ReplanRequest.REASON_BLOCKED: "blocked", ReplanRequest.REASON_SEGMENT_DONE: "segment done"}
         self._events.append(controller_reason(names.get(msg.reason, str(msg.reason)), msg.detail))
 
+    def _on_mission_status(self, msg: MissionStatus) -> None:
+        reason = check_header(msg.header, now_sec(self), max_age_s=30.0)
+        if reason:
+            self._rejects.reject("/sim/mission_status", reason)
+            return
+        self._mission_segment = int(msg.segment_index)
+
     def _on_survey_status(self, msg: String) -> None:
         text = msg.data.strip()
         if text.startswith("idle") and text != self._survey_idle:
@@ -225,7 +236,7 @@ class GlobalPlannerNode(LockstepNode):
         events, self._events = tuple(self._events), []
         ids = self._target_ids()
         d = self._policy.step(ReplanInputs(now, self._boat_xy, self._world is not None, tuple(ids), self._query,
-                                           map_changed, events))
+                                           map_changed, events, mission_segment=self._mission_segment))
         if d.warning is not None:
             self.get_logger().warning(f"global_planner: {d.warning}", throttle_duration_sec=10.0)
         if d.request_survey:
