@@ -523,8 +523,14 @@ def main(argv: list[str] | None = None) -> int:
     except bagmod.BagError as exc:
         print(f"evaluation: {exc}", file=sys.stderr)
         return 1
-    print(json.dumps(m, indent=2, sort_keys=True, default=str))
+    print(json.dumps(m, indent=2, sort_keys=True, default=_json_value))
     return 0
+
+
+def _json_value(obj):
+    """numpy scalars as their Python values (the orchestrator merges this output into the
+    summary); anything else as its text."""
+    return obj.item() if isinstance(obj, np.generic) else str(obj)
 
 
 if __name__ == "__main__":
