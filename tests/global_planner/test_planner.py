@@ -481,3 +481,29 @@ def test_a_graph_leg_collects_the_cleaning_points_it_passes(world, vis):
     assert leg.success and leg.failure_reason == "graph" and leg.key_points == (0,)
     assert np.allclose(leg.path[leg.key_node_indices[0]], mid) and leg.key_times_s[0] == pytest.approx(t_mid, abs=2.0)
     assert world.path_is_free(leg.path).ok
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize("what", ["path", "covariance", "time"])
+def test_a_non_finite_prediction_refuses_the_plan_naming_the_track(world, vis, what, bad):
+    """A prediction that turned NaN/Inf after its checks (the request's points and times are
+    checked by PlanRequest): no plan, a reason naming the track; the same prediction, finite,
+    gives a plan."""
+    def run(value):
+        q = drifting_floaters()
+        pred = q.prediction(2)
+        object.__setattr__(pred, "t_s", pred.t_s.copy())      # the tracks share one time array
+        if np.isfinite(value):
+            pass
+        elif what == "path":
+            pred.xy[5, 1] = value                              # in place: past the prediction's validation
+        elif what == "covariance":
+            pred.cov[0, 0, 0] = value
+        else:
+            pred.t_s[-1] = value
+        return plan_mission(PlanRequest(world, PAPER.start_xy, 0.0, PAPER.final_target, q, RRT, SPEED, vis=vis))
+    plan = run(bad)
+    assert not plan.success and len(plan.path) == 0 and plan.key_node_indices == ()
+    assert "track 2: non-finite prediction" in plan.failure_reason and "not planning" in plan.failure_reason
+    if np.isnan(bad):
+        assert run(0.0).success

@@ -32,6 +32,7 @@ import numpy as np
 
 from asv_common.spec import require as _require
 from asv_common.spec import spec as _spec
+from asv_common.validate import age_fault
 
 from .costmap import DistanceField
 from .critics import CRITIC_TYPES, ObstacleSet, default_critics
@@ -70,6 +71,8 @@ class NodeSettings:
     tracks_timeout_s: float = field(default=5.0, metadata=_spec("track lists older than this are not used [sim s]", 0.1, 1e6))
     replan_min_interval_s: float = field(default=3.0, metadata=_spec("least time between two replan requests of one reason [sim s]", 0.0, 1e4))
     map_resolution_m: float = field(default=0.05, metadata=_spec("distance-field cell size [m]", 0.01, 5.0))
+    map_max_cells: int = field(default=1_000_000, metadata=_spec(
+        "most distance-field grid nodes: a bigger map gets coarser cells (logged) [-]", 4, 100_000_000))
     evaluation_every_n: int = field(default=5, metadata=_spec(
         "publish /dwa/evaluation (every sample: serialising it costs ~10-25 ms) every n-th cycle (0 = never)", 0, 1000))
     marker_rollouts: int = field(default=12, metadata=_spec("rollouts drawn in /dwa/markers besides the best", 0, 1000))
@@ -92,6 +95,7 @@ class NodeSettings:
         for name in ("plan_timeout_s", "replan_min_interval_s", "hold_evade_margin_m", "surge_model_tolerance_mps"):
             v = getattr(self, name)
             _require(math.isfinite(v) and v >= 0.0, name, f"must be finite and >= 0, got {v}")
+        _require(self.map_max_cells >= 4, "map_max_cells", f"must be >= 4, got {self.map_max_cells}")
         _require(self.evaluation_every_n >= 0, "evaluation_every_n", f"must be >= 0, got {self.evaluation_every_n}")
         _require(self.marker_rollouts >= 0, "marker_rollouts", f"must be >= 0, got {self.marker_rollouts}")
         _require(self.markers_every_n >= 0, "markers_every_n", f"must be >= 0, got {self.markers_every_n}")
@@ -170,6 +174,33 @@ class ControllerInputs:
     collected: tuple[CollectedEvent, ...] = ()   # bin-sensor events since the last step
 
 
+def _finite(*values) -> bool:
+    return all(bool(np.all(np.isfinite(np.asarray(v, dtype=float)))) for v in values if v is not None)
+
+
+def input_fault(inp: ControllerInputs) -> str | None:
+    """A non-finite value in the cycle's inputs (the nodes filter first; the core fails closed
+    too): which one, or None. Odometry and time are checked before, the plan by PlanInput."""
+    for name, st in (("plan", inp.plan), ("obstacles", inp.obstacles), ("current", inp.current),
+                     ("tracks", inp.tracks)):
+        if st is not None and not math.isfinite(st.t_s):
+            return f"non-finite {name} stamp"
+    if inp.obstacles is not None:
+        o = inp.obstacles.value
+        if not _finite(o.xy, o.vel, o.radius_m, o.age_s):
+            return "non-finite obstacle"
+    cur = None if inp.current is None else inp.current.value
+    if cur is not None and not callable(cur) and not _finite(cur):
+        return "non-finite current"
+    if callable(cur) and inp.odom is not None and not _finite(cur(np.array([[inp.odom.x, inp.odom.y]]))):
+        return "non-finite current at the boat"
+    if inp.tracks is not None and not all(_finite(t.xy, t.vel) for t in inp.tracks.value.values()):
+        return "non-finite track"
+    if not all(_finite(e.t_s, e.xy) for e in inp.collected):
+        return "non-finite collection event"
+    return None
+
+
 @dataclass(frozen=True)
 class ReplanAsk:
     """A replan request for the planner (asv_uav_msgs/ReplanRequest)."""
@@ -242,7 +273,7 @@ class LocalController:
     # --- the cycle ------------------------------------------------------------------------------
     def step(self, inp: ControllerInputs) -> ControllerOutput:
         self._events, self._replan = [], []
-        self._collected.extend(inp.collected)
+        self._collected.extend(e for e in inp.collected if _finite(e.t_s, e.xy))   # a bad one stops the cycle below
         now = float(inp.now_s)
         why, warn = self._unusable(inp)
         if why is not None:
@@ -267,6 +298,8 @@ class LocalController:
                                speed_cap_mps=None if status.finished else status.speed_cap_mps,
                                goal_velocity_mps=status.goal_velocity_mps, homing=status.homing)
         res = self.planner.plan(state, problem)
+        if res.fault is not None:
+            return self._stop(now, f"DWA input rejected: {res.fault}", warn=True, status=status, new_plan=new_plan)
         started = self._judge(now, xy, res, status)
         return self._output(now, res.v_mps, res.w_radps, MODE_DWA, status=status, dwa=res, state=state,
                             new_plan=new_plan, recovery_started=started)
@@ -291,6 +324,9 @@ class LocalController:
             return why, plan is not None
         if ns.require_map and inp.distance_field is None:
             return "no water map yet (reefs unknown)", False
+        why = input_fault(inp)
+        if why is not None:
+            return f"input rejected: {why}", True
         return None, False
 
     def _on_new_plan(self, plan: PlanInput) -> None:
@@ -359,7 +395,8 @@ class LocalController:
     # --- pieces ---------------------------------------------------------------------------------
     @staticmethod
     def _fresh(item: Stamped | None, now: float, timeout_s: float):
-        if item is None or now - item.t_s > timeout_s:
+        """The value while fresh (a future stamp is not: asv_common.validate.age_fault)."""
+        if item is None or age_fault("input", item.t_s, now, timeout_s) is not None:
             return None
         return item.value
 

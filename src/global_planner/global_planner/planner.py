@@ -607,6 +607,23 @@ def _fail(reason: str, t_start: float, final_xy, targets=()) -> MissionPlan:
                        math.nan, 0, 0, time.perf_counter() - t_start, reason)
 
 
+def prediction_fault(query, track_ids, t0_s: float) -> str | None:
+    """Why the predictions cannot be planned on (a NaN or Inf in a track's predicted path or
+    covariance, or at t0_s; None: they can). Every requested track is checked, so a bad one
+    refuses the plan rather than being skipped as unreachable."""
+    if query is None:
+        return None
+    ids = list(query.track_ids()) if track_ids is None else list(track_ids)
+    for tid in ids:
+        pred = query.prediction(tid) if hasattr(query, "prediction") else None
+        arrays = [] if pred is None else [pred.t_s, pred.xy, pred.cov]
+        xy, cov = query.position(tid, t0_s)
+        arrays += [xy, cov]
+        if not all(np.all(np.isfinite(np.asarray(a, dtype=float))) for a in arrays):
+            return f"track {tid}: non-finite prediction"
+    return None
+
+
 # ---------------------------------------------------------------------------------- the mission
 @dataclass(frozen=True)
 class _Ordered:
@@ -683,6 +700,9 @@ def plan_mission(req: PlanRequest) -> MissionPlan:
     collects. The cruise and the sprint plan share the RRT iteration budget (rrt.plan_iterations)."""
     t0 = time.perf_counter()
     budget = req.rrt.plan_iterations
+    why = prediction_fault(req.query, req.track_ids, req.t0_s)
+    if why is not None:
+        return _fail(f"{why}: not planning", t0, req.final_xy)
 
     def left() -> int:                     # the plan's RRT iterations not used by a plan made already
         return budget - (fast_plan.iterations if fast_plan is not None else 0)
