@@ -159,7 +159,7 @@ def test_velocity_yawrate_setpoint_maps_frd_to_flu_and_is_clamped(rig):
     mask = 1511
     rig.setpoint(mask, 0.5, yaw_rate=0.3)      # not armed / not GUIDED: ignored
     rig.pump(0.2)
-    assert not rig.out.powered and rig.ap.stats["setpoint_ignored_not_guided_armed"] == 1
+    assert not rig.out.powered and rig.ap.stats["setpoint_ignored_not_guided"] == 1
     rig.guided_armed()
     rig.setpoint(mask, 0.5, yaw_rate=0.3)       # clockwise seen from above -> negative ENU rate
     rig.pump(0.2)
@@ -168,7 +168,7 @@ def test_velocity_yawrate_setpoint_maps_frd_to_flu_and_is_clamped(rig):
     rig.pump(0.2)
     assert (rig.out.u_ref_mps, rig.out.r_ref_radps) == pytest.approx((0.8, 1.0))
     assert rig.ap.stats["setpoint_clamped"] == 1
-    rig.setpoint(mask, 0.5, frame=mav.MAV_FRAME_LOCAL_NED)      # unsupported frame: ignored
+    rig.setpoint(mask, 0.5, frame=mav.MAV_FRAME_GLOBAL)         # unsupported frame: ignored
     rig.setpoint(0b110111111000, 1.0, 1.0)                     # position target: unsupported
     rig.setpoint(mask, float("nan"))
     rig.pump(0.2)
@@ -204,34 +204,68 @@ def test_guided_timeout_stops_the_boat(rig):
 
 
 def test_gcs_heartbeat_failsafe_switches_to_hold(rig):
+    """Rover's GCS failsafe: FS_GCS_TIMEOUT (5 s) without a SYSID_MYGCS heartbeat, then FS_TIMEOUT
+    (1.5 s) more -> FS_ACTION (Hold); heartbeats of another sysid, arming and mode changes do not
+    count as the GCS."""
     rig.guided_armed()
     rig.pump(10.0, each=lambda r: r.setpoint(1511, 0.5))       # heartbeats flowing: stays GUIDED
     assert rig.ap.mode == Mode.GUIDED
     rig.client.mav.heartbeat_send(GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
     rig.pump(0.05, heartbeat=False)                              # the last heartbeat arrives now
-    rig.pump(4.9, heartbeat=False, each=lambda r: r.setpoint(1511, 0.5))
-    assert rig.ap.mode == Mode.GUIDED                            # FS_TIMEOUT is 5 s
-    msgs = rig.pump(0.2, heartbeat=False, each=lambda r: r.setpoint(1511, 0.5))
+    other = connect(rig.port, wait=False)
+    other.mav.srcSystem = 77
+    try:
+        def keep_busy(r):
+            r.setpoint(1511, 0.5)
+            other.mav.heartbeat_send(GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)   # not SYSID_MYGCS
+        rig.pump(6.4, heartbeat=False, each=keep_busy)
+        assert rig.ap.mode == Mode.GUIDED and not rig.ap.failsafe    # 5 s + 1.5 s not yet over
+        msgs = rig.pump(0.2, heartbeat=False, each=keep_busy)
+    finally:
+        other.close()
     assert rig.ap.mode == Mode.HOLD and rig.ap.failsafe
     assert rig.out.powered and rig.out.u_ref_mps == 0.0
-    assert any(m.get_type() == "STATUSTEXT" and "Failsafe" in m.text for m in msgs)
+    assert any(m.get_type() == "STATUSTEXT" and m.text == "GCS Failsafe" for m in msgs)
     hb = last(rig.pump(1.1, heartbeat=False), "HEARTBEAT")
     assert hb.custom_mode == Mode.HOLD and hb.system_status == mav.MAV_STATE_CRITICAL
+    # the GCS comes back: the failsafe clears, the mode stays HOLD (Rover does not switch back)
+    msgs = rig.pump(1.1)
+    assert not rig.ap.failsafe and rig.ap.mode == Mode.HOLD
+    assert any(m.get_type() == "STATUSTEXT" and m.text == "GCS Failsafe Cleared" for m in msgs)
 
 
 def test_params_over_mavlink(rig):
     rig.client.mav.param_request_list_send(1, 1)
-    vals = {m.param_id: m.param_value for m in rig.pump(0.2) if m.get_type() == "PARAM_VALUE"}
-    assert vals == {"GUID_TIMEOUT": 3.0, "FS_TIMEOUT": 5.0}
+    pvs = [m for m in rig.pump(0.3) if m.get_type() == "PARAM_VALUE"]
+    vals = {m.param_id: m.param_value for m in pvs}
+    assert {m.param_count for m in pvs} == {len(vals)} and sorted(m.param_index for m in pvs) == list(range(len(vals)))
+    for name in ("SYSID_THISMAV", "SYSID_MYGCS", "FS_ACTION", "FS_TIMEOUT", "FS_GCS_ENABLE", "FS_GCS_TIMEOUT",
+                 "GUID_TIMEOUT", "CRUISE_SPEED", "WP_SPEED"):
+        assert name in vals
+    assert (vals["FRAME_CLASS"], vals["SYSID_THISMAV"], vals["SYSID_MYGCS"], vals["GUID_TIMEOUT"]) == (2, 1, 255, 3.0)
     rig.client.mav.param_set_send(1, 1, b"GUID_TIMEOUT", 1.5, mav.MAV_PARAM_TYPE_REAL32)
     pv = last(rig.pump(0.2), "PARAM_VALUE")
-    assert (pv.param_id, pv.param_value) == ("GUID_TIMEOUT", 1.5) and rig.ap.guid_timeout_s == 1.5
+    assert (pv.param_id, pv.param_value) == ("GUID_TIMEOUT", 1.5) and rig.ap.params["GUID_TIMEOUT"] == 1.5
     rig.guided_armed()
     rig.setpoint(1511, 0.5)
     rig.pump(1.4)
     assert rig.out.u_ref_mps == 0.5
-    rig.pump(0.2)
+    msgs = rig.pump(0.2)
     assert rig.out.u_ref_mps == 0.0
+    assert any(m.get_type() == "STATUSTEXT" and m.text.startswith("Guided: no target") for m in msgs)
+
+
+@pytest.mark.parametrize("name, value", [("GUID_TIMEOUT", 600.0), ("FS_TIMEOUT", 0.5), ("FS_GCS_TIMEOUT", 600.0),
+                                         ("FS_ACTION", 2.5), ("SYSID_MYGCS", 0), ("FRAME_CLASS", 1),
+                                         ("SYSID_THISMAV", 7), ("WP_SPEED", float("nan"))])
+def test_param_writes_outside_ardupilot_ranges_are_refused(rig, name, value):
+    rig.client.mav.param_request_read_send(1, 1, name.encode(), -1)
+    before = last(rig.pump(0.2), "PARAM_VALUE").param_value
+    rig.client.mav.param_set_send(1, 1, name.encode(), value, mav.MAV_PARAM_TYPE_REAL32)
+    msgs = rig.pump(0.2)
+    pv = last(msgs, "PARAM_VALUE")
+    assert (pv.param_id, pv.param_value) == (name, before) and rig.ap.params[name] == before
+    assert any(m.get_type() == "STATUSTEXT" and "denied" in m.text for m in msgs)
 
 
 def test_malformed_bytes_and_disconnects_are_survived(rig):
