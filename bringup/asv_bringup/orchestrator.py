@@ -147,6 +147,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ROS_DOMAIN_ID (default: a free one, see asv_bringup.domain)")
     p.add_argument("--mavlink-port", type=int, default=DEFAULT_MAVLINK_PORT,
                    help="TCP port of the simulated autopilot on 127.0.0.1 (default: %(default)s)")
+    p.add_argument("--mavlink-key-file", type=Path, default=None, metavar="PATH",
+                   help="MAVLink 2 signing: a file with the 32-byte key as 64 hex characters, given to the "
+                        "simulated autopilot and the bridge (commands only when signed with it; "
+                        "docs/mavlink.md). Default: no signing")
     p.add_argument("--predict", choices=("none", "uniform", "field"), default="field",
                    help="drift prediction mode (default: %(default)s)")
     p.add_argument("--planner", choices=("rrt_star", "improved"), default="improved",
@@ -181,6 +185,7 @@ class RunOptions:
     lockstep: bool = False
     lockstep_grace_s: float = DEFAULT_LOCKSTEP_GRACE_S
     planning_latency_s: float | None = None   # lockstep: passed to the planner (None: its default)
+    mavlink_key_file: str = ""           # MAVLink 2 signing key file ("" = no signing)
 
 
 def select_nodes(nodes_arg: str | None) -> list[NodeSpec]:
@@ -259,6 +264,14 @@ def resolve_options(ns: argparse.Namespace, now: datetime | None = None):
         raise UsageError(f"--mavlink-port must be in 1..65535, got {ns.mavlink_port}")
     if ns.start_timeout <= 0 or ns.max_restarts < 0:
         raise UsageError("--start-timeout must be > 0 and --max-restarts >= 0")
+    key_file = ""
+    if ns.mavlink_key_file is not None:
+        from asv_common.mavlink_signing import KeyFileError, read_key_file
+        try:
+            read_key_file(ns.mavlink_key_file)
+        except KeyFileError as exc:
+            raise UsageError(f"--mavlink-key-file: {exc}") from exc
+        key_file = str(Path(ns.mavlink_key_file).expanduser().resolve())
     nodes = select_nodes(ns.nodes)
     if any(n.name == "sim_node" for n in nodes) and not _port_free(ns.mavlink_port):
         raise UsageError(f"--mavlink-port {ns.mavlink_port}: 127.0.0.1:{ns.mavlink_port} is already in use")
@@ -275,7 +288,7 @@ def resolve_options(ns: argparse.Namespace, now: datetime | None = None):
                       predict=ns.predict, planner=ns.planner, viewer=ns.viewer, out_dir=out_dir,
                       start_timeout_s=ns.start_timeout, max_restarts=ns.max_restarts, flags=flags,
                       lockstep=ns.lockstep, lockstep_grace_s=ns.lockstep_grace,
-                      planning_latency_s=latency if ns.lockstep else None)
+                      planning_latency_s=latency if ns.lockstep else None, mavlink_key_file=key_file)
     return opts, scenario
 
 
@@ -292,7 +305,9 @@ def node_overrides(scenario, opts: RunOptions, metadata_json: str) -> dict[str, 
     table = {
         "sim_node": {"scenario_path": str(opts.scenario_path), "seed": opts.seed, "rtf": float(opts.rtf),
                      "mavlink_port": opts.mavlink_port, "timeout_s": float(opts.timeout_s)},
-        "mavlink_bridge": {"connection": f"tcp:127.0.0.1:{opts.mavlink_port}", "auto_arm": True},
+        "mavlink_bridge": {"connection": f"tcp:127.0.0.1:{opts.mavlink_port}", "auto_arm": True,
+                           "origin_lat_deg": float(scenario.home_lat_deg),
+                           "origin_lon_deg": float(scenario.home_lon_deg)},
         "uav_flow_sensor": {"scenario_path": str(opts.scenario_path), "seed": opts.seed},
         "floater_tracker": {},
         "drift_predictor": {"mode": opts.predict},
@@ -309,6 +324,9 @@ def node_overrides(scenario, opts: RunOptions, metadata_json: str) -> dict[str, 
         "recorder": {"output_dir": str(opts.out_dir / "bag"), "metadata_json": metadata_json},
         **({"rerun_viewer": _viewer_parameters(opts)} if opts.viewer else {}),
     }
+    if opts.mavlink_key_file:        # signed link; the bridge (SYSID_MYGCS 255) is the only GCS id obeyed
+        table["sim_node"].update({"mavlink_key_file": opts.mavlink_key_file, "sysid_enforce": True})
+        table["mavlink_bridge"]["mavlink_key_file"] = opts.mavlink_key_file
     if opts.lockstep:
         add_lockstep_overrides(table, opts)
     return table

@@ -28,6 +28,8 @@ S_LATERAL = bc.BridgeSettings(max_lateral_mps=1.0, max_reverse_mps=0.5)
     (bc.MSG_ID_LOCAL_POSITION_NED, "MAVLINK_MSG_ID_LOCAL_POSITION_NED"),
     (bc.MSG_ID_GLOBAL_POSITION_INT, "MAVLINK_MSG_ID_GLOBAL_POSITION_INT"),
     (bc.MSG_ID_VFR_HUD, "MAVLINK_MSG_ID_VFR_HUD"),
+    (bc.MSG_ID_GPS_GLOBAL_ORIGIN, "MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN"),
+    (bc.MAV_CMD_REQUEST_MESSAGE, "MAV_CMD_REQUEST_MESSAGE"), (bc.MAV_STATE_CRITICAL, "MAV_STATE_CRITICAL"),
     (bc.MAV_DATA_STREAM_POSITION, "MAV_DATA_STREAM_POSITION"),
     (bc.MAV_DATA_STREAM_EXTRA1, "MAV_DATA_STREAM_EXTRA1"),
 ])
@@ -280,9 +282,9 @@ def test_result_names(result, name):
 
 
 # --- auto GUIDED + arm --------------------------------------------------------------------------
-def _state(connected=True, armed=False, mode="HOLD"):
+def _state(connected=True, armed=False, mode="MANUAL", system_status=4):
     return bc.LinkState(connected=connected, armed=armed, mode=mode, custom_mode=bc.mode_number(mode),
-                        system_status=4, heartbeat_age_s=0.1, reconnects=0, target_system=1,
+                        system_status=system_status, heartbeat_age_s=0.1, reconnects=0, target_system=1,
                         target_component=1)
 
 
@@ -295,15 +297,17 @@ def test_auto_arm_sets_guided_then_arms_with_retries():
     seq.acknowledged("guided", accepted=False)
     assert seq.next_step(_state(), 3.0) is None
     seq.acknowledged("guided", accepted=True)
-    assert seq.next_step(_state(), 3.0) == "arm"             # heartbeat may still say HOLD
+    assert seq.next_step(_state(), 3.0) == "arm"             # heartbeat may still say MANUAL
     assert seq.next_step(_state(mode="GUIDED"), 4.0) is None
     assert seq.next_step(_state(mode="GUIDED"), 5.0) == "arm"
     assert seq.next_step(_state(mode="GUIDED", armed=True), 5.5) is None
     assert seq.finished
-    # done: an operator's HOLD / disarm is respected until the link is re-established
+    # done: an operator's HOLD / disarm is respected, also across link losses, until a restart
     assert seq.next_step(_state(mode="HOLD", armed=False), 20.0) is None
-    seq.restart()
-    assert seq.next_step(_state(mode="HOLD", armed=False), 20.0) == "guided"
+    assert seq.next_step(_state(connected=False), 21.0) is None
+    assert seq.next_step(_state(mode="MANUAL", armed=False), 22.0) is None
+    seq.restart()                                          # the vehicle rebooted: a new mission
+    assert seq.next_step(_state(), 30.0) == "guided"
 
 
 def test_auto_arm_skips_what_the_heartbeat_already_shows():
@@ -311,6 +315,38 @@ def test_auto_arm_skips_what_the_heartbeat_already_shows():
     assert seq.next_step(_state(mode="GUIDED", armed=True), 0.0) is None and seq.finished
     seq.restart()
     assert seq.next_step(_state(mode="GUIDED"), 0.0) == "arm"
+
+
+@pytest.mark.parametrize("first, reason", [
+    (dict(mode="HOLD"), "HOLD"), (dict(system_status=5), "failsafe"), (dict(mode="LOITER", armed=True), "armed in LOITER")])
+def test_auto_arm_never_engages_over_a_hold_a_failsafe_or_an_operator(first, reason):
+    seq = bc.AutoArmSequence(retry_s=2.0)
+    assert seq.next_step(_state(**first), 0.0) is None
+    assert seq.status == seq.ABANDONED and reason in seq.reason
+    assert seq.next_step(_state(), 10.0) is None             # stays abandoned
+
+
+@pytest.mark.parametrize("midway", [dict(mode="HOLD"), dict(mode="GUIDED", system_status=5)])
+def test_auto_arm_is_abandoned_when_a_hold_or_failsafe_shows_up_while_it_runs(midway):
+    seq = bc.AutoArmSequence(retry_s=1.0)
+    assert seq.next_step(_state(), 0.0) == "guided"
+    seq.acknowledged("guided", accepted=True)
+    assert seq.next_step(_state(**midway), 0.5) is None
+    assert seq.status == seq.ABANDONED
+    assert seq.next_step(_state(mode="GUIDED"), 5.0) is None
+
+
+def test_boot_watch_tells_a_reboot_from_a_stall():
+    w = bc.BootWatch(slack_ms=1000)
+    assert not any(w.on_time_boot_ms(ms) for ms in (100, 200, 5000, 4900, 9000))   # reordering / a stall
+    assert w.on_time_boot_ms(50) and w.boots == 1                                 # clock back to 0: reboot
+    assert not w.on_time_boot_ms(150) and w.boots == 1
+
+
+@pytest.mark.parametrize("lat, lon", [(90.0, 0.0), (0.0, 200.0), (math.inf, 0.0), (10.0, math.nan)])
+def test_bad_map_origins_are_refused(lat, lon):
+    with pytest.raises(ValueError, match="origin"):
+        bc.BridgeSettings(origin_lat_deg=lat, origin_lon_deg=lon)
 
 
 def test_backoff_doubles_up_to_the_max_and_resets():

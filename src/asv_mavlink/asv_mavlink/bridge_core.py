@@ -7,8 +7,9 @@
 - Odometry: LOCAL_POSITION_NED + ATTITUDE -> pose in map ENU and twist in base_link FLU.
 - Link state: connected while a vehicle HEARTBEAT arrived within the link timeout; armed from
   base_mode; ArduPilot Rover mode names from custom_mode.
-- Command acknowledgements (COMMAND_ACK bookkeeping), the auto GUIDED+arm sequence, reconnect
-  back-off and the connection-string parser.
+- Command acknowledgements (COMMAND_ACK bookkeeping), the auto GUIDED+arm sequence (once per
+  mission start, never over a HOLD or failsafe), vehicle reboot detection, reconnect back-off and
+  the connection-string parser.
 
 All times given to this module are wall (monotonic) seconds chosen by the caller. The MAVLink
 numbers below are the standard ones (common.xml); tests check them against pymavlink.
@@ -33,6 +34,7 @@ MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_CMD_REQUEST_MESSAGE = 512
 MAV_RESULT_ACCEPTED = 0
 MAV_RESULT_IN_PROGRESS = 5
 MAV_RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED",
@@ -42,6 +44,7 @@ MSG_ID_ATTITUDE = 30
 MSG_ID_LOCAL_POSITION_NED = 32
 MSG_ID_GLOBAL_POSITION_INT = 33
 MSG_ID_VFR_HUD = 74
+MSG_ID_GPS_GLOBAL_ORIGIN = 49
 MAV_DATA_STREAM_EXTENDED_STATUS = 2
 MAV_DATA_STREAM_POSITION = 6
 MAV_DATA_STREAM_EXTRA1 = 10
@@ -121,7 +124,17 @@ class BridgeSettings:
         "vehicle system id; 0 = take it from the first vehicle HEARTBEAT", 0, 255))
     target_component: int = field(default=0, metadata=spec(
         "vehicle component id; 0 = take it from the first vehicle HEARTBEAT", 0, 255))
-    gcs_heartbeat_hz: float = field(default=1.0, metadata=spec("GCS HEARTBEAT rate [Hz, wall]", 0.2, 10.0))
+    gcs_heartbeat_hz: float = field(default=1.0, metadata=spec(
+        "GCS HEARTBEAT rate [Hz, node clock: sim time with use_sim_time or lockstep, so the "
+        "vehicle's GCS failsafe (sim time) means the same at any rtf]", 0.2, 10.0))
+    mavlink_key_file: str = field(default="", metadata=spec(
+        "MAVLink 2 signing key file (32 bytes as 64 hex characters); empty: no signing. With a key "
+        "every frame sent is signed and only frames signed with it are read", read_only=True))
+    origin_lat_deg: float = field(default=math.nan, metadata=spec(
+        "map origin latitude [deg, |lat| <= 85]: sent as the EKF origin (SET_GPS_GLOBAL_ORIGIN) on "
+        "connect; NaN: not sent"))
+    origin_lon_deg: float = field(default=math.nan, metadata=spec(
+        "map origin longitude (with origin_lat_deg) [deg, |lon| <= 180]"))
     stream_rate_hz: float = field(default=20.0, metadata=spec(
         "requested LOCAL_POSITION_NED and ATTITUDE rate [Hz]", 1.0, 100.0))
     status_rate_hz: float = field(default=2.0, metadata=spec(
@@ -138,13 +151,14 @@ class BridgeSettings:
         "velocity_yaw_rate (type_mask 1511) or velocity (type_mask 3559)"))
     max_forward_mps: float = field(default=2.0, metadata=spec("forward speed limit [m/s]", 0.0, 20.0))
     max_reverse_mps: float = field(default=0.0, metadata=spec(
-        "reverse speed limit [m/s]; 0 because ArduPilot Rover turns a negative vx into forward "
-        "speed (it uses |v|)", 0.0, 20.0))
+        "reverse speed limit [m/s]; with a yaw rate a negative vx drives astern in current Rover; "
+        "0: the planner never asks for it", 0.0, 20.0))
     max_lateral_mps: float = field(default=0.0, metadata=spec(
         "lateral speed limit [m/s]; a boat cannot strafe and Rover adds vy to the speed", 0.0, 20.0))
     max_yaw_rate_rps: float = field(default=1.5, metadata=spec("yaw rate limit [rad/s]", 0.0, 10.0))
     auto_arm: bool = field(default=False, metadata=spec(
-        "once connected (and after every reconnect) set GUIDED and arm, retrying until acknowledged"))
+        "once per mission start (node start or vehicle reboot) set GUIDED and arm, retrying until "
+        "acknowledged; never over a HOLD or a failsafe (AutoArmSequence)"))
     auto_arm_retry_s: float = field(default=2.0, metadata=spec(
         "retry period of the auto GUIDED / arm commands [s, wall]", 0.2, 30.0))
     link_timeout_s: float = field(default=3.0, metadata=spec(
@@ -183,6 +197,11 @@ class BridgeSettings:
         for name in ("max_forward_mps", "max_reverse_mps", "max_lateral_mps", "max_yaw_rate_rps"):
             v = getattr(self, name)
             require(math.isfinite(v) and v >= 0.0, name, f"must be finite and >= 0, got {v}")
+        if math.isnan(self.origin_lat_deg) != math.isnan(self.origin_lon_deg):
+            raise ValueError("origin_lat_deg, origin_lon_deg: give both or neither")
+        if not math.isnan(self.origin_lat_deg):
+            require(abs(self.origin_lat_deg) <= 85.0, "origin_lat_deg", "must be within +-85 deg")
+            require(abs(self.origin_lon_deg) <= 180.0, "origin_lon_deg", "must be within +-180 deg")
         require(self.reconnect_max_s >= self.reconnect_min_s, "reconnect_max_s",
                 "must be >= reconnect_min_s")
         require(self.reconnect_silence_s >= self.link_timeout_s, "reconnect_silence_s",
@@ -443,35 +462,63 @@ class AckBook:
 
 
 # --- auto GUIDED + arm --------------------------------------------------------------------------
+MAV_STATE_CRITICAL = 5          # ArduPilot's system_status while a failsafe is active
+
+
 class AutoArmSequence:
-    """Once per link session: set GUIDED, then arm; each step retried every ``retry_s`` until the
-    vehicle acknowledges it (ACCEPTED) or its HEARTBEAT already shows it. Once done the sequence
-    leaves the vehicle alone (a later HOLD or disarm by an operator is respected) until the link
-    is re-established, which restarts it."""
+    """Once per mission start (the node's start, or a reboot of the vehicle: ``restart``): set
+    GUIDED, then arm; each step retried every ``retry_s`` until the vehicle acknowledges it
+    (ACCEPTED) or its HEARTBEAT already shows it.
+
+    It never acts behind an operator or a failsafe: when the vehicle, first seen, is in HOLD, in
+    failsafe (system_status CRITICAL) or armed in another mode than GUIDED, the mission is someone
+    else's and the sequence is abandoned; so it is when HOLD or a failsafe shows up while it runs.
+    Once done or abandoned it stays so (a reconnect changes nothing) until ``restart``."""
 
     GUIDED = "guided"
     ARM = "arm"
+    WAITING, RUNNING, DONE, ABANDONED = "waiting", "running", "done", "abandoned"
 
     def __init__(self, retry_s: float) -> None:
         self.retry_s = float(retry_s)
         self.restart()
 
     def restart(self) -> None:
+        self.status = self.WAITING
+        self.reason = ""
         self._done = {self.GUIDED: False, self.ARM: False}
         self._last_try_s: dict[str, float] = {}
 
     @property
     def finished(self) -> bool:
-        return all(self._done.values())
+        return self.status == self.DONE
 
     def acknowledged(self, step: str, accepted: bool) -> None:
         if accepted:
             self._done[step] = True
 
+    def _abandon(self, reason: str) -> None:
+        self.status, self.reason = self.ABANDONED, reason
+
+    @staticmethod
+    def _blocker(state: LinkState) -> str:
+        if state.system_status == MAV_STATE_CRITICAL:
+            return "the vehicle is in failsafe"
+        if state.mode == "HOLD":
+            return "the vehicle is in HOLD"
+        return ""
+
     def next_step(self, state: LinkState, now_s: float) -> str | None:
         """The command to send now (GUIDED or ARM), or None (nothing to do, or wait to retry)."""
-        if not state.connected:
+        if not state.connected or self.status in (self.DONE, self.ABANDONED):
             return None
+        blocker = self._blocker(state)
+        if self.status == self.WAITING and not blocker and state.armed and state.mode != "GUIDED":
+            blocker = f"the vehicle is armed in {state.mode}"
+        if blocker:
+            self._abandon(blocker)
+            return None
+        self.status = self.RUNNING
         if not self._done[self.GUIDED] and state.mode == "GUIDED":
             self._done[self.GUIDED] = True
         if not self._done[self.ARM] and state.armed:
@@ -484,7 +531,28 @@ class AutoArmSequence:
                 return None
             self._last_try_s[step] = now_s
             return step
+        self.status = self.DONE
         return None
+
+
+class BootWatch:
+    """Tells a reboot of the vehicle from a link stall: its time_boot_ms goes back by more than
+    ``slack_ms`` (ArduPilot's clock starts at 0 on every boot; a stalled link only pauses it)."""
+
+    def __init__(self, slack_ms: int = 1000) -> None:
+        self.slack_ms = int(slack_ms)
+        self.boots = 0
+        self._latest_ms: int | None = None
+
+    def on_time_boot_ms(self, ms: int) -> bool:
+        """Feed a time_boot_ms; True when it shows a new boot."""
+        ms = int(ms)
+        rebooted = self._latest_ms is not None and ms + self.slack_ms < self._latest_ms
+        if rebooted:
+            self.boots += 1
+        if rebooted or self._latest_ms is None or ms > self._latest_ms:
+            self._latest_ms = ms
+        return rebooted
 
 
 class Backoff:

@@ -8,9 +8,18 @@ Services ``/asv/arm`` (SetBool), ``/asv/set_guided`` and ``/asv/hold`` (Trigger)
 and await its COMMAND_ACK (coroutine callbacks: the single-threaded executor goes on meanwhile).
 
 Threads: one MAVLink reader thread (owns the connection: opens, reads, closes and reconnects with
-back-off); timers on a steady (wall) clock for sending commands, the GCS heartbeat, the state and
-the supervisor (auto GUIDED+arm, stream re-requests). Stamps use the node clock (sim time with
-use_sim_time); link timeouts use wall time, so the link works with or without /clock.
+back-off); timers on a steady (wall) clock for sending commands, the state and the supervisor
+(auto GUIDED+arm, stream re-requests); the GCS heartbeat on the node clock (sim time with
+use_sim_time), because the vehicle's GCS failsafe counts sim seconds: at rtf 20 a wall-clock
+heartbeat would be 20 sim seconds apart. Stamps use the node clock; link timeouts use wall time,
+so the link works with or without /clock.
+
+Signing (``mavlink_key_file``): every frame sent is signed with the key and frames from the link
+not signed with it are dropped. auto_arm engages GUIDED + arm once per mission start (the node's
+start or a reboot of the vehicle, seen as its time_boot_ms going back), never over a HOLD or a
+failsafe (bridge_core.AutoArmSequence); a reconnect after a stall changes nothing. On connect the
+bridge sets the EKF origin to the map origin (``origin_lat_deg``/``origin_lon_deg``,
+SET_GPS_GLOBAL_ORIGIN) and checks the GPS_GLOBAL_ORIGIN the vehicle reports.
 
 Odometry pairs a LOCAL_POSITION_NED with the first ATTITUDE of the same or a later time_boot_ms
 (the autopilot sends the position first): the heading is never a frame older than the position.
@@ -24,6 +33,7 @@ the frame's time_boot_ms, which is the simulator's clock; setpoints carry the ba
 """
 from __future__ import annotations
 
+import math
 import os
 import sys
 import threading
@@ -41,6 +51,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from asv_common import qos
 from asv_common.lockstep import MAVLINK_KEY, MAVLINK_SYNC_KEY, LockstepNode
+from asv_common.mavlink_signing import read_key_file, signing_timestamp_now
 from asv_common.node_main import run_node
 from asv_common.params import SettingsBinding
 from asv_common.timeutil import from_sec, now_sec
@@ -64,11 +75,13 @@ class LinkDown(ConnectionError):
     """The transport closed or failed."""
 
 
-def open_connection(settings: bc.BridgeSettings):
+def open_connection(settings: bc.BridgeSettings, key: bytes | None = None):
     """A pymavlink connection for ``settings.connection`` (one attempt; raises on failure).
 
     pymavlink's TCP link only prints on EOF/reset unless it reconnects itself; we make those
-    raise instead, so the reader thread owns reconnecting (with back-off and state reporting)."""
+    raise instead, so the reader thread owns reconnecting (with back-off and state reporting).
+    With a signing key every frame sent is signed and frames not signed with it are dropped
+    (pymavlink's MAVLink 2 signing; the signing timestamp is wall time, by the spec)."""
     mavutil = _mavutil()
     device, baud = bc.parse_connection(settings.connection)
     kwargs = dict(source_system=settings.source_system, source_component=settings.source_component,
@@ -86,6 +99,8 @@ def open_connection(settings: bc.BridgeSettings):
 
     conn.handle_eof = _eof
     conn.handle_disconnect = _reset
+    if key is not None:
+        conn.setup_signing(key, sign_outgoing=True, initial_timestamp=signing_timestamp_now())
     return conn
 
 
@@ -94,6 +109,7 @@ class MavlinkBridgeNode(LockstepNode):
         super().__init__(NODE_NAME, **node_kwargs)
         self._binding = SettingsBinding(self, bc.BridgeSettings, on_change=self._on_settings)
         s = self._settings = self._binding.settings
+        self._key = read_key_file(s.mavlink_key_file) if s.mavlink_key_file else None   # KeyFileError: exit 2
         self._mono0 = time.monotonic()
         self._lock = threading.Lock()          # link monitor, caches, latest command, counters
         self._send_lock = threading.Lock()     # the connection object and every write to it
@@ -105,8 +121,10 @@ class MavlinkBridgeNode(LockstepNode):
         self._acks = bc.AckBook()
         self._auto = bc.AutoArmSequence(s.auto_arm_retry_s)
         self._auto_tickets: dict[str, bc.AckTicket] = {}
+        self._boots = bc.BootWatch()           # a vehicle reboot is a new mission start for auto_arm
+        self._auto_boot = 0
+        self._auto_reported = ""
         self._session = 0                      # link sessions established so far
-        self._auto_session = 0
         self._attitude = None
         self._pending_local = None              # a LOCAL_POSITION_NED waiting for its ATTITUDE
         self._last_local_s = -1e9
@@ -115,6 +133,7 @@ class MavlinkBridgeNode(LockstepNode):
         self._cmd_rx_s = -1e9
         self._commands_sent = 0
         self._last_state_key = None
+        self._origin_ok: bool | None = None
         self._rejects = RejectCounter(self.get_logger(), NODE_NAME)
 
         self._odom_pub = self.create_publisher(Odometry, "/asv/odom", qos.STATE)
@@ -129,8 +148,9 @@ class MavlinkBridgeNode(LockstepNode):
         clock = None if self.lockstep else Clock(clock_type=ClockType.STEADY_TIME)   # lockstep: sim time
         self._rate_timers = {
             "cmd_rate_hz": self.create_timer(1.0 / s.cmd_rate_hz, self._send_command, work, clock),
-            "gcs_heartbeat_hz": self.create_timer(1.0 / s.gcs_heartbeat_hz, self._send_gcs_heartbeat,
-                                                  work, clock),
+            # the node clock (sim time with use_sim_time / lockstep): the autopilot's GCS failsafe
+            # counts sim seconds, so the heartbeat must too, whatever the rtf
+            "gcs_heartbeat_hz": self.create_timer(1.0 / s.gcs_heartbeat_hz, self._send_gcs_heartbeat, work),
             "state_rate_hz": self.create_timer(1.0 / s.state_rate_hz, lambda: self._publish_state(True),
                                                work, clock),
         }
@@ -141,7 +161,8 @@ class MavlinkBridgeNode(LockstepNode):
         self._reader = threading.Thread(target=self._reader_loop, name="mavlink_reader", daemon=True)
         self._reader.start()
         self.get_logger().info(f"MAVLink bridge on {s.connection} (auto_arm={s.auto_arm}, "
-                               f"type_mask={s.type_mask}, cmd {s.cmd_rate_hz} Hz)")
+                               f"type_mask={s.type_mask}, cmd {s.cmd_rate_hz} Hz, "
+                               f"signing {'on' if self._key is not None else 'off'})")
 
     # --- helpers ---------------------------------------------------------------------------------
     def _mono(self) -> float:
@@ -271,7 +292,7 @@ class MavlinkBridgeNode(LockstepNode):
                 backoff = bc.Backoff(s.reconnect_min_s, s.reconnect_max_s)
             if self._conn is None:
                 try:
-                    conn = open_connection(s)
+                    conn = open_connection(s, self._key)
                 except Exception as exc:  # noqa: BLE001 - refused, no device, bad address ...
                     delay = backoff.next_delay()
                     log.warning(f"cannot open {s.connection}: {exc}; retrying in {delay:.1f} s",
@@ -353,6 +374,7 @@ class MavlinkBridgeNode(LockstepNode):
                 self.get_logger().info(f"vehicle {target[0]}/{target[1]} connected "
                                        f"(mode {bc.mode_name(msg.custom_mode)})")
                 self._request_streams(now)
+                self._send_origin()
             self._publish_state(False)
             return established
         with self._lock:
@@ -360,6 +382,8 @@ class MavlinkBridgeNode(LockstepNode):
                 return False
         if mtype in ("ATTITUDE", "LOCAL_POSITION_NED"):
             with self._lock:
+                if self._boots.on_time_boot_ms(msg.time_boot_ms):
+                    self.get_logger().info("the vehicle rebooted (time_boot_ms went back)")
                 if mtype == "ATTITUDE":
                     self._attitude = msg
                 else:
@@ -375,6 +399,8 @@ class MavlinkBridgeNode(LockstepNode):
             addressee = getattr(msg, "target_system", 0)     # MAVLink 2 extension; 0 = everyone
             if addressee in (0, self._settings.source_system):
                 self._acks.on_ack(msg.command, msg.result)
+        elif mtype == "GPS_GLOBAL_ORIGIN":
+            self._check_origin(msg)
         elif mtype == "STATUSTEXT":                          # MAV_SEVERITY 0..4: emergency .. warning
             log = self.get_logger().warning if msg.severity <= 4 else self.get_logger().info
             log(f"vehicle: {msg.text}", throttle_duration_sec=1.0)
@@ -389,6 +415,33 @@ class MavlinkBridgeNode(LockstepNode):
                         lambda mav, i=stream_id, r=rate: mav.request_data_stream_send(ts, tc, i, r, 1))
         for msg_id, interval_us in bc.message_interval_requests(s):
             self._command_long(bc.MAV_CMD_SET_MESSAGE_INTERVAL, [float(msg_id), float(interval_us)])
+
+    def _send_origin(self) -> None:
+        """SET_GPS_GLOBAL_ORIGIN = the map origin, so LOCAL_POSITION_NED is the map frame; then ask
+        for GPS_GLOBAL_ORIGIN to check it (ArduPilot keeps an origin once its EKF has one)."""
+        s = self._settings
+        if math.isnan(s.origin_lat_deg):
+            return
+        ts, tc = self._target()
+        lat, lon = int(round(s.origin_lat_deg * 1e7)), int(round(s.origin_lon_deg * 1e7))
+        self._write("SET_GPS_GLOBAL_ORIGIN", lambda mav: mav.set_gps_global_origin_send(ts, lat, lon, 0, 0))
+        self._command_long(bc.MAV_CMD_REQUEST_MESSAGE, [float(bc.MSG_ID_GPS_GLOBAL_ORIGIN)])
+
+    def _check_origin(self, msg) -> None:
+        s = self._settings
+        if math.isnan(s.origin_lat_deg):
+            return
+        dlat = msg.latitude * 1e-7 - s.origin_lat_deg
+        dlon = msg.longitude * 1e-7 - s.origin_lon_deg
+        ok = abs(dlat) <= 2e-7 and abs(dlon) <= 2e-7
+        if ok != self._origin_ok:
+            self._origin_ok = ok
+            if ok:
+                self.get_logger().info("EKF origin = the map origin")
+            else:
+                self.get_logger().warning(
+                    f"EKF origin ({msg.latitude * 1e-7:.7f}, {msg.longitude * 1e-7:.7f}) is not the map origin "
+                    f"({s.origin_lat_deg:.7f}, {s.origin_lon_deg:.7f}): odometry is offset")
 
     def _publish_odom(self, local, att) -> None:
         try:
@@ -472,7 +525,6 @@ class MavlinkBridgeNode(LockstepNode):
         self._publish_state(False)                  # a link timeout is a change too
         with self._lock:
             st = self._link.snapshot(now)
-            session = self._session
             streams_stale = (st.connected and now - self._last_local_s > s.stream_retry_s
                              and now - self._last_stream_request_s > s.stream_retry_s)
         if streams_stale:
@@ -481,8 +533,10 @@ class MavlinkBridgeNode(LockstepNode):
             self._request_streams(now)
         if not s.auto_arm:
             return
-        if session != self._auto_session:
-            self._auto_session = session
+        with self._lock:
+            boots = self._boots.boots
+        if boots != self._auto_boot:                # a new mission start: the vehicle rebooted
+            self._auto_boot = boots
             self._auto.restart()
             self._discard_auto_tickets()
         for step, ticket in list(self._auto_tickets.items()):
@@ -494,6 +548,11 @@ class MavlinkBridgeNode(LockstepNode):
                     self.get_logger().warning(f"auto_arm: {step} answered {bc.result_name(ticket.result)}; "
                                               f"retrying", throttle_duration_sec=5.0)
         step = self._auto.next_step(st, now)
+        if self._auto.status == bc.AutoArmSequence.ABANDONED and self._auto_reported != self._auto.reason:
+            self._auto_reported = self._auto.reason
+            self._discard_auto_tickets()
+            self.get_logger().warning(f"auto_arm: not engaging, {self._auto.reason} (an operator's or a "
+                                      f"failsafe's decision); /asv/set_guided and /asv/arm engage it")
         if step is None:
             return
         if step == bc.AutoArmSequence.GUIDED:

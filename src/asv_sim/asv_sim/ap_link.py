@@ -11,7 +11,9 @@ in the parser, whose buffer is compacted after every poll and never holds more t
 own buffer grows without bound on a stream that never ends on a frame boundary).
 
 Signing (MAVLink 2, pymavlink's implementation): with a key, every frame sent is signed, and a
-received frame is *authenticated* when its signature checks with the key (``_signed``). Unsigned
+received frame is *authenticated* when its signature checks with the key (``_signed``). The
+signing streams' last timestamps are shared by all links (as ArduPilot shares them across its
+channels), so a signed frame replayed on another connection is not authentic. Unsigned
 or badly signed frames are still parsed (the autopilot decides what they may do: read-only
 requests only); without a key every valid frame counts as authenticated, as on ArduPilot.
 """
@@ -56,10 +58,11 @@ class Link:
     """A connected client: socket, parser, encoder and its per-channel state."""
 
     def __init__(self, sock: socket.socket, addr, *, system_id: int, component_id: int,
-                 key: bytes | None, now_s: float, stream_ids) -> None:
+                 key: bytes | None, now_s: float, stream_ids, streams: dict | None = None) -> None:
         self.sock = sock
         self.addr = addr
         self.key = key
+        self._streams = {} if streams is None else streams    # signing streams, shared by all links
         self.out = _Out()
         self.tx = mavlink.MAVLink(self.out, srcSystem=system_id, srcComponent=component_id)
         if key is not None:
@@ -68,7 +71,7 @@ class Link:
             self.tx.signing.timestamp = signing_timestamp_now()
         self.rx = self._parser()
         self.connected_s = float(now_s)
-        self.last_authentic_s: float | None = None   # sim time of the last authenticated frame
+        self.last_valid_s: float | None = None       # sim time of its last valid frame (any signing)
         self.intervals: dict[int, float | None] = {}  # msg id -> interval [s] (None: off); absent: default
         self.next_due: dict[int, float] = {m: float(now_s) for m in stream_ids}
         self.sync_ns = -1                              # ts1 of its last TIMESYNC answer
@@ -87,14 +90,16 @@ class Link:
             p.signing.secret_key = self.key
             p.signing.allow_unsigned_callback = _accept_any
             p.signing.timestamp = signing_timestamp_now()
+            p.signing.stream_timestamps = self._streams
         return p
 
     def authenticated(self, m) -> bool:
         return self.key is None or bool(getattr(m, "_signed", False))
 
     def idle_s(self, now_s: float) -> float:
-        """Sim seconds since its last authenticated frame (since it connected, if none)."""
-        ref = self.last_authentic_s if self.last_authentic_s is not None else self.connected_s
+        """Sim seconds since its last valid frame (since it connected, if none): junk and silence
+        are idle; a read-only ground station that sends its HEARTBEATs is not."""
+        ref = self.last_valid_s if self.last_valid_s is not None else self.connected_s
         return max(0.0, now_s - ref)
 
     # ---------------------------------------------------------------------------------- inbound

@@ -30,10 +30,9 @@ Link rules (ArduPilot's):
 
 Bounded ingest (:class:`~asv_sim.ap_link.IngestLimits`): per client and poll at most
 ``client_bytes_per_poll`` bytes read and ``client_messages_per_poll`` frames parsed; a parse
-buffer of at most ``client_parse_buffer_bytes``; a client that sent nothing authenticated for
-``client_idle_timeout_s`` sim seconds is evicted, and when all ``max_clients`` slots are taken a
-newcomer evicts the oldest client that never authenticated (idle sockets cannot lock the bridge
-out). PARAM_VALUEs of a list request go out ``params_per_poll`` at a time.
+buffer of at most ``client_parse_buffer_bytes``; a client that sent no valid frame for ``client_idle_timeout_s``
+sim seconds is evicted, and when all ``max_clients`` slots are taken a newcomer evicts the oldest
+client that never sent one (idle sockets cannot lock the bridge out). PARAM_VALUEs of a list request go out ``params_per_poll`` at a time.
 
 Sent: HEARTBEAT (MAV_TYPE_SURFACE_BOAT, MAV_AUTOPILOT_ARDUPILOTMEGA, custom_mode = Rover mode),
 SYS_STATUS (true sensor flags; GEOFENCE only in the health word: no fence, so none breached, as
@@ -170,7 +169,7 @@ class AutopilotSettings:
     client_messages_per_poll: int = field(default=64, metadata=spec("most frames parsed from one client per poll", 1, 10000))
     client_parse_buffer_bytes: int = field(default=8192, metadata=spec("most bytes held in one client's parser", 560, 1 << 22))
     client_idle_timeout_s: float = field(default=30.0, metadata=spec(
-        "evict a client that sent nothing authenticated for this long [sim s]", 1.0, 3600.0))
+        "evict a client that sent no valid frame for this long [sim s]", 1.0, 3600.0))
     params_per_poll: int = field(default=8, metadata=spec("PARAM_VALUEs of a list request sent per poll and client", 1, 1000))
     heading_gain_per_s: float = field(default=2.0, metadata=spec("heading targets: yaw rate per rad of heading error [1/s]", 0.01, 50.0))
     loiter_radius_m: float = field(default=0.3, metadata=spec("LOIT_RADIUS: LOITER makes no correction within this distance [m]", *_r("LOIT_RADIUS")))
@@ -265,6 +264,7 @@ class Autopilot:
         self.max_yaw_rate_radps = float(max_yaw_rate_radps)
         self._log = logger
         self._key = read_key_file(settings.mavlink_key_file) if settings.mavlink_key_file else None
+        self._signing_streams: dict = {}         # (link id, sysid, compid) -> last timestamp, all links
         self.params = P.ParamStore(settings.param_values())
         self.stats: Counter[str] = Counter()
         self.clients: list[Link] = []
@@ -398,17 +398,18 @@ class Autopilot:
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             s = self.settings
             self.clients.append(Link(sock, addr, system_id=s.system_id, component_id=s.component_id,
-                                     key=self._key, now_s=self._now, stream_ids=STREAMS))
+                                     key=self._key, now_s=self._now, stream_ids=STREAMS,
+                                     streams=self._signing_streams))
             self.stats["clients_connected"] += 1
             self._info(f"MAVLink client connected from {addr[0]}:{addr[1]} ({len(self.clients)} connected)")
 
     def _make_room(self) -> bool:
-        """Evict the oldest client that never sent an authenticated frame; False if there is none."""
-        quiet = [c for c in self.clients if c.last_authentic_s is None]
+        """Evict the oldest client that never sent a valid frame; False if there is none."""
+        quiet = [c for c in self.clients if c.last_valid_s is None]
         if not quiet:
             return False
         self.stats["clients_evicted"] += 1
-        self._drop(min(quiet, key=lambda c: c.connected_s), "evicted for a newcomer (never authenticated)")
+        self._drop(min(quiet, key=lambda c: c.connected_s), "evicted for a newcomer (never sent a valid frame)")
         return True
 
     def _evict_idle(self) -> None:
@@ -463,10 +464,9 @@ class Autopilot:
         if not self._accepted_sysid(m):
             self.stats["rejected_sysid"] += 1
             return
+        c.last_valid_s = self._now
         authentic = c.authenticated(m)
-        if authentic:
-            c.last_authentic_s = self._now
-        elif m._header.incompat_flags & mavlink.MAVLINK_IFLAG_SIGNED:
+        if not authentic and m._header.incompat_flags & mavlink.MAVLINK_IFLAG_SIGNED:
             self.stats["bad_signatures"] += 1
         self.stats[f"rx_{t}"] += 1
         handler = self._HANDLERS.get(t)
