@@ -306,7 +306,7 @@ def test_auto_arm_sets_guided_then_arms_with_retries():
     assert seq.next_step(_state(mode="HOLD", armed=False), 20.0) is None
     assert seq.next_step(_state(connected=False), 21.0) is None
     assert seq.next_step(_state(mode="MANUAL", armed=False), 22.0) is None
-    seq.restart()                                          # the vehicle rebooted: a new mission
+    seq.restart()                                          # a new mission
     assert seq.next_step(_state(), 30.0) == "guided"
 
 
@@ -334,13 +334,6 @@ def test_auto_arm_is_abandoned_when_a_hold_or_failsafe_shows_up_while_it_runs(mi
     assert seq.next_step(_state(**midway), 0.5) is None
     assert seq.status == seq.ABANDONED
     assert seq.next_step(_state(mode="GUIDED"), 5.0) is None
-
-
-def test_boot_watch_tells_a_reboot_from_a_stall():
-    w = bc.BootWatch(slack_ms=1000)
-    assert not any(w.on_time_boot_ms(ms) for ms in (100, 200, 5000, 4900, 9000))   # reordering / a stall
-    assert w.on_time_boot_ms(50) and w.boots == 1                                 # clock back to 0: reboot
-    assert not w.on_time_boot_ms(150) and w.boots == 1
 
 
 @pytest.mark.parametrize("lat, lon", [(90.0, 0.0), (0.0, 200.0), (math.inf, 0.0), (10.0, math.nan)])

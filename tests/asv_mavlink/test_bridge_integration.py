@@ -220,7 +220,7 @@ def test_drive_turn_stop_and_mode_services(ros):
 def test_link_loss_and_automatic_reconnect(ros):
     port = free_port()
     sim = start_sim(ros, port)
-    start_bridge(ros, port, reconnect_max_s=1.0)
+    bridge = start_bridge(ros, port, reconnect_max_s=1.0)
     probe = Probe(ros)
     ros.wait_for(probe.ready, 90.0, "bridge connected, auto GUIDED + armed")
     reconnects = probe.state.reconnects
@@ -233,11 +233,20 @@ def test_link_loss_and_automatic_reconnect(ros):
 
     probe.odom_count = 0
     probe.truth.clear()
+    bridge_log = bridge.log()
     start_sim(ros, port)                      # same port: the bridge reconnects by itself
-    ros.wait_for(lambda: probe.ready() and probe.odom_count > 5 and len(probe.truth) > 5, 90.0,
-                 "reconnected, auto GUIDED + armed again, odometry flowing")
+    ros.wait_for(lambda: probe.state.connected and probe.odom_count > 5 and len(probe.truth) > 5, 90.0,
+                 "reconnected, odometry flowing")
     assert probe.state.reconnects == reconnects + 1
     ros.wait_for(probe.on_truth, 30.0, "odometry on the new simulator's trajectory")
+    # auto_arm engaged once, at the mission start: the vehicle that came back is left as it is
+    assert not probe.state.armed and probe.state.mode == "MANUAL"
+    assert bridge.log().count("auto_arm: requesting") == bridge_log.count("auto_arm: requesting")
+    r = probe.call(probe.guided, Trigger.Request(), "/asv/set_guided")
+    assert r.success, r.message
+    r = probe.call(probe.arm, SetBool.Request(data=True), "/asv/arm true")
+    assert r.success, r.message
+    ros.wait_for(probe.ready, 30.0, "GUIDED + armed again through the services")
 
 
 def test_parameters_inputs_and_services_without_a_link(ros):

@@ -5,12 +5,16 @@ SYSID_ENFORCE, bounded ingest and idle eviction, and what a ground station asks 
 In-process: Autopilot.poll is driven with a simulated clock (exact sim times), the clients are
 real TCP sockets."""
 import math
+import os
 import select
 import socket
 
 import numpy as np
 import pytest
-from pymavlink import mavutil
+os.environ["MAVLINK20"] = "1"     # before pymavlink's mavutil: its auto-switch to MAVLink 2 drops signing
+from pymavlink import mavutil  # noqa: E402
+
+mavutil.set_dialect("ardupilotmega")
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from asv_common.frames import local_to_global
@@ -155,6 +159,25 @@ def test_a_signed_frame_replayed_on_another_connection_is_not_obeyed(signed):
     finally:
         thief.close()
         good.close()
+
+
+def test_two_signed_ground_stations_with_the_same_ids_are_both_obeyed(signed):
+    """The bridge and an operator both 255/190 with link id 0: each connection keeps its own
+    signing stream, so neither's timestamps make the other's frames look replayed."""
+    a, b = client(signed.port, 255, signed.key), client(signed.port, 255, signed.key)
+    for c in (a, b):
+        c.mav.signing.link_id = 0
+    b.mav.signing.timestamp += 50_000_000             # b's clock 500 s ahead of a's
+    try:
+        for k in range(6):
+            c = (a, b)[k % 2]
+            c.mav.command_long_send(1, 1, A.MAV_CMD_COMPONENT_ARM_DISARM, 0, float(k % 2 == 0), 0, 0, 0, 0, 0, 0)
+            got = run(signed, 0.15, [a, b])
+            assert acks(got[id(c)], A.MAV_CMD_COMPONENT_ARM_DISARM) == [A.MAV_RESULT_ACCEPTED]
+            assert signed.ap.armed == (k % 2 == 0)
+    finally:
+        a.close()
+        b.close()
 
 
 def test_sysid_enforce_off_accepts_another_signed_sysid_and_mygcs_keys_the_failsafe(tmp_path):

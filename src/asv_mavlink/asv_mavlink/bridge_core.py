@@ -8,8 +8,8 @@
 - Link state: connected while a vehicle HEARTBEAT arrived within the link timeout; armed from
   base_mode; ArduPilot Rover mode names from custom_mode.
 - Command acknowledgements (COMMAND_ACK bookkeeping), the auto GUIDED+arm sequence (once per
-  mission start, never over a HOLD or failsafe), vehicle reboot detection, reconnect back-off and
-  the connection-string parser.
+  mission start, never over a HOLD or failsafe), reconnect back-off and the connection-string
+  parser.
 
 All times given to this module are wall (monotonic) seconds chosen by the caller. The MAVLink
 numbers below are the standard ones (common.xml); tests check them against pymavlink.
@@ -157,8 +157,8 @@ class BridgeSettings:
         "lateral speed limit [m/s]; a boat cannot strafe and Rover adds vy to the speed", 0.0, 20.0))
     max_yaw_rate_rps: float = field(default=1.5, metadata=spec("yaw rate limit [rad/s]", 0.0, 10.0))
     auto_arm: bool = field(default=False, metadata=spec(
-        "once per mission start (node start or vehicle reboot) set GUIDED and arm, retrying until "
-        "acknowledged; never over a HOLD or a failsafe (AutoArmSequence)"))
+        "once per mission start (the bridge's start) set GUIDED and arm, retrying until acknowledged; "
+        "never over a HOLD or a failsafe, never again after a reconnect (AutoArmSequence)"))
     auto_arm_retry_s: float = field(default=2.0, metadata=spec(
         "retry period of the auto GUIDED / arm commands [s, wall]", 0.2, 30.0))
     link_timeout_s: float = field(default=3.0, metadata=spec(
@@ -466,14 +466,14 @@ MAV_STATE_CRITICAL = 5          # ArduPilot's system_status while a failsafe is 
 
 
 class AutoArmSequence:
-    """Once per mission start (the node's start, or a reboot of the vehicle: ``restart``): set
-    GUIDED, then arm; each step retried every ``retry_s`` until the vehicle acknowledges it
+    """Once per mission start (the bridge's start): set GUIDED, then arm; each step retried every ``retry_s`` until the vehicle acknowledges it
     (ACCEPTED) or its HEARTBEAT already shows it.
 
     It never acts behind an operator or a failsafe: when the vehicle, first seen, is in HOLD, in
     failsafe (system_status CRITICAL) or armed in another mode than GUIDED, the mission is someone
     else's and the sequence is abandoned; so it is when HOLD or a failsafe shows up while it runs.
-    Once done or abandoned it stays so (a reconnect changes nothing) until ``restart``."""
+    Once done or abandoned it stays so: a reconnect, a stall or a rebooted vehicle changes nothing
+    (re-engaging a vehicle that came back is an operator's call: the bridge's services)."""
 
     GUIDED = "guided"
     ARM = "arm"
@@ -533,26 +533,6 @@ class AutoArmSequence:
             return step
         self.status = self.DONE
         return None
-
-
-class BootWatch:
-    """Tells a reboot of the vehicle from a link stall: its time_boot_ms goes back by more than
-    ``slack_ms`` (ArduPilot's clock starts at 0 on every boot; a stalled link only pauses it)."""
-
-    def __init__(self, slack_ms: int = 1000) -> None:
-        self.slack_ms = int(slack_ms)
-        self.boots = 0
-        self._latest_ms: int | None = None
-
-    def on_time_boot_ms(self, ms: int) -> bool:
-        """Feed a time_boot_ms; True when it shows a new boot."""
-        ms = int(ms)
-        rebooted = self._latest_ms is not None and ms + self.slack_ms < self._latest_ms
-        if rebooted:
-            self.boots += 1
-        if rebooted or self._latest_ms is None or ms > self._latest_ms:
-            self._latest_ms = ms
-        return rebooted
 
 
 class Backoff:

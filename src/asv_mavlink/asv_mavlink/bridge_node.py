@@ -16,8 +16,8 @@ so the link works with or without /clock.
 
 Signing (``mavlink_key_file``): every frame sent is signed with the key and frames from the link
 not signed with it are dropped. auto_arm engages GUIDED + arm once per mission start (the node's
-start or a reboot of the vehicle, seen as its time_boot_ms going back), never over a HOLD or a
-failsafe (bridge_core.AutoArmSequence); a reconnect after a stall changes nothing. On connect the
+start), never over a HOLD or a failsafe (bridge_core.AutoArmSequence); a reconnect after a stall
+or a rebooted vehicle changes nothing: the services re-engage it. On connect the
 bridge sets the EKF origin to the map origin (``origin_lat_deg``/``origin_lon_deg``,
 SET_GPS_GLOBAL_ORIGIN) and checks the GPS_GLOBAL_ORIGIN the vehicle reports.
 
@@ -121,8 +121,6 @@ class MavlinkBridgeNode(LockstepNode):
         self._acks = bc.AckBook()
         self._auto = bc.AutoArmSequence(s.auto_arm_retry_s)
         self._auto_tickets: dict[str, bc.AckTicket] = {}
-        self._boots = bc.BootWatch()           # a vehicle reboot is a new mission start for auto_arm
-        self._auto_boot = 0
         self._auto_reported = ""
         self._session = 0                      # link sessions established so far
         self._attitude = None
@@ -382,8 +380,6 @@ class MavlinkBridgeNode(LockstepNode):
                 return False
         if mtype in ("ATTITUDE", "LOCAL_POSITION_NED"):
             with self._lock:
-                if self._boots.on_time_boot_ms(msg.time_boot_ms):
-                    self.get_logger().info("the vehicle rebooted (time_boot_ms went back)")
                 if mtype == "ATTITUDE":
                     self._attitude = msg
                 else:
@@ -533,12 +529,6 @@ class MavlinkBridgeNode(LockstepNode):
             self._request_streams(now)
         if not s.auto_arm:
             return
-        with self._lock:
-            boots = self._boots.boots
-        if boots != self._auto_boot:                # a new mission start: the vehicle rebooted
-            self._auto_boot = boots
-            self._auto.restart()
-            self._discard_auto_tickets()
         for step, ticket in list(self._auto_tickets.items()):
             if ticket.done.is_set() or now - ticket.sent_s > s.ack_timeout_s:
                 del self._auto_tickets[step]

@@ -11,9 +11,10 @@ in the parser, whose buffer is compacted after every poll and never holds more t
 own buffer grows without bound on a stream that never ends on a frame boundary).
 
 Signing (MAVLink 2, pymavlink's implementation): with a key, every frame sent is signed, and a
-received frame is *authenticated* when its signature checks with the key (``_signed``). The
-signing streams' last timestamps are shared by all links (as ArduPilot shares them across its
-channels), so a signed frame replayed on another connection is not authentic. Unsigned
+received frame is *authenticated* when its signature checks with the key (``_signed``); each
+link keeps its own signing streams (two ground stations with the same ids do not disturb each
+other, and a wrong-key peer only ever moves its own link's table); the autopilot refuses a frame
+whose signature it has already seen on any link (a replay). Unsigned
 or badly signed frames are still parsed (the autopilot decides what they may do: read-only
 requests only); without a key every valid frame counts as authenticated, as on ArduPilot.
 """
@@ -58,11 +59,10 @@ class Link:
     """A connected client: socket, parser, encoder and its per-channel state."""
 
     def __init__(self, sock: socket.socket, addr, *, system_id: int, component_id: int,
-                 key: bytes | None, now_s: float, stream_ids, streams: dict | None = None) -> None:
+                 key: bytes | None, now_s: float, stream_ids) -> None:
         self.sock = sock
         self.addr = addr
         self.key = key
-        self._streams = {} if streams is None else streams    # signing streams, shared by all links
         self.out = _Out()
         self.tx = mavlink.MAVLink(self.out, srcSystem=system_id, srcComponent=component_id)
         if key is not None:
@@ -90,7 +90,6 @@ class Link:
             p.signing.secret_key = self.key
             p.signing.allow_unsigned_callback = _accept_any
             p.signing.timestamp = signing_timestamp_now()
-            p.signing.stream_timestamps = self._streams
         return p
 
     def authenticated(self, m) -> bool:

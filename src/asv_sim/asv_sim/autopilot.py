@@ -255,6 +255,7 @@ def _text(field_value) -> str:
 
 class Autopilot:
     MAX_OUT_BYTES = 1 << 20     # a client that does not read is dropped beyond this backlog
+    MAX_SIGNATURES = 100_000    # replay memory bound (a minute of 1600 authentic frames/s)
 
     def __init__(self, settings: AutopilotSettings, *, home_lat_deg: float, home_lon_deg: float,
                  max_speed_mps: float, max_yaw_rate_radps: float, logger=None) -> None:
@@ -264,7 +265,8 @@ class Autopilot:
         self.max_yaw_rate_radps = float(max_yaw_rate_radps)
         self._log = logger
         self._key = read_key_file(settings.mavlink_key_file) if settings.mavlink_key_file else None
-        self._signing_streams: dict = {}         # (link id, sysid, compid) -> last timestamp, all links
+        self._signatures: dict[tuple, int] = {}  # recent authentic (stream, timestamp) -> timestamp, any link
+        self._newest_signature = 0
         self.params = P.ParamStore(settings.param_values())
         self.stats: Counter[str] = Counter()
         self.clients: list[Link] = []
@@ -398,8 +400,7 @@ class Autopilot:
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             s = self.settings
             self.clients.append(Link(sock, addr, system_id=s.system_id, component_id=s.component_id,
-                                     key=self._key, now_s=self._now, stream_ids=STREAMS,
-                                     streams=self._signing_streams))
+                                     key=self._key, now_s=self._now, stream_ids=STREAMS))
             self.stats["clients_connected"] += 1
             self._info(f"MAVLink client connected from {addr[0]}:{addr[1]} ({len(self.clients)} connected)")
 
@@ -466,7 +467,10 @@ class Autopilot:
             return
         c.last_valid_s = self._now
         authentic = c.authenticated(m)
-        if not authentic and m._header.incompat_flags & mavlink.MAVLINK_IFLAG_SIGNED:
+        if authentic and self._key is not None and self._replayed(m):
+            authentic = False
+            self.stats["replayed_signatures"] += 1
+        elif not authentic and m._header.incompat_flags & mavlink.MAVLINK_IFLAG_SIGNED:
             self.stats["bad_signatures"] += 1
         self.stats[f"rx_{t}"] += 1
         handler = self._HANDLERS.get(t)
@@ -474,6 +478,27 @@ class Autopilot:
             self.stats["ignored_messages"] += 1
             return
         handler(self, c, m, authentic)
+
+    REPLAY_WINDOW = 6_000_000        # 60 s in signing units (10 us): older frames fail pymavlink's own check
+
+    def _replayed(self, m) -> bool:
+        """Was this signed frame's (stream, timestamp) already authentic on some link? Each link's
+        parser refuses old timestamps of its own streams; this catches a frame copied to another
+        connection. Signatures older than the replay window are forgotten."""
+        sig = bytes(m._msgbuf[-13:])              # link id, 48-bit timestamp, 6-byte signature
+        ts = int.from_bytes(sig[1:7], "little")
+        key = (sig[0], m.get_srcSystem(), m.get_srcComponent(), ts)
+        if key in self._signatures:
+            return True
+        self._signatures[key] = ts
+        self._newest_signature = max(self._newest_signature, ts)
+        horizon = self._newest_signature - self.REPLAY_WINDOW
+        while self._signatures:
+            first = next(iter(self._signatures))
+            if self._signatures[first] >= horizon and len(self._signatures) <= self.MAX_SIGNATURES:
+                break
+            del self._signatures[first]
+        return False
 
     def _refused(self, what: str) -> None:
         self.stats["rejected_unsigned"] += 1
