@@ -123,7 +123,8 @@ def test_overrides_carry_the_scenario_and_flags(tmp_path):
     ov = orch.node_overrides(scenario, opts, '{"k": 1}')
     assert ov["sim_node"] == {"scenario_path": str(scen.resolve()), "seed": 7, "rtf": 2.5,
                               "mavlink_port": opts.mavlink_port, "timeout_s": 123.0}
-    assert ov["mavlink_bridge"] == {"connection": f"tcp:127.0.0.1:{opts.mavlink_port}", "auto_arm": True}
+    assert ov["mavlink_bridge"] == {"connection": f"tcp:127.0.0.1:{opts.mavlink_port}", "auto_arm": True,
+                                    "origin_lat_deg": scenario.home_lat_deg, "origin_lon_deg": scenario.home_lon_deg}
     assert ov["global_planner"] == {"variant": "rrt_star", "seed": 7, "final_targets_xy": [9.0, 2.0, 9.0, 9.0],
                                     "arrive_radius_m": 0.5, "hull_radius_m": 0.3, "capture_radius_m": 0.4,
                                     "boat_speed_mps": 0.6}
@@ -167,6 +168,28 @@ def test_lockstep_overrides(tmp_path):
     # without the flag: real-time pacing at the default rtf
     opts3, _ = _opts(tmp_path)
     assert not opts3.lockstep and opts3.rtf == orch.DEFAULT_RTF
+
+
+def test_mavlink_key_file_goes_to_the_autopilot_and_the_bridge(tmp_path):
+    key = tmp_path / "mavlink.key"
+    key.write_text("5a" * 32 + "\n")
+    opts, scenario = _opts(tmp_path, DEFAULT_SCENARIO, "--mavlink-key-file", str(key))
+    ov = orch.node_overrides(scenario, opts, "{}")
+    assert ov["sim_node"]["mavlink_key_file"] == ov["mavlink_bridge"]["mavlink_key_file"] == str(key.resolve())
+    assert ov["sim_node"]["sysid_enforce"] is True
+    opts2, _ = _opts(tmp_path, DEFAULT_SCENARIO)
+    ov2 = orch.node_overrides(scenario, opts2, "{}")
+    assert "mavlink_key_file" not in ov2["sim_node"] and "mavlink_key_file" not in ov2["mavlink_bridge"]
+
+
+@pytest.mark.parametrize("content", ["5a" * 31, "not a key", "00" * 32, None])
+def test_bad_mavlink_key_files_are_usage_errors_that_do_not_show_the_key(tmp_path, content):
+    key = tmp_path / "mavlink.key"
+    if content is not None:
+        key.write_text(content)
+    with pytest.raises(orch.UsageError, match="--mavlink-key-file") as info:
+        _opts(tmp_path, DEFAULT_SCENARIO, "--mavlink-key-file", str(key))
+    assert content is None or content not in str(info.value)
 
 
 @pytest.mark.parametrize("flag, value", [("--lockstep-grace", "0"), ("--lockstep-grace", "nan"), ("--rtf", "-1"),
