@@ -243,12 +243,14 @@ def test_idle_sockets_cannot_take_every_slot_and_are_evicted(rig):
     idle = [socket.create_connection(("127.0.0.1", rig.port)) for _ in range(10)]
     try:
         rig.pump(0.2)
+        assert len(rig.ap.clients) == rig.ap.settings.max_clients and rig.ap.stats["clients_refused"] == 3
+        rig.pump(2.0)                                  # past client_grace_s: the silent ones may go
         gcs = client(rig.port, 255)
         try:
             got = run(rig, 1.5, [gcs], each=lambda: gcs.mav.heartbeat_send(GCS, A.MAV_AUTOPILOT_INVALID, 0, 0, 0))
             assert any(m.get_type() == "HEARTBEAT" for m in got[id(gcs)])
             assert len(rig.ap.clients) == rig.ap.settings.max_clients
-            assert rig.ap.stats["clients_evicted"] >= 3
+            assert rig.ap.stats["clients_evicted"] == 1
             # after the idle timeout (30 sim s) only the two that talk are left
             run(rig, 31.0, [gcs], each=lambda: (gcs.mav.heartbeat_send(GCS, A.MAV_AUTOPILOT_INVALID, 0, 0, 0),
                                                 rig.client.mav.heartbeat_send(GCS, A.MAV_AUTOPILOT_INVALID, 0, 0, 0)))
@@ -331,3 +333,17 @@ def test_local_ned_velocity_steers_to_the_world_course(rig):
     rig.setpoint(1511, -0.4, 0.0, yaw_rate=0.0, frame=A.MAV_FRAME_BODY_NED)
     rig.pump(0.1)
     assert (rig.out.u_ref_mps, rig.out.r_ref_radps) == pytest.approx((-0.4, 0.0))
+
+
+def test_a_ground_station_amid_a_burst_of_idle_sockets_keeps_its_slot(rig):
+    rig.pump(0.2)
+    gcs = client(rig.port, 255)
+    idle = [socket.create_connection(("127.0.0.1", rig.port)) for _ in range(10)]
+    try:
+        got = run(rig, 5.0, [gcs], each=lambda: gcs.mav.heartbeat_send(GCS, A.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+        beats = [m for m in got[id(gcs)] if m.get_type() == "HEARTBEAT"]
+        assert len(beats) >= 4 and rig.ap.stats["clients_evicted"] == 0
+    finally:
+        gcs.close()
+        for s in idle:
+            s.close()

@@ -32,7 +32,8 @@ Bounded ingest (:class:`~asv_sim.ap_link.IngestLimits`): per client and poll at 
 ``client_bytes_per_poll`` bytes read and ``client_messages_per_poll`` frames parsed; a parse
 buffer of at most ``client_parse_buffer_bytes``; a client that sent no valid frame for ``client_idle_timeout_s``
 sim seconds is evicted, and when all ``max_clients`` slots are taken a newcomer evicts the oldest
-client that never sent one (idle sockets cannot lock the bridge out). PARAM_VALUEs of a list request go out ``params_per_poll`` at a time.
+client that never sent one within ``client_grace_s`` of connecting (idle sockets cannot lock the
+bridge out, and a ground station that connects amid them has that long to speak). PARAM_VALUEs of a list request go out ``params_per_poll`` at a time.
 
 Sent: HEARTBEAT (MAV_TYPE_SURFACE_BOAT, MAV_AUTOPILOT_ARDUPILOTMEGA, custom_mode = Rover mode),
 SYS_STATUS (true sensor flags; GEOFENCE only in the health word: no fence, so none breached, as
@@ -170,6 +171,8 @@ class AutopilotSettings:
     client_parse_buffer_bytes: int = field(default=8192, metadata=spec("most bytes held in one client's parser", 560, 1 << 22))
     client_idle_timeout_s: float = field(default=30.0, metadata=spec(
         "evict a client that sent no valid frame for this long [sim s]", 1.0, 3600.0))
+    client_grace_s: float = field(default=2.0, metadata=spec(
+        "a full server evicts a client that sent no valid frame this long after connecting [sim s]", 0.0, 60.0))
     params_per_poll: int = field(default=8, metadata=spec("PARAM_VALUEs of a list request sent per poll and client", 1, 1000))
     heading_gain_per_s: float = field(default=2.0, metadata=spec("heading targets: yaw rate per rad of heading error [1/s]", 0.01, 50.0))
     loiter_radius_m: float = field(default=0.3, metadata=spec("LOIT_RADIUS: LOITER makes no correction within this distance [m]", *_r("LOIT_RADIUS")))
@@ -191,6 +194,7 @@ class AutopilotSettings:
         chk("client_messages_per_poll", self.client_messages_per_poll >= 1, "must be >= 1")
         chk("client_parse_buffer_bytes", self.client_parse_buffer_bytes >= 2 * 280, "must be >= 560")
         chk("client_idle_timeout_s", math.isfinite(self.client_idle_timeout_s) and self.client_idle_timeout_s > 0.0, "must be > 0")
+        chk("client_grace_s", math.isfinite(self.client_grace_s) and self.client_grace_s >= 0.0, "must be finite and >= 0")
         chk("params_per_poll", self.params_per_poll >= 1, "must be >= 1")
         P.ParamStore(self.param_values())          # every parameter-backed field within ArduPilot's range
 
@@ -405,8 +409,10 @@ class Autopilot:
             self._info(f"MAVLink client connected from {addr[0]}:{addr[1]} ({len(self.clients)} connected)")
 
     def _make_room(self) -> bool:
-        """Evict the oldest client that never sent a valid frame; False if there is none."""
-        quiet = [c for c in self.clients if c.last_valid_s is None]
+        """Evict the oldest client that never sent a valid frame in the ``client_grace_s`` since it
+        connected (a newcomer gets that long to speak); False if there is none."""
+        grace = self.settings.client_grace_s
+        quiet = [c for c in self.clients if c.last_valid_s is None and self._now - c.connected_s >= grace]
         if not quiet:
             return False
         self.stats["clients_evicted"] += 1
