@@ -308,3 +308,40 @@ def test_ground_station_check_against_run_all_asv_sim(domain_id, tmp_path):
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.communicate()
+
+
+@pytest.mark.integration
+def test_the_bridge_keeps_the_gcs_failsafe_off_at_rtf_20(ros, tmp_path):
+    """The GCS failsafe counts sim seconds (FS_GCS_TIMEOUT 5 + FS_TIMEOUT 1.5); the bridge's
+    heartbeat runs on sim time, so 60 sim s at rtf 20 pass without a failsafe (a 1 Hz wall-clock
+    heartbeat would be 20 sim s apart)."""
+    port = free_port()
+    sim = ros.start("asv_sim.sim_node", name="sim_node", log_dir=tmp_path,
+                    params={"scenario_path": str(SCENARIO), "rtf": 20.0, "mavlink_port": port})
+    ros.start("asv_mavlink.bridge_node", name="mavlink_bridge", params_file=CONFIG, log_dir=tmp_path,
+              params={"connection": f"tcp:127.0.0.1:{port}", "auto_arm": True, "use_sim_time": True})
+    probe = Probe(ros)
+    ros.wait_for(lambda: probe.state is not None and probe.state.armed and probe.state.mode == "GUIDED", 90.0,
+                 "auto GUIDED + armed")
+    watcher = connect(port, sysid=254)            # not SYSID_MYGCS: it does not keep the failsafe off itself
+    msgs: list = []
+
+    def look():
+        watcher.mav.heartbeat_send(A.MAV_TYPE_GCS, A.MAV_AUTOPILOT_INVALID, 0, 0, 0)   # not idle
+        drain(watcher, msgs)
+    try:
+        ros.wait_for(lambda: look() or any(m.get_type() == "LOCAL_POSITION_NED" for m in msgs),
+                     30.0, "telemetry")
+        t0 = next(m for m in msgs if m.get_type() == "LOCAL_POSITION_NED").time_boot_ms
+
+        def sixty_sim_seconds():
+            look()
+            lp = [m for m in msgs if m.get_type() == "LOCAL_POSITION_NED"]
+            return lp[-1].time_boot_ms - t0 > 60_000
+        ros.wait_for(sixty_sim_seconds, 60.0, "60 sim s")
+        beats = [m for m in msgs if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1]
+        assert beats and {m.custom_mode for m in beats} == {GUIDED}
+        assert not any(m.get_type() == "STATUSTEXT" and "Failsafe" in m.text for m in msgs)
+        assert "GCS Failsafe" not in sim.log()
+    finally:
+        watcher.close()
