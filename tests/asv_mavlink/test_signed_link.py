@@ -345,3 +345,62 @@ def test_the_bridge_keeps_the_gcs_failsafe_off_at_rtf_20(ros, tmp_path):
         assert "GCS Failsafe" not in sim.log()
     finally:
         watcher.close()
+
+
+@pytest.mark.integration
+def test_a_ground_station_is_served_through_junk_and_idle_sockets(ros, tmp_path):
+    """30 s of random bytes from one client and 10 idle sockets: a ground station that connects
+    meanwhile gets HEARTBEATs >= 0.8 Hz and positions >= 5 Hz (rtf 1: sim and wall Hz alike)."""
+    port = free_port()
+    sim = ros.start("asv_sim.sim_node", name="sim_node", log_dir=tmp_path,
+                    params={"scenario_path": str(SCENARIO), "rtf": 1.0, "mavlink_port": port})
+    flood = connect(port)                                   # waits for the port; then only junk
+    junk = np.random.default_rng(7).integers(0, 256, 1 << 16, dtype=np.uint8).tobytes()
+    stop = threading.Event()
+    sent = [0]
+
+    def pour():
+        sock = flood.port
+        sock.setblocking(False)
+        while not stop.is_set():
+            _, w, _ = select.select([], [sock], [], 0.05)
+            try:
+                if w:
+                    sent[0] += sock.send(junk)
+                while select.select([sock], [], [], 0)[0] and sock.recv(1 << 16):
+                    pass
+            except OSError:
+                return
+    pourer = threading.Thread(target=pour, daemon=True)
+    pourer.start()
+    Probe(ros)                                              # the test node on sim time (/clock)
+    sim_now = lambda: ros.node.get_clock().now().nanoseconds * 1e-9   # noqa: E731
+    ros.wait_for(lambda: sim_now() > 0.0, 30.0, "/clock")
+    idle = [socket.create_connection(("127.0.0.1", port)) for _ in range(10)]
+    gcs = None
+    try:
+        start, idle_since = time.monotonic(), sim_now()
+        ros.wait_for(lambda: sim_now() > idle_since + 3.0, 20.0, "the idle sockets past their grace (2 sim s)")
+        gcs = connect(port)
+        msgs: list = []
+        t0 = time.monotonic()
+
+        def served_for(seconds):
+            gcs.mav.heartbeat_send(A.MAV_TYPE_GCS, A.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            drain(gcs, msgs)
+            return time.monotonic() - t0 > seconds
+        ros.wait_for(lambda: served_for(20.0), 40.0, "20 s of service during the flood")
+        window = time.monotonic() - t0
+        assert time.monotonic() - start < 30.0 and sent[0] > 1_000_000          # still flooding throughout
+        hb = sum(m.get_type() == "HEARTBEAT" for m in msgs) / window
+        pos = sum(m.get_type() == "GLOBAL_POSITION_INT" for m in msgs) / window
+        assert hb >= 0.8 and pos >= 5.0, (hb, pos)
+        assert sim.alive()
+    finally:
+        stop.set()
+        pourer.join(timeout=5)
+        flood.close()
+        for s in idle:
+            s.close()
+        if gcs is not None:
+            gcs.close()
