@@ -19,6 +19,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 INT8 = mavlink.MAV_PARAM_TYPE_INT8
 INT16 = mavlink.MAV_PARAM_TYPE_INT16
+INT32 = mavlink.MAV_PARAM_TYPE_INT32
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
 
 
@@ -54,6 +55,8 @@ TABLE: tuple[ParamSpec, ...] = (
               "GCS failsafe off; with SYSID_ENFORCE only its packets are accepted"),
     ParamSpec("SYSID_ENFORCE", INT8, 0, 1, 0, "1: accept packets only from SYSID_MYGCS (and this vehicle's own id)"),
     ParamSpec("FRAME_CLASS", INT8, 0, 3, 2, "0 Undefined, 1 Rover, 2 Boat, 3 BalanceBot (fixed: a boat)", writable=False),
+    ParamSpec("ARMING_CHECK", INT32, 1, 1, 1, "pre-arm checks: 1 all (the simulated sensors always pass them)",
+              writable=False),
     ParamSpec("FS_ACTION", INT8, 0, 5, 2, "failsafe action: 0 Nothing, 1 RTL, 2 Hold, 3 SmartRTL or RTL, "
               "4 SmartRTL or Hold, 5 Terminate (no RTL/SmartRTL here: 1, 3, 4 fall back to Hold)"),
     ParamSpec("FS_TIMEOUT", REAL32, 1.0, 100.0, 1.5, "seconds a failsafe condition must persist before FS_ACTION"),
