@@ -17,7 +17,8 @@ Link rules (ArduPilot's):
   TIMESYNC; FTP gets its NAK): telemetry stays readable. ArduPilot drops every unsigned frame
   but RADIO_STATUS on a signed channel; this is more permissive for reading, never for control.
   Refused commands get COMMAND_ACK DENIED, refused parameter writes a PARAM_VALUE of the value
-  unchanged, refused uploads MISSION_ACK DENIED; refused setpoints are dropped (counted).
+  unchanged, refused uploads MISSION_ACK DENIED; refused setpoints are dropped (counted). A
+  signature already seen on any connection (a replayed frame) is not authentic.
 - SYSID_ENFORCE = 1: packets from a system id other than SYSID_MYGCS (and the vehicle's own)
   are dropped. SYSID_MYGCS: only its HEARTBEATs refresh the GCS failsafe; arming and mode changes
   do not. GCS failsafe (FS_GCS_ENABLE): once a SYSID_MYGCS HEARTBEAT was seen, none for
