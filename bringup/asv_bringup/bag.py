@@ -665,6 +665,34 @@ def read_run_parameters(path: Path) -> dict[str, str]:
     return {}
 
 
+GLOBAL_TOPICS = ("/rosout", "/parameter_events")   # shared by every stack on a domain: never namespaced
+
+
+def stack_namespace(path: Path) -> str:
+    """The ROS namespace of the stack a bag recorded (run parameter ``namespace``; ``/`` when
+    there is none: older bags and single stacks)."""
+    try:
+        ns = read_run_parameters(path).get("namespace", "/")
+    except BagError:
+        return "/"
+    return ns if isinstance(ns, str) and ns.startswith("/") else "/"
+
+
+def stack_topic(name: str, namespace: str) -> str:
+    """A recorded topic name as the stack's code names it: ``/asv2/asv/odom`` -> ``/asv/odom``
+    (``/asv2/clock`` -> ``/clock``); a name outside the namespace stays as it is."""
+    if namespace == "/" or not name.startswith(namespace + "/"):
+        return name
+    return name[len(namespace):]
+
+
+def wire_topic(name: str, namespace: str) -> str:
+    """The inverse of :func:`stack_topic`: ``/asv/odom`` -> ``/asv2/asv/odom`` (global topics stay)."""
+    if namespace == "/" or name in GLOBAL_TOPICS:
+        return name
+    return namespace + name
+
+
 def _file_messages(mcap_path: Path, topics: set[str] | None, start_ns: int | None,
                    stop_ns: int | None) -> Iterator[BagMessage]:
     def keep(ch: Channel, msg: Message) -> bool:

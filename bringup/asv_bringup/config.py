@@ -30,7 +30,8 @@ def node_parameters(node: str, config_dir: Path = CONFIG_DIR) -> dict[str, Any]:
                 walk(v, f"{prefix}{k}.")
             else:
                 out[f"{prefix}{k}"] = v
-    walk((doc.get(node) or {}).get("ros__parameters") or {}, "")
+    section = doc.get(f"/**/{node}", doc.get(node))     # the files use /**/<node>: any namespace
+    walk((section or {}).get("ros__parameters") or {}, "")
     return out
 
 

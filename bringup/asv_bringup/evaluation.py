@@ -40,6 +40,7 @@ uses rclpy's CDR deserializer.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -71,11 +72,17 @@ def iter_decoded(bag_path: Path, topics: Iterable[str] | None = None, *,
                  keep: Callable[[bagmod.BagMessage], bool] | None = None) -> Iterator[tuple[str, float, object]]:
     """(topic, log time [sim s], message) of a bag in log-time order, decoded with rclpy.
 
+    Topics are named as the stack's code names them (``/asv/odom``), whatever namespace the
+    recorded stack ran in (bag.stack_namespace: ``/asv2/asv/odom`` is yielded as ``/asv/odom``).
     ``keep`` (called with the raw message) skips messages before they are decoded. Messages whose
     type cannot be imported or whose bytes do not decode are skipped."""
     from rclpy.serialization import deserialize_message
     classes: dict[str, object] = {}
-    for m in bagmod.iter_messages(Path(bag_path), topics=topics):
+    ns = bagmod.stack_namespace(Path(bag_path))
+    wire = None if topics is None else [bagmod.wire_topic(t, ns) for t in topics]
+    for m in bagmod.iter_messages(Path(bag_path), topics=wire):
+        if ns != "/":
+            m = dataclasses.replace(m, topic=bagmod.stack_topic(m.topic, ns))
         if keep is not None and not keep(m):
             continue
         cls = classes.get(m.type)

@@ -64,7 +64,11 @@ RECORD_GRACE_WALL_S = 1.0      # after the final status, before stopping: the re
 # (its smallest) and gets the requested --rtf once every node is up: otherwise the mission clock
 # would run (and the uncontrolled boat drift with the current) for --rtf x the start-up time.
 HOLD_RTF = 0.01
-MONITOR_NODE = "/run_all"      # the orchestrator's own ROS node; in lockstep the gate of the start
+MONITOR_NODE = "run_all"       # the orchestrator's own ROS node (in the stack's namespace); in lockstep the gate of the start
+# Names that stay absolute in the node code and are remapped into the stack's namespace with
+# --namespace (two stacks on one domain must not share a clock or a TF tree)
+STACK_REMAPPED = ("/clock", "/tf", "/tf_static")
+MAVLINK_PORT_STEP = 10         # --namespace without --mavlink-port: the first free of 5760 + 10 k (ArduPilot SITL's instance offset)
 DEFAULT_LOCKSTEP_GRACE_S = 60.0  # wall seconds a lockstep barrier may wait before the run fails
 LOCKSTEP_LATENCY_RULE = (
     "lockstep: a plan lands planning_latency_s = {latency} s of sim time after its request (global_planner); "
@@ -145,8 +149,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-record", action="store_true", help="do not start the recorder (no OUT/bag)")
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID (default: a free one, see asv_bringup.domain)")
-    p.add_argument("--mavlink-port", type=int, default=DEFAULT_MAVLINK_PORT,
-                   help="TCP port of the simulated autopilot on 127.0.0.1 (default: %(default)s)")
+    p.add_argument("--mavlink-port", type=int, default=None,
+                   help=f"TCP port of the simulated autopilot on 127.0.0.1 (default: {DEFAULT_MAVLINK_PORT}; "
+                        f"with --namespace the first free of {DEFAULT_MAVLINK_PORT} + {MAVLINK_PORT_STEP} k)")
+    p.add_argument("--namespace", default="/",
+                   help="ROS namespace of the whole stack (e.g. /asv2): every topic, service and node moves "
+                        "under it, /clock, /tf and /tf_static are remapped into it, so a second stack runs "
+                        "beside the first on the same --domain-id (default: %(default)s)")
     p.add_argument("--predict", choices=("none", "uniform", "field"), default="field",
                    help="drift prediction mode (default: %(default)s)")
     p.add_argument("--planner", choices=("rrt_star", "improved"), default="improved",
@@ -181,6 +190,48 @@ class RunOptions:
     lockstep: bool = False
     lockstep_grace_s: float = DEFAULT_LOCKSTEP_GRACE_S
     planning_latency_s: float | None = None   # lockstep: passed to the planner (None: its default)
+    namespace: str = "/"                      # the stack's ROS namespace
+
+    def fqn(self, node: str) -> str:
+        """The fully qualified name of one of the stack's nodes (``/asv2/sim_node``)."""
+        return qualify(self.namespace, node)
+
+
+def check_namespace(ns: str) -> str:
+    """A ROS namespace as --namespace takes it: absolute, tokens of letters, digits and _ not
+    starting with a digit (``/``, ``/asv2``, ``/fleet/asv2``); a trailing / is dropped."""
+    import re
+    ns = ns.strip()
+    if ns != "/":
+        ns = ns.rstrip("/")
+    if ns != "/" and not re.fullmatch(r"(/[A-Za-z_][A-Za-z0-9_]*)+", ns):
+        raise UsageError(f"--namespace must be absolute ROS namespace like /asv2 (letters, digits, _; "
+                         f"no token starting with a digit), got {ns!r}")
+    return ns
+
+
+def qualify(namespace: str, name: str) -> str:
+    """``name`` (relative) in ``namespace``: ``("/", "sim_node")`` -> ``/sim_node``."""
+    return ("" if namespace == "/" else namespace) + "/" + name.lstrip("/")
+
+
+def mavlink_port(ns: argparse.Namespace, namespace: str, needs_sim: bool) -> int:
+    """--mavlink-port, or its default: 5760; with --namespace the first free of 5760 + 10 k."""
+    if ns.mavlink_port is not None:
+        if not 1 <= ns.mavlink_port <= 65535:
+            raise UsageError(f"--mavlink-port must be in 1..65535, got {ns.mavlink_port}")
+        if needs_sim and not _port_free(ns.mavlink_port):
+            raise UsageError(f"--mavlink-port {ns.mavlink_port}: 127.0.0.1:{ns.mavlink_port} is already in use")
+        return ns.mavlink_port
+    if namespace == "/" or not needs_sim:
+        if needs_sim and not _port_free(DEFAULT_MAVLINK_PORT):
+            raise UsageError(f"--mavlink-port {DEFAULT_MAVLINK_PORT}: 127.0.0.1:{DEFAULT_MAVLINK_PORT} is already "
+                             "in use (another stack? give it --namespace, or choose --mavlink-port)")
+        return DEFAULT_MAVLINK_PORT
+    for port in range(DEFAULT_MAVLINK_PORT, DEFAULT_MAVLINK_PORT + 100 * MAVLINK_PORT_STEP, MAVLINK_PORT_STEP):
+        if _port_free(port):
+            return port
+    raise UsageError("no free MAVLink port among 5760 + 10 k: choose --mavlink-port")
 
 
 def select_nodes(nodes_arg: str | None) -> list[NodeSpec]:
@@ -255,27 +306,26 @@ def resolve_options(ns: argparse.Namespace, now: datetime | None = None):
         raise UsageError(f"--timeout must be > 0 sim seconds, got {timeout_s}")
     if ns.domain_id is not None and not 0 <= ns.domain_id <= 232:
         raise UsageError(f"--domain-id must be in 0..232, got {ns.domain_id}")
-    if not 1 <= ns.mavlink_port <= 65535:
-        raise UsageError(f"--mavlink-port must be in 1..65535, got {ns.mavlink_port}")
+    namespace = check_namespace(ns.namespace)
     if ns.start_timeout <= 0 or ns.max_restarts < 0:
         raise UsageError("--start-timeout must be > 0 and --max-restarts >= 0")
     nodes = select_nodes(ns.nodes)
-    if any(n.name == "sim_node" for n in nodes) and not _port_free(ns.mavlink_port):
-        raise UsageError(f"--mavlink-port {ns.mavlink_port}: 127.0.0.1:{ns.mavlink_port} is already in use")
+    port = mavlink_port(ns, namespace, any(n.name == "sim_node" for n in nodes))
     record = not ns.no_record
     stamp = (now or datetime.now()).strftime("%Y%m%d-%H%M%S")
-    out_dir = (ns.out if ns.out is not None else RUNS_DIR / f"{stamp}-{scenario.name}").resolve()
+    suffix = "" if namespace == "/" else "-" + namespace.strip("/").replace("/", "_")
+    out_dir = (ns.out if ns.out is not None else RUNS_DIR / f"{stamp}-{scenario.name}{suffix}").resolve()
     bag = out_dir / "bag"
     if record and bag.exists() and any(bag.iterdir()):
         raise UsageError(f"--out {out_dir}: {bag} already holds a recording (choose another --out)")
     flags = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(ns).items()}
     opts = RunOptions(scenario_name=scenario.name, scenario_path=path, seed=ns.seed, rtf=rtf,
                       timeout_s=float(timeout_s), nodes=tuple(([RECORDER] if record else []) + ([VIEWER] if ns.viewer else []) + nodes),
-                      record=record, domain_id=ns.domain_id, mavlink_port=ns.mavlink_port,
+                      record=record, domain_id=ns.domain_id, mavlink_port=port,
                       predict=ns.predict, planner=ns.planner, viewer=ns.viewer, out_dir=out_dir,
                       start_timeout_s=ns.start_timeout, max_restarts=ns.max_restarts, flags=flags,
                       lockstep=ns.lockstep, lockstep_grace_s=ns.lockstep_grace,
-                      planning_latency_s=latency if ns.lockstep else None)
+                      planning_latency_s=latency if ns.lockstep else None, namespace=namespace)
     return opts, scenario
 
 
@@ -330,11 +380,11 @@ def add_lockstep_overrides(table: dict[str, dict[str, Any]], opts: RunOptions) -
         table["global_planner"]["planning_latency_s"] = float(opts.planning_latency_s)
     table["sim_node"].pop("rtf", None)
     table["sim_node"].update({
-        "lockstep": True, "lockstep_gates": [MONITOR_NODE], "lockstep_max_rtf": float(opts.rtf),
+        "lockstep": True, "lockstep_gates": [opts.fqn(MONITOR_NODE)], "lockstep_max_rtf": float(opts.rtf),
         "start_type_description_service": False,
         "lockstep_mavlink_clients": 1 if "mavlink_bridge" in names else 0})
     if names:
-        table["sim_node"]["lockstep_participants"] = ["/" + n for n in names]
+        table["sim_node"]["lockstep_participants"] = [opts.fqn(n) for n in names]
 
 
 def _viewer_parameters(opts: RunOptions) -> dict:
@@ -366,9 +416,20 @@ def param_literal(v: Any) -> str:
     raise TypeError(f"unsupported parameter type {type(v).__name__}")
 
 
+def namespace_arguments(namespace: str) -> list[str]:
+    """``--ros-args`` remappings that move a node into the stack's namespace: ``__ns`` (every
+    relative name) and the absolute /clock, /tf, /tf_static. Nothing for the root namespace."""
+    if namespace == "/":
+        return []
+    args = ["-r", f"__ns:={namespace}"]
+    for topic in STACK_REMAPPED:
+        args += ["-r", f"{topic}:={namespace}{topic}"]
+    return args
+
+
 def node_command(spec: NodeSpec, overrides: dict[str, Any], *, python: str = sys.executable,
-                 config_dir: Path = CONFIG_DIR) -> list[str]:
-    cmd = [python, "-m", spec.module, "--ros-args", "-r", f"__node:={spec.name}"]
+                 config_dir: Path = CONFIG_DIR, namespace: str = "/") -> list[str]:
+    cmd = [python, "-m", spec.module, "--ros-args", "-r", f"__node:={spec.name}", *namespace_arguments(namespace)]
     params_file = config_dir / f"{spec.name}.yaml"
     if params_file.is_file():
         cmd += ["--params-file", str(params_file)]
@@ -579,9 +640,10 @@ def status_to_dict(msg) -> dict:
 
 
 class Monitor:
-    """An rclpy node in a private context on the run's domain (no rclpy signal handlers)."""
+    """An rclpy node in a private context on the run's domain (no rclpy signal handlers), in the
+    stack's namespace: it sees only its own stack's nodes and topics."""
 
-    def __init__(self, domain_id: int, *, lockstep: bool = False) -> None:
+    def __init__(self, domain_id: int, *, lockstep: bool = False, namespace: str = "/") -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
@@ -593,7 +655,8 @@ class Monitor:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(MONITOR_NODE.lstrip("/"), context=self.context)
+        self.namespace = namespace
+        self.node = rclpy.create_node(MONITOR_NODE, namespace=namespace, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.status: dict | None = None
@@ -601,15 +664,15 @@ class Monitor:
         self.clock_first: tuple[float, float] | None = None    # (sim s, wall monotonic s)
         self.clock_last: tuple[float, float] | None = None
         self.clock_resets = 0
-        self.node.create_subscription(Clock, "/clock", self._on_clock, qos.CLOCK)
-        self.node.create_subscription(MissionStatus, "/sim/mission_status", self._on_status, qos.STATE)
+        self.node.create_subscription(Clock, qualify(namespace, "clock"), self._on_clock, qos.CLOCK)
+        self.node.create_subscription(MissionStatus, "sim/mission_status", self._on_status, qos.STATE)
         self._stalled: tuple[int, float, list[str], float] | None = None   # (barrier, t [s], waiting, wall)
         if lockstep:
             from asv_common import lockstep as ls
             from asv_uav_msgs.msg import LockstepReady, LockstepTick
             self.node.create_subscription(LockstepTick, ls.STALLED_TOPIC, self._on_stalled, ls.READER_QOS)
             self._gate = (self.node.create_publisher(LockstepReady, ls.READY_TOPIC, ls.READY_QOS),
-                          ls.gate_registration(LockstepReady, MONITOR_NODE))
+                          ls.gate_registration(LockstepReady, self.node.get_fully_qualified_name()))
 
     def release_lockstep(self) -> None:
         """Register as the lockstep gate: sim_node starts once every participant registered too
@@ -655,19 +718,20 @@ class Monitor:
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
 
-        client = self.node.create_client(SetParameters, f"/{node_name}/set_parameters")
+        service = qualify(self.namespace, f"{node_name}/set_parameters")
+        client = self.node.create_client(SetParameters, service)
         try:
             deadline = time.monotonic() + timeout_s
             while not client.service_is_ready():
                 if time.monotonic() > deadline or abort():
-                    return f"/{node_name}/set_parameters is not available"
+                    return f"{service} is not available"
                 self.spin_once(0.05)
             req = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
                                                     for k, v in values.items()])
             future = client.call_async(req)
             while not future.done():
                 if time.monotonic() > deadline or abort():
-                    return f"/{node_name}/set_parameters did not answer within {timeout_s:.0f} s"
+                    return f"{service} did not answer within {timeout_s:.0f} s"
                 self.spin_once(0.05)
             bad = [r.reason for r in future.result().results if not r.successful]
             return "; ".join(bad) if bad else None
@@ -675,21 +739,23 @@ class Monitor:
             self.node.destroy_client(client)
 
     def unrecorded_topics(self, recorder: str = "recorder") -> list[str]:
-        """Topics with a publisher (other than the recorder's) that the recorder does not subscribe to."""
+        """Topics with a publisher of this stack (other than the recorder) that the recorder does
+        not subscribe to."""
         try:
-            recorded = {t for t, _ in self.node.get_subscriber_names_and_types_by_node(recorder, "/")}
+            recorded = {t for t, _ in self.node.get_subscriber_names_and_types_by_node(recorder, self.namespace)}
         except Exception:  # noqa: BLE001 - the recorder is not (yet) in the graph
             return ["(recorder not found)"]
         out = []
         for topic, _types in self.node.get_topic_names_and_types():
             if topic in recorded or topic in ("/rosout", "/parameter_events"):
                 continue
-            if self.node.count_publishers(topic) > 0:
+            if any(i.node_namespace == self.namespace and i.node_name != MONITOR_NODE
+                   for i in self.node.get_publishers_info_by_topic(topic)):
                 out.append(topic)
         return out
 
     def node_up(self, name: str) -> bool:
-        return any(n == name for n, _ns in self.node.get_node_names_and_namespaces())
+        return any(n == name and ns == self.namespace for n, ns in self.node.get_node_names_and_namespaces())
 
     def spin_once(self, timeout_s: float) -> None:
         self.executor.spin_once(timeout_sec=timeout_s)
@@ -746,6 +812,7 @@ class Run:
     # phases ---------------------------------------------------------------------------------
     def metadata_json(self) -> str:
         meta = {"scenario": self.opts.scenario_name, "scenario_path": str(self.opts.scenario_path),
+                "namespace": self.opts.namespace,
                 "seed": self.opts.seed, "domain_id": self.domain_id, "flags": self.opts.flags,
                 "started": datetime.now().isoformat(timespec="seconds"), **git_describe()}
         return json.dumps(summary_mod.jsonable(meta), sort_keys=True)
@@ -767,12 +834,12 @@ class Run:
     def _start_all(self, overrides: dict) -> None:
         env = child_env(self.domain_id)
         for spec in self.opts.nodes:
-            cmd = node_command(spec, overrides.get(spec.name, {}))
+            cmd = node_command(spec, overrides.get(spec.name, {}), namespace=self.opts.namespace)
             if spec.name == "sim_node" and self.opts.lockstep:
                 self._sim_run_cmd = cmd                       # the start waits for our registration
             elif spec.name == "sim_node" and self.opts.rtf > HOLD_RTF:
                 self._sim_run_cmd = cmd                       # what a restart after the release uses
-                cmd = node_command(spec, {**overrides[spec.name], "rtf": HOLD_RTF})
+                cmd = node_command(spec, {**overrides[spec.name], "rtf": HOLD_RTF}, namespace=self.opts.namespace)
             child = Child(spec, cmd, env, self.logs_dir / f"{spec.name}.log")
             self.children.append(child)
             t0 = time.monotonic()
@@ -888,7 +955,7 @@ class Run:
         waiting = m.lockstep_waiting()
         who = (f"barrier {waiting[0]} at t = {waiting[1]:.2f} s waits for {', '.join(waiting[2])}"
                if waiting and waiting[2] else "sim_node does not step (and reports nothing)")
-        logs = [c for c in self.children if waiting and c.spec.name in [n.lstrip("/") for n in waiting[2]]]
+        logs = [c for c in self.children if waiting and self.opts.fqn(c.spec.name) in waiting[2]]
         tail = "".join(f"; last lines of {c.log_path}:\n{c.log_tail(8)}" for c in logs)
         return (f"lockstep: sim time stuck at {m.clock_s:.2f} s for {stalled:.0f} s wall: {who}{tail}")
 
@@ -914,9 +981,9 @@ class Run:
             pace = (("lockstep, rtf cap " + (f"{self.opts.rtf}" if self.opts.rtf > 0 else "none"))
                     if self.opts.lockstep else f"rtf {self.opts.rtf}")
             self.say(f"scenario {self.opts.scenario_name} ({self.opts.scenario_path}), seed {self.opts.seed}, "
-                     f"{pace}, timeout {self.opts.timeout_s:.0f} sim s, domain {self.domain_id}, "
+                     f"{pace}, timeout {self.opts.timeout_s:.0f} sim s, domain {self.domain_id}, namespace {self.opts.namespace}, "
                      f"out {self.opts.out_dir}")
-            self.monitor = Monitor(self.domain_id, lockstep=self.opts.lockstep)
+            self.monitor = Monitor(self.domain_id, lockstep=self.opts.lockstep, namespace=self.opts.namespace)
             overrides = node_overrides(self.scenario, self.opts, self.metadata_json())
             if self.opts.viewer:
                 from .rerun_node import viewer_url
@@ -953,7 +1020,7 @@ class Run:
             "seed": self.opts.seed, "predict": self.opts.predict, "planner": self.opts.planner,
             "rtf_requested": self.opts.rtf, "timeout_s": self.opts.timeout_s, "domain_id": self.domain_id,
             "lockstep": self.opts.lockstep, "latency_rule": self.latency_rule,
-            "mavlink_port": self.opts.mavlink_port, "out_dir": str(self.opts.out_dir),
+            "mavlink_port": self.opts.mavlink_port, "namespace": self.opts.namespace, "out_dir": str(self.opts.out_dir),
             "logs_dir": str(self.logs_dir), "bag": str(self.opts.out_dir / "bag") if self.opts.record else None,
             "node_pids": {c.name: c.pids for c in self.children}, "orphans_killed": killed,
             "sim_clock_resets": m.clock_resets if m else 0, "startup_wall_s": self.startup_wall_s,

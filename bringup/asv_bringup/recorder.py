@@ -1,10 +1,15 @@
-"""Recorder node: every topic of the graph into a rosbag2-compatible MCAP bag (no rosbag2 needed).
+"""Recorder node: every topic of its stack into a rosbag2-compatible MCAP bag (no rosbag2 needed).
 
     python -m asv_bringup.recorder --ros-args -p output_dir:=OUT/bag -p use_sim_time:=true \
         -p metadata_json:='{"seed": 3}' [-p exclude_topics:="['/rosout']"] [-p compression:=lz4]
 
 - Discovers topics on a steady timer (a sim-time timer would never fire before /clock exists)
   and subscribes to each with raw=True (CDR bytes), the message class imported by name.
+- Records its own stack only (``run_all.py --namespace``: the recorder runs in the stack's
+  namespace): a topic with a publisher in that namespace, under its name on the wire
+  (``/asv2/asv/odom``, ``/asv2/clock``); of the global topics every node writes to (``/rosout``,
+  ``/parameter_events``) only the records of the stack's own nodes. The root stack's recorder
+  leaves out what nodes in other namespaces publish.
 - Subscription QoS from the publishers' offered QoS: reliable only if every publisher is
   reliable, transient local only if every publisher is (a transient-local or reliable reader does
   not match a volatile or best-effort writer in DDS); re-subscribes when a later publisher needs a
@@ -19,6 +24,7 @@ from __future__ import annotations
 import collections
 import sys
 from dataclasses import dataclass, field
+from typing import Iterable
 
 import rclpy.logging
 from rclpy.clock import Clock, ClockType
@@ -93,6 +99,33 @@ def _qos_key(q: QoSProfile) -> tuple:
     return (q.reliability, q.durability, q.depth)
 
 
+GLOBAL_TOPICS = ("/rosout", "/parameter_events")    # every node of every stack writes here
+
+
+def in_namespace(node_ns: str, ns: str) -> bool:
+    """Does a node in ``node_ns`` belong to the stack in ``ns`` (the same namespace or below it;
+    the root stack: only the root namespace)?"""
+    return node_ns == ns or (ns != "/" and node_ns.startswith(ns + "/"))
+
+
+def _logger_prefix(ns: str) -> str:
+    """The logger-name prefix of the nodes in a namespace: /asv2 -> 'asv2.' (rcl's rule)."""
+    return ns.strip("/").replace("/", ".") + "."
+
+
+def own_record(topic: str, msg, ns: str, other_namespaces: Iterable[str] = ()) -> bool:
+    """Does a /rosout or /parameter_events record come from a node of the stack in ``ns``?
+    ``other_namespaces``: the other stacks' namespaces seen in the graph (the root stack's loggers
+    have no namespace prefix, so it tells them apart by the others')."""
+    if topic == "/parameter_events":
+        node_ns = msg.node.rpartition("/")[0] or "/"
+        return in_namespace(node_ns, ns)
+    name = str(msg.name)
+    if ns != "/":
+        return name.startswith(_logger_prefix(ns))
+    return not any(name.startswith(_logger_prefix(o)) for o in other_namespaces if o != "/")
+
+
 @dataclass
 class _Topic:
     name: str
@@ -101,6 +134,7 @@ class _Topic:
     qos: QoSProfile
     subscription: object = None
     received: int = 0
+    msg_class: object = None       # global topics: decoded to keep only the stack's own records
 
 
 class RecorderNode(Node):
@@ -119,13 +153,15 @@ class RecorderNode(Node):
         self._failed: dict[str, str] = {}          # topic -> why it is not recorded (logged once)
         self._queue: collections.deque = collections.deque()
         self._last_flush_count = 0
+        self._namespace = self.get_namespace()
+        self._other_namespaces: set[str] = set()
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._discover_timer = self.create_timer(s.discovery_period_s, self._discover, clock=steady)
         self._write_timer = self.create_timer(s.write_period_s, self._write_queue, clock=steady)
         self._flush_timer = self.create_timer(s.flush_period_s, self._flush, clock=steady)
         self._report_timer = self.create_timer(10.0, self._report, clock=steady)
         self._closed = False
-        self.get_logger().info(f"recording into {self._bag.bag_dir} ({s.compression}, chunks of "
+        self.get_logger().info(f"recording the stack in {self._namespace} into {self._bag.bag_dir} ({s.compression}, chunks of "
                                f"{s.chunk_size} B, run parameters: {sorted(custom)})")
         self._discover()
 
@@ -141,12 +177,16 @@ class RecorderNode(Node):
             self.destroy_subscription(self._topics[name].subscription)   # excluded at run time
             self._topics[name].subscription = None
             self.get_logger().info(f"stopped recording {name} (now in exclude_topics)")
+        self._other_namespaces = {ns for _n, ns in self.get_node_names_and_namespaces()
+                                  if not in_namespace(ns, self._namespace)}
         for name, types in self.get_topic_names_and_types():
             if name in s.exclude_topics or name in self._failed:
                 continue
             infos = self.get_publishers_info_by_topic(name)
+            if name not in GLOBAL_TOPICS:
+                infos = [i for i in infos if in_namespace(i.node_namespace, self._namespace)]
             if not infos:
-                continue  # subscribers only: nothing to record yet
+                continue  # subscribers only, or another stack's topic: nothing to record
             offered = [qos_to_dict(i.qos_profile) for i in infos]
             qos = subscription_qos(offered, s.queue_depth)
             topic = self._topics.get(name)
@@ -163,7 +203,7 @@ class RecorderNode(Node):
                     self._failed[name] = str(exc)
                     self.get_logger().error(f"not recording {name}: {exc}")
                     continue
-                topic = _Topic(name, type_name, cid, qos)
+                topic = _Topic(name, type_name, cid, qos, msg_class=msg_class if name in GLOBAL_TOPICS else None)
                 topic.subscription = self._subscribe(topic, msg_class)
                 self._topics[name] = topic
                 self.get_logger().info(
@@ -193,8 +233,18 @@ class RecorderNode(Node):
         if not isinstance(data, (bytes, bytearray)) or len(data) < 4:  # CDR has a 4-byte header
             self._rejects.reject(topic.name, "empty or truncated serialized message")
             return
+        if topic.msg_class is not None and not self._own(topic, data):
+            return
         topic.received += 1
         self._queue.append((topic.channel_id, self.get_clock().now().nanoseconds, data))
+
+    def _own(self, topic: _Topic, data: bytes) -> bool:
+        from rclpy.serialization import deserialize_message
+        try:
+            msg = deserialize_message(data, topic.msg_class)
+        except Exception:  # noqa: BLE001 - undecodable: recorded as it is
+            return True
+        return own_record(topic.name, msg, self._namespace, self._other_namespaces)
 
     def _write_queue(self) -> None:
         if self._closed:

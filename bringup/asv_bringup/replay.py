@@ -6,7 +6,9 @@
   publisher was, transient local ("latched", depth 1) if every one was, else volatile (depth 10).
 - ``/clock`` (rosgraph_msgs/Clock) is published from the bag's time at ``clock_rate_hz`` and before
   messages when due, unless ``clock`` is off; the recorded /clock topic itself is then skipped.
-  With the clock off, a recorded /clock is replayed like any other topic.
+  With the clock off, a recorded /clock is replayed like any other topic. Topics keep their
+  recorded names; a bag of a namespaced stack (``run_all.py --namespace /asv2``) replays onto
+  ``/asv2/...`` with its clock on ``/asv2/clock``, as the live stack had it.
 - ``start_offset_s`` skips the first seconds of the bag; the last message before the offset of
   each latched topic is still published at the start, so late maps/plans are not lost.
 
@@ -69,16 +71,17 @@ def replay_qos(offered: list[dict]) -> TopicQos:
     return TopicQos(reliable, latched, 1 if latched else max(depth, 10))
 
 
-def select_topics(topics: dict[str, bag.TopicRecord], wanted: Iterable[str], clock: bool) -> dict[str, bag.TopicRecord]:
-    """The recorded topics to republish: the wanted ones (all if none), without /clock when
-    replay publishes its own clock. Unknown wanted names raise ValueError."""
+def select_topics(topics: dict[str, bag.TopicRecord], wanted: Iterable[str], clock: bool,
+                  clock_topic: str = CLOCK_TOPIC) -> dict[str, bag.TopicRecord]:
+    """The recorded topics to republish: the wanted ones (all if none), without the clock topic
+    when replay publishes its own clock. Unknown wanted names raise ValueError."""
     wanted = list(wanted)
     missing = [t for t in wanted if t not in topics]
     if missing:
         raise ValueError(f"topics not in the bag: {missing} (bag has {sorted(topics)})")
     chosen = {n: t for n, t in topics.items() if (not wanted or n in wanted)}
     if clock:
-        chosen.pop(CLOCK_TOPIC, None)
+        chosen.pop(clock_topic, None)
     return chosen
 
 
@@ -120,11 +123,16 @@ class PlayStats:
     per_topic: dict[str, int] = field(default_factory=dict)
 
 
+def clock_topic_of(path: Path) -> str:
+    """Where the replayed clock goes: /clock, or the recorded stack's (``/asv2/clock``)."""
+    return bag.wire_topic(CLOCK_TOPIC, bag.stack_namespace(path))
+
+
 class ReplayNode:
     """Publishers for the replayed topics and /clock (an rclpy node, no sim time)."""
 
     def __init__(self, topics: dict[str, bag.TopicRecord], *, clock: bool, context=None,
-                 node_name: str = "replay") -> None:
+                 node_name: str = "replay", clock_topic: str = CLOCK_TOPIC) -> None:
         import rclpy
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -144,7 +152,7 @@ class ReplayNode:
         if clock:
             from rosgraph_msgs.msg import Clock
             self._clock_msg = Clock()
-            self._clock_pub = self.node.create_publisher(Clock, CLOCK_TOPIC, named_qos.CLOCK)
+            self._clock_pub = self.node.create_publisher(Clock, clock_topic, named_qos.CLOCK)
 
     def publish(self, topic: str, data: bytes) -> None:
         self._pubs[topic].publish(data)

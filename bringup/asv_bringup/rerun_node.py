@@ -178,7 +178,7 @@ class RerunNode(Node):
         self._rate = viz.RateLimit(s.max_rate_hz or None)
         for topic, type_name in viz.TOPIC_TYPES.items():
             profile = getattr(named_qos, viz.TOPIC_QOS.get(topic, "STATE"))
-            self.create_subscription(import_message_type(type_name), topic,
+            self.create_subscription(import_message_type(type_name), topic.lstrip("/"),   # the stack's namespace
                                      lambda msg, t=topic: self._on_message(t, msg), profile)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._timer = self.create_timer(s.log_period_s, self._log_queue, clock=steady)

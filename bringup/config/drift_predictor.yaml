@@ -3,7 +3,7 @@
 # Overrides only: everything not listed keeps the (tuned) default of its settings dataclass
 # (drift_predictor.prediction.PredictionSettings, drift_predictor.field.FieldSettings,
 # drift_predictor.predictor_node.PredictorNodeSettings).
-drift_predictor:
+/**/drift_predictor:   # any namespace (run_all.py --namespace)
   ros__parameters:
     field:
       signal_stds_mps: [0.002, 0.005, 0.01, 0.02, 0.05, 0.12]

@@ -5,5 +5,5 @@
 # The orchestrator adds use_sim_time, max_speed_mps, max_accel_mps2, hull_radius_m,
 # capture_radius_m and arrive_radius_m from the scenario.
 # Floats must be written with a decimal point (ROS parameter types).
-dwa_controller:
+/**/dwa_controller:   # any namespace (run_all.py --namespace)
   ros__parameters: {}

@@ -4,7 +4,7 @@
 # The orchestrator adds use_sim_time, variant, seed, final_targets_xy, arrive_radius_m,
 # hull_radius_m, capture_radius_m and boat_speed_mps.
 # Floats must be written with a decimal point (ROS parameter types).
-global_planner:
+/**/global_planner:   # any namespace (run_all.py --namespace)
   ros__parameters:
     # RRT* (RrtSettings); variant rrt_star|improved sets the four use_* switches
     step_size_m: 0.5

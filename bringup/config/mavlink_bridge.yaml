@@ -3,6 +3,6 @@
 # use_sim_time. Every field of asv_mavlink.bridge_core.BridgeSettings can be set here (overrides
 # only: its defaults are the tuned values); see docs/mavlink.md for a real ArduPilot Rover boat.
 # Floats need a decimal point.
-mavlink_bridge:
+/**/mavlink_bridge:   # any namespace (run_all.py --namespace)
   ros__parameters:
     gcs_heartbeat_hz: 2.0              # [Hz, wall]; the sim runs rtf x faster and its FS_TIMEOUT (5 s) is sim time

@@ -3,5 +3,5 @@
 # orchestrator adds scenario_path, seed, rtf, mavlink_port and timeout_s. sim_node runs on wall
 # time and publishes /clock (never give it use_sim_time:=true). Floats must be written with a
 # decimal point.
-sim_node:
+/**/sim_node:   # any namespace (run_all.py --namespace)
   ros__parameters: {}

@@ -1,17 +1,19 @@
 """Lockstep time (``run_all.py --lockstep``): the simulator advances only when every node that has
 work due at that sim time has done it. Models: CARLA's synchronous mode, PX4/Gazebo lockstep.
 
-Two topics, both reliable and transient local (``TICK_QOS`` / ``READY_QOS``):
+Two topics, both reliable and transient local (``TICK_QOS`` / ``READY_QOS``), in the stack's
+namespace (``--ros-args -r __ns:=/asv2``: ``/asv2/lockstep/ready``, ...), so the simulator of a
+stack coordinates only that stack's nodes:
 
-* ``/lockstep/tick/<node>`` (asv_uav_msgs/LockstepTick, from sim_node; one topic per node, e.g.
+* ``<ns>/lockstep/tick/<node>`` (asv_uav_msgs/LockstepTick, from sim_node; one topic per node, e.g.
   ``/lockstep/tick/dwa_controller``, so a barrier costs only the due nodes anything): the simulator
   stopped at a *barrier* at sim time T, after it published everything of T (/clock, truth, the lidar, the
   MAVLink frames of T), and names the nodes that are due. It announces, for every topic, the
   publication sequence number of the last message published on it so far (by the simulator or
   by any lockstep node), and for each MAVLink client the time of the last frame sent to it.
-* ``/lockstep/ready`` (asv_uav_msgs/LockstepReady, from each lockstep node): its answer, or its
+* ``<ns>/lockstep/ready`` (asv_uav_msgs/LockstepReady, from each lockstep node): its answer, or its
   registration when it starts.
-* ``/lockstep/stalled`` (LockstepTick, from sim_node, 1 Hz wall while a barrier has waited more
+* ``<ns>/lockstep/stalled`` (LockstepTick, from sim_node, 1 Hz wall while a barrier has waited more
   than a second): ``due`` lists the nodes it still waits for (sim_node itself: the bridge's
   MAVLink frame). The orchestrator names them when it gives up on a run.
 
@@ -56,24 +58,33 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rcl_interfaces.msg import ParameterDescriptor
 
-TICK_TOPIC = "/lockstep/tick"      # + the node's fully qualified name
-READY_TOPIC = "/lockstep/ready"
-STALLED_TOPIC = "/lockstep/stalled"  # LockstepTick, due = whom a barrier still waits for (1 Hz wall while > 1 s)
+TICK_TOPIC = "lockstep/tick"       # relative (the stack's namespace) + "/" + the node's name
+READY_TOPIC = "lockstep/ready"      # relative: each stack (namespace) coordinates its own nodes
+STALLED_TOPIC = "lockstep/stalled"  # LockstepTick, due = whom a barrier still waits for (1 Hz wall while > 1 s)
 MAVLINK_KEY = "mavlink:"            # + client port: time [ns] of the last frame the simulator sent to it
 MAVLINK_SYNC_KEY = "mavlink_sync:"  # + client port: time [ns] of the last barrier whose MAVLink output it flushed
 EPS_NS = 1000                       # due times within 1 us of a barrier count as due
 STALL_LOG_WALL_S = 5.0              # a barrier waiting this long on an input is logged (which one)
 
-UNGATED_TOPICS = frozenset({"/clock", "/parameter_events", "/rosout", READY_TOPIC, STALLED_TOPIC})
+# never gated (names as the node code gives them, before remapping): the protocol itself, the
+# clock, the global topics, and TF (several writers per topic by convention, no lockstep reader;
+# its publishers still publish only inside barriers, from timers and callbacks)
+UNGATED_TOPICS = frozenset({"/clock", "/parameter_events", "/rosout", "/tf", "/tf_static",
+                            READY_TOPIC, STALLED_TOPIC})
 
 
 def tick_topic(node_fqn: str) -> str:
-    """The tick topic of one node: /lockstep/tick/<fully qualified name without the leading />."""
-    return TICK_TOPIC + "/" + node_fqn.lstrip("/")
+    """The tick topic of one node, from its fully qualified name: ``/ns/name`` ->
+    ``/ns/lockstep/tick/name`` (``/name`` -> ``/lockstep/tick/name``): in the node's namespace,
+    which is its stack's, like every other topic of the stack."""
+    ns, _, name = node_fqn.rpartition("/")
+    if not name:
+        raise ValueError(f"not a fully qualified node name: {node_fqn!r}")
+    return f"{ns}/{TICK_TOPIC}/{name}"
 
 
 def _ungated(topic: str) -> bool:
-    return topic in UNGATED_TOPICS or topic.startswith(TICK_TOPIC + "/")
+    return topic in UNGATED_TOPICS or topic.startswith((TICK_TOPIC + "/", "/" + TICK_TOPIC + "/"))
 
 
 def no_event_callbacks(kind: str):

@@ -117,15 +117,15 @@ class MavlinkBridgeNode(LockstepNode):
         self._last_state_key = None
         self._rejects = RejectCounter(self.get_logger(), NODE_NAME)
 
-        self._odom_pub = self.create_publisher(Odometry, "/asv/odom", qos.STATE)
-        self._state_pub = self.create_publisher(VehicleState, "/asv/state", qos.STATE)
+        self._odom_pub = self.create_publisher(Odometry, "asv/odom", qos.STATE)
+        self._state_pub = self.create_publisher(VehicleState, "asv/state", qos.STATE)
         work = MutuallyExclusiveCallbackGroup()
         services = ReentrantCallbackGroup()
-        self.create_subscription(TwistStamped, "/asv/cmd_vel", self._on_cmd_vel, qos.COMMAND,
+        self.create_subscription(TwistStamped, "asv/cmd_vel", self._on_cmd_vel, qos.COMMAND,
                                  callback_group=work)
-        self.create_service(SetBool, "/asv/arm", self._on_arm, callback_group=services)
-        self.create_service(Trigger, "/asv/set_guided", self._on_set_guided, callback_group=services)
-        self.create_service(Trigger, "/asv/hold", self._on_hold, callback_group=services)
+        self.create_service(SetBool, "asv/arm", self._on_arm, callback_group=services)
+        self.create_service(Trigger, "asv/set_guided", self._on_set_guided, callback_group=services)
+        self.create_service(Trigger, "asv/hold", self._on_hold, callback_group=services)
         clock = None if self.lockstep else Clock(clock_type=ClockType.STEADY_TIME)   # lockstep: sim time
         self._rate_timers = {
             "cmd_rate_hz": self.create_timer(1.0 / s.cmd_rate_hz, self._send_command, work, clock),

@@ -142,13 +142,13 @@ class SimNode(Node):
 
         self._pub_clock = self.create_publisher(Clock, "/clock", qos.CLOCK)
         self._barriers = lockstep.Barriers(s.lockstep_participants, s.lockstep_gates) if s.lockstep else None
-        self._pub_odom = self._data_publisher(Odometry, "/sim/odom", qos.STATE)
-        self._pub_floaters = self._data_publisher(FloaterTrackArray, "/sim/floaters", qos.STATE)
-        self._pub_obstacles = self._data_publisher(DynamicObstacleArray, "/sim/obstacles", qos.STATE)
-        self._pub_status = self._data_publisher(MissionStatus, "/sim/mission_status", qos.STATE)
-        self._pub_flow = self._data_publisher(FlowField, "/sim/flow_truth", qos.STATE)
-        self._pub_collected = self._data_publisher(FloaterCollected, "/asv/collected", qos.STATE)
-        self._pub_lidar = self._data_publisher(DynamicObstacleArray, "/asv/obstacles", qos.SENSOR)
+        self._pub_odom = self._data_publisher(Odometry, "sim/odom", qos.STATE)
+        self._pub_floaters = self._data_publisher(FloaterTrackArray, "sim/floaters", qos.STATE)
+        self._pub_obstacles = self._data_publisher(DynamicObstacleArray, "sim/obstacles", qos.STATE)
+        self._pub_status = self._data_publisher(MissionStatus, "sim/mission_status", qos.STATE)
+        self._pub_flow = self._data_publisher(FlowField, "sim/flow_truth", qos.STATE)
+        self._pub_collected = self._data_publisher(FloaterCollected, "asv/collected", qos.STATE)
+        self._pub_lidar = self._data_publisher(DynamicObstacleArray, "asv/obstacles", qos.SENSOR)
         self._make_rates(s)
         self._flow_grid = self._make_flow_grid(s.flow_truth_resolution_m)
         self._last_state = -1

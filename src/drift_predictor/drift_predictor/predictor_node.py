@@ -95,11 +95,11 @@ class DriftPredictorNode(LockstepNode):
         self._boundary_buffered = None
         self._last_structure: tuple[bool, bool] | None = None
 
-        self._pub_field = self.create_publisher(FlowField, "/predictor/flow_field", qos.STATE)
-        self._pub_pred = self.create_publisher(DriftPredictionArray, "/predictor/predictions", qos.STATE)
-        self.create_subscription(FlowSampleArray, "/uav/flow_samples", self._on_samples, qos.STATE)
-        self.create_subscription(FloaterTrackArray, "/tracker/tracks", self._on_tracks, qos.STATE)
-        self.create_subscription(WaterMap, "/uav/water_map", self._on_water_map, qos.LATCHED)
+        self._pub_field = self.create_publisher(FlowField, "predictor/flow_field", qos.STATE)
+        self._pub_pred = self.create_publisher(DriftPredictionArray, "predictor/predictions", qos.STATE)
+        self.create_subscription(FlowSampleArray, "uav/flow_samples", self._on_samples, qos.STATE)
+        self.create_subscription(FloaterTrackArray, "tracker/tracks", self._on_tracks, qos.STATE)
+        self.create_subscription(WaterMap, "uav/water_map", self._on_water_map, qos.LATCHED)
         ns = self._node.settings
         self.create_timer(ns.refit_period_s, self._refit)
         self.create_timer(ns.publish_period_s, self._publish)

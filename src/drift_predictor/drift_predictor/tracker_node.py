@@ -94,11 +94,11 @@ class FloaterTrackerNode(LockstepNode):
         self._events: list[tuple[float, np.ndarray]] = []
         self._area: Polygon | None = None
         self._last_publish_s = -math.inf
-        self._pub = self.create_publisher(FloaterTrackArray, "/tracker/tracks", STATE)
-        self.create_subscription(FloaterDetectionArray, "/uav/detections", self._on_detections, STATE)
-        self.create_subscription(FlowField, "/predictor/flow_field", self._on_flow, STATE)
-        self.create_subscription(FloaterCollected, "/asv/collected", self._on_collected, STATE)
-        self.create_subscription(WaterMap, "/uav/water_map", self._on_water_map, LATCHED)
+        self._pub = self.create_publisher(FloaterTrackArray, "tracker/tracks", STATE)
+        self.create_subscription(FloaterDetectionArray, "uav/detections", self._on_detections, STATE)
+        self.create_subscription(FlowField, "predictor/flow_field", self._on_flow, STATE)
+        self.create_subscription(FloaterCollected, "asv/collected", self._on_collected, STATE)
+        self.create_subscription(WaterMap, "uav/water_map", self._on_water_map, LATCHED)
         self.create_timer(1.0 / self._node.settings.process_rate_hz, self._process)
 
     def _settings_changed(self, settings: TrackerSettings) -> None:

@@ -87,18 +87,18 @@ class DwaControllerNode(LockstepNode):
         self._collected: deque[CollectedEvent] = deque(maxlen=COLLECTED_BUFFER)   # since the last cycle
         self._cycle = 0
 
-        self._pub_cmd = self.create_publisher(TwistStamped, "/asv/cmd_vel", qos.COMMAND)
-        self._pub_eval = self.create_publisher(DwaEvaluation, "/dwa/evaluation", qos.SENSOR)
-        self._pub_markers = self.create_publisher(MarkerArray, "/dwa/markers", qos.SENSOR)
-        self._pub_replan = self.create_publisher(ReplanRequest, "/dwa/replan_request", qos.COMMAND)
-        self.create_subscription(Odometry, "/asv/odom", self._on_odom, qos.STATE)
-        self.create_subscription(CleaningPlan, "/planner/plan", self._on_plan, qos.LATCHED)
-        self.create_subscription(Path, "/planner/path", self._on_path, qos.LATCHED)
-        self.create_subscription(WaterMap, "/uav/water_map", self._on_map, qos.LATCHED)
-        self.create_subscription(DynamicObstacleArray, "/asv/obstacles", self._on_obstacles, qos.SENSOR)
-        self.create_subscription(FlowField, "/predictor/flow_field", self._on_flow, qos.SENSOR)
-        self.create_subscription(FloaterTrackArray, "/tracker/tracks", self._on_tracks, qos.STATE)
-        self.create_subscription(FloaterCollected, "/asv/collected", self._on_collected, qos.STATE)
+        self._pub_cmd = self.create_publisher(TwistStamped, "asv/cmd_vel", qos.COMMAND)
+        self._pub_eval = self.create_publisher(DwaEvaluation, "dwa/evaluation", qos.SENSOR)
+        self._pub_markers = self.create_publisher(MarkerArray, "dwa/markers", qos.SENSOR)
+        self._pub_replan = self.create_publisher(ReplanRequest, "dwa/replan_request", qos.COMMAND)
+        self.create_subscription(Odometry, "asv/odom", self._on_odom, qos.STATE)
+        self.create_subscription(CleaningPlan, "planner/plan", self._on_plan, qos.LATCHED)
+        self.create_subscription(Path, "planner/path", self._on_path, qos.LATCHED)
+        self.create_subscription(WaterMap, "uav/water_map", self._on_map, qos.LATCHED)
+        self.create_subscription(DynamicObstacleArray, "asv/obstacles", self._on_obstacles, qos.SENSOR)
+        self.create_subscription(FlowField, "predictor/flow_field", self._on_flow, qos.SENSOR)
+        self.create_subscription(FloaterTrackArray, "tracker/tracks", self._on_tracks, qos.STATE)
+        self.create_subscription(FloaterCollected, "asv/collected", self._on_collected, qos.STATE)
         self._timer = None
         self._make_timer()
         s = self._controller.config.dwa
