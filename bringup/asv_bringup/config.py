@@ -13,7 +13,9 @@ from typing import Any, Mapping
 
 import yaml
 
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "config"
+from asv_common.share import share_path
+
+CONFIG_DIR = share_path("config")   # share/asv_bringup/config, or bringup/config in the source tree
 
 
 def node_parameters(node: str, config_dir: Path = CONFIG_DIR) -> dict[str, Any]:

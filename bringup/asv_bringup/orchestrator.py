@@ -47,10 +47,10 @@ from typing import Any, Callable, Iterable, TextIO
 import psutil
 
 from . import summary as summary_mod
+from .config import CONFIG_DIR          # share/asv_bringup/config, or bringup/config in the source tree
 from .domain import acquire_domain
 
 REPO = Path(__file__).resolve().parents[2]
-CONFIG_DIR = REPO / "bringup" / "config"
 RUNS_DIR = REPO / "runs"
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2

@@ -50,9 +50,11 @@ import yaml
 from shapely.geometry import Point, Polygon, box
 from shapely.validation import explain_validity
 
+from asv_common.share import share_path
+
 from .flow import FLOW_TERM_TYPES, FlowModel
 
-SCENARIO_DIR = Path(__file__).resolve().parents[3] / "bringup" / "scenarios"
+SCENARIO_DIR = share_path("scenarios")   # share/asv_bringup/scenarios, or bringup/scenarios in the source tree
 DEFAULT_SCENARIO = "uniform_0p10"
 PAPER_HOME = (29.7495, 107.2625)
 
