@@ -17,14 +17,15 @@ from dwa_controller.critics import ApfSettings
 
 @pytest.fixture(scope="module")
 def settings():
-    # deterministic on a loaded CI machine: the RRT's wall-time budget becomes an iteration budget
-    s = LoopSettings.from_config()
-    return dataclasses.replace(s, rrt=dataclasses.replace(s.rrt, time_budget_s=0.0, max_iterations=3000))
+    return LoopSettings.from_config()
 
 
-def test_rrt_budget_comes_from_the_planner_config():
+def test_rrt_settings_come_from_the_planner_config():
+    """The planner's parameter file restates no RRT default, so the harness plans with the
+    tuned defaults: iteration budgets only (deterministic on any machine)."""
+    from global_planner.rrt import RrtSettings
     s = LoopSettings.from_config()
-    assert s.rrt.time_budget_s == pytest.approx(0.4)
+    assert s.rrt == RrtSettings() and s.rrt.time_budget_s == 0.0
 
 
 def test_config_is_read_like_the_nodes_read_it(tmp_path):

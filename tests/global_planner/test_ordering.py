@@ -41,13 +41,14 @@ def test_dp_matches_brute_force(seed, open_world):
     vis = VisibilityGraph(open_world)
     timer = RouteTimer(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), world=open_world, vis=vis)
     order = _exact(timer)
-    best, best_t = brute_force_order(timer)
-    assert len(order) == len(best)
-    assert timer.route(order)[0] == pytest.approx(best_t, abs=1e-9)
+    best = brute_force_order(timer)
+    best_t = best.final_time_s
+    assert len(order) == len(best.order)
+    assert timer.route(order).final_time_s == pytest.approx(best_t, abs=1e-9)
     # the heuristic is never better than the optimum, and finds it on these small cases or comes close
     h = _heuristic(timer, passes=4)
-    assert timer.route(h)[0] >= best_t - 1e-9
-    assert timer.route(h)[0] <= 1.1 * best_t
+    assert timer.route(h).final_time_s >= best_t - 1e-9
+    assert timer.route(h).final_time_s <= 1.1 * best_t
 
 
 def test_order_result_is_timed_and_uses_the_exact_method(open_world):
@@ -112,7 +113,7 @@ def test_a_floater_about_to_leave_is_caught_first_when_time_to_spare_is_asked(op
     assert open_world.point_free(q.position(1, leaving.t_s + spare_s)[0])
     # the DP is still exact with the check (it is a per-intercept feasibility test)
     timer = RouteTimer(q, (10.0, 24.0), 0.0, SPEED, (25.0, 28.0), world=open_world, vis=vis, spare_time_s=spare_s)
-    assert timer.route(_exact(timer))[0] == pytest.approx(brute_force_order(timer)[1], abs=1e-9)
+    assert timer.route(_exact(timer)).final_time_s == pytest.approx(brute_force_order(timer).final_time_s, abs=1e-9)
 
 
 def test_a_floater_with_no_time_to_spare_in_any_order_is_skipped_with_the_reason(open_world):
@@ -166,7 +167,7 @@ def test_leg_times_follow_the_detour_around_obstacles(open_world):
     vis = VisibilityGraph(open_world)
     q = PredictionQuery.static({1: (20.0, 15.0)}, 0.0)       # behind the wall seen from (10, 15)
     res = order_targets(q, (10.0, 15.0), 0.0, SPEED, (20.0, 16.0), world=open_world, vis=vis)
-    detour, _ = vis.shortest_path((10.0, 15.0), (20.0, 15.0))
+    detour = vis.shortest_path((10.0, 15.0), (20.0, 15.0)).length_m
     assert detour > 10.0 + 1.0
     assert res.visits[0].t_s == pytest.approx(detour / SPEED, rel=1e-6)
 
@@ -176,17 +177,18 @@ def test_visibility_graph_is_the_optimum_around_a_convex_obstacle(open_world):
     hull of the (buffered) obstacle, the start and the goal."""
     vis = VisibilityGraph(open_world)
     a, b = (10.0, 13.0), (20.0, 16.0)
-    length, path = vis.shortest_path(a, b)
-    assert open_world.path_is_free(path)[0]
+    sp = vis.shortest_path(a, b)
+    length, path = sp.length_m, sp.path
+    assert open_world.path_is_free(path).ok
     hull = MultiPoint([*open_world.buffered[0].exterior.coords, a, b]).convex_hull.exterior
     sa, sb = hull.project(Point(a)), hull.project(Point(b))
     one = abs(sb - sa)
     truth = min(one, hull.length - one)
     assert length == pytest.approx(truth, rel=2e-4)
     # no obstacle between: the straight line
-    assert vis.shortest_path((2.0, 2.0), (8.0, 9.0))[0] == pytest.approx(math.hypot(6.0, 7.0))
+    assert vis.shortest_path((2.0, 2.0), (8.0, 9.0)).length_m == pytest.approx(math.hypot(6.0, 7.0))
     # a point inside the reef: unreachable
-    assert vis.shortest_path((2.0, 2.0), (15.0, 15.0))[0] == math.inf
+    assert vis.shortest_path((2.0, 2.0), (15.0, 15.0)).length_m == math.inf
 
 
 def test_current_target_stays_first_unless_switching_clearly_pays(open_world):
@@ -207,3 +209,89 @@ def test_current_target_stays_first_unless_switching_clearly_pays(open_world):
     # a preferred track that is no target any more changes nothing
     gone = order_targets(q, (2.0, 2.0), 0.0, SPEED, (12.0, 4.0), prefer_first=99, **kw)
     assert [v.track_id for v in gone.visits] == [first, other]
+
+
+# ------------------------------------------------------------------ caches and bounds: the same answers
+def _tracks_for_table() -> PredictionQuery:
+    t = np.linspace(10.0, 70.0, 31)
+    cov = np.tile(np.eye(2) * 0.01, (len(t), 1, 1))
+    bend = np.c_[5.0 + 0.1 * (t - 10.0), 8.0 + np.sin(0.1 * t)]
+    return PredictionQuery([TrackPrediction(1, t, bend, cov),
+                            TrackPrediction(2, np.array([10.0]), np.array([[3.0, 4.0]]), np.zeros((1, 2, 2)))])
+
+
+@pytest.mark.parametrize("tid", [1, 2])
+def test_track_table_positions_are_the_query_positions(tid):
+    from global_planner.tracks import TrackTable
+    q = _tracks_for_table()
+    table = TrackTable(q)
+    # before the start, on the points, between them, beyond the horizon, beyond the limit
+    ts = np.concatenate([[0.0, 10.0, 10.3, 12.0, 69.99, 70.0, 71.5, 129.0, 130.0, 500.0],
+                         np.random.default_rng(tid).uniform(0.0, 200.0, 50)])
+    got = table.positions(tid, ts)
+    for t, xy in zip(ts, got):
+        assert np.array_equal(xy, q.position(tid, float(t))[0]), t
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_track_table_intercepts_are_the_query_intercepts(seed):
+    # departures before the prediction starts, inside it, beyond the horizon and the limit, at
+    # zero speed, on the target; static and moving tracks with uneven steps
+    from global_planner.tracks import TrackTable
+    rng = np.random.default_rng(seed)
+    preds = [TrackPrediction(9, np.array([5.0]), np.array([[4.0, 4.0]]), np.zeros((1, 2, 2)))]
+    for tid in range(1, 4):
+        t = np.unique(np.sort(rng.uniform(0.0, 100.0, int(rng.integers(2, 40)))))
+        xy = 5.0 + np.cumsum(rng.normal(0.0, 1.0, (len(t), 2)), axis=0)
+        preds.append(TrackPrediction(tid, t, xy, np.tile(np.eye(2) * 0.01, (len(t), 1, 1))))
+    q = PredictionQuery(preds)
+    table = TrackTable(q)
+    for tid in q.track_ids():
+        b = rng.uniform(-5.0, 20.0, (150, 2))
+        s = rng.uniform(0.0, 1.5, 150)
+        t0 = rng.uniform(-20.0, 260.0, 150)
+        s[:5] = 0.0
+        b[5] = q.position(tid, float(t0[5]))[0]
+        got = table.earliest_intercepts(tid, b, s, t0)
+        for i in range(150):
+            ic = q.earliest_intercept(tid, b[i], float(s[i]), float(t0[i]))
+            assert (ic is None and np.isnan(got[i])) or (ic is not None and ic.t_s == got[i]), (tid, i)
+
+
+@pytest.mark.parametrize("spare_s", [0.0, 5.0])
+def test_batched_legs_are_the_single_legs(open_world, spare_s):
+    # intercepts in the reef, along the bank and beyond it, waits for a floater to drift clear
+    q = drifting({1: (14.5, 8.0), 2: (5.0, 25.0), 3: (28.9, 15.0), 4: (20.0, 22.0)},
+                 {1: (0.0, 0.06), 2: (0.0, 0.05), 3: (0.02, 0.0), 4: (-0.1, -0.02)}, horizon=120.0)
+    kw = dict(world=open_world, vis=VisibilityGraph(open_world), reach_tolerance_m=0.35, spare_time_s=spare_s)
+    rng = np.random.default_rng(4)
+    xy, t = rng.uniform(1.0, 29.0, (40, 2)), rng.uniform(0.0, 90.0, 40)
+    sites = rng.integers(0, 5, 40)
+    batch_timer, single_timer = (RouteTimer(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), **kw) for _ in range(2))
+    ks = rng.integers(0, 4, 40)
+    for k in range(5):                              # one target each, then all mixed
+        kk = np.full(40, k) if k < 4 else ks
+        met = batch_timer.legs(kk, sites, xy, t)
+        for i in range(40):
+            ic = single_timer.leg(int(sites[i]), xy[i], float(t[i]), int(kk[i]))
+            if ic is None:
+                assert np.isnan(met.t_s[i])
+            else:
+                assert met.t_s[i] == ic.t_s and np.array_equal(met.xy[i], ic.xy)
+
+
+def test_memoised_timer_answers_like_a_fresh_one(open_world):
+    from itertools import permutations
+    rng = np.random.default_rng(7)
+    targets = {i + 1: tuple(rng.uniform(3, 27, 2)) for i in range(4)}
+    q = drifting(targets, {i: tuple(rng.normal(0, 0.06, 2)) for i in targets}, horizon=120.0)
+    vis = VisibilityGraph(open_world)
+    kw = dict(world=open_world, vis=vis, reach_tolerance_m=0.35, spare_time_s=2.0)
+    shared = RouteTimer(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), **kw)
+    for perm in permutations(range(4), 3):
+        fresh = RouteTimer(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), **kw).route(list(perm))
+        for _ in range(2):
+            got = shared.route(list(perm))
+            assert got.final_time_s == fresh.final_time_s
+            assert [(i.track_id, i.t_s, tuple(i.xy)) for i in got.intercepts] == \
+                   [(i.track_id, i.t_s, tuple(i.xy)) for i in fresh.intercepts]

@@ -49,7 +49,7 @@ from asv_uav_msgs.msg import (CleaningPlan, CleaningTarget, DriftPredictionArray
                               FloaterTrack, FloaterTrackArray, ReplanRequest, SurveyRequest, WaterMap)
 
 from .collision import CollisionSettings, CollisionWorld
-from .planner import STATUS_PLANNED, BoatMotion, MissionPlan, heading_target, plan_mission
+from .planner import STATUS_PLANNED, BoatMotion, MissionPlan, PlanRequest, heading_target, plan_mission
 from .replan import (PARAMETER_GROUPS, PARAMETERS_CHANGED, PlannerNodeSettings, ReplanInputs, ReplanPolicy,
                      collected_reason, controller_reason, leg_settings, survey_done_reason)
 from .visibility import VisibilityGraph
@@ -284,7 +284,7 @@ class GlobalPlannerNode(LockstepNode):
 
         def work() -> None:
             try:
-                plan = plan_mission(*args, **kwargs)
+                plan = plan_mission(PlanRequest(*args, **kwargs))
             except Exception as exc:  # noqa: BLE001 - reported and retried by the timer, never lost
                 plan = exc
             self._worker_result = (plan, now, list(ids), reason)

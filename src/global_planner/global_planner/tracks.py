@@ -1,0 +1,152 @@
+"""Vectorised reads of a drift prediction (drift_predictor.query.PredictionQuery) for the planner.
+
+``TrackTable(query)`` answers, per track and for many times at once, what ``query.position``
+answers for one: the piecewise-linear prediction, the first point before it starts, the last
+piece's velocity beyond the horizon up to ``query.limit_s`` and the limit's value after it; and,
+for many departures at once, what ``query.earliest_intercept`` answers for one (the same pieces,
+the same quadratic and root rules, every piece at once instead of one after the other). The same
+arithmetic, so the same numbers: tests hold both to the query's.
+
+Covariances are not read here (``query.position`` gives them where one is needed).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True, eq=False)
+class _Track:
+    t_s: np.ndarray           # (N,) prediction times [s]
+    xy: np.ndarray            # (N, 2) [m]
+    limit_s: float            # last time the prediction extrapolates to (inf: static)
+    v_end: np.ndarray         # (2,) velocity of the last piece [m/s] (zero for one point)
+
+
+class TrackTable:
+    """Per-track arrays of a PredictionQuery, read vectorised (built per track on first use)."""
+
+    def __init__(self, query) -> None:
+        self.query = query
+        self._tracks: dict[int, _Track] = {}
+        self._piece_tables: dict[int, _Pieces] = {}
+
+    def _track(self, tid: int) -> _Track:
+        tr = self._tracks.get(tid)
+        if tr is None:
+            p = self.query.prediction(tid)
+            limit = self.query.limit_s(tid)
+            v = (p.xy[-1] - p.xy[-2]) / (p.t_s[-1] - p.t_s[-2]) if len(p.t_s) > 1 else np.zeros(2)
+            tr = _Track(p.t_s, p.xy, limit, v)
+            self._tracks[tid] = tr
+        return tr
+
+    def positions(self, tid: int, t_s) -> np.ndarray:
+        """(K, 2) positions of track tid at the times t_s (K,), as query.position gives them."""
+        tr = self._track(int(tid))
+        t = np.asarray(t_s, dtype=float).reshape(-1)
+        n = len(tr.t_s)
+        out = np.empty((len(t), 2))
+        if n == 1:
+            out[:] = tr.xy[0]
+            return out
+        before = t <= tr.t_s[0]
+        within = ~before & (t <= tr.t_s[-1])
+        after = ~before & ~within
+        out[before] = tr.xy[0]
+        if within.any():
+            tw = t[within]
+            k = np.minimum(np.searchsorted(tr.t_s, tw, side="right") - 1, n - 2)
+            f = ((tw - tr.t_s[k]) / (tr.t_s[k + 1] - tr.t_s[k]))[:, None]
+            out[within] = (1 - f) * tr.xy[k] + f * tr.xy[k + 1]
+        if after.any():
+            dt = np.minimum(t[after], tr.limit_s) - tr.t_s[-1]
+            out[after] = tr.xy[-1] + tr.v_end * dt[:, None]
+        return out
+
+    def earliest_intercepts(self, tid: int, boat_xy, speed_mps, t0_s) -> np.ndarray:
+        """(M,) earliest t >= t0[i] with |p(t) - boat_xy[i]| = speed[i] (t - t0[i]) (NaN where
+        there is none before the limit), for M departures (boat_xy (M, 2), speed (M,), t0 (M,)):
+        query.earliest_intercept's pieces in time order (still at the first point before the
+        prediction starts, the prediction's pieces from the departure on, the last piece's
+        velocity beyond the horizon up to the limit), every piece at once, the first root wins."""
+        tr = self._track(int(tid))
+        b = np.asarray(boat_xy, dtype=float).reshape(-1, 2)
+        m = len(b)
+        s = np.broadcast_to(np.asarray(speed_mps, dtype=float), (m,))[:, None]
+        t0 = np.broadcast_to(np.asarray(t0_s, dtype=float), (m,))[:, None]
+        pc = self._pieces(tr)
+        # the pieces of the prediction, (M, P); a departure before it starts first waits at its first
+        # point (a static target: there for ever)
+        static = len(tr.t_s) == 1
+        first = t0 if static else np.where(t0 < pc.ta[0], t0, np.nan)          # (M, 1) that piece's start
+        ta = np.concatenate([first, np.broadcast_to(pc.ta, (m, len(pc.ta)))], axis=1)
+        tb = np.concatenate([np.full((m, 1), np.inf if static else pc.ta[0]),
+                             np.broadcast_to(pc.tb, (m, len(pc.tb)))], axis=1)
+        pa = np.concatenate([np.broadcast_to(tr.xy[:1], (m, 1, 2)), np.broadcast_to(pc.pa, (m, *pc.pa.shape))], axis=1)
+        v = np.concatenate([np.zeros((m, 1, 2)), np.broadcast_to(pc.v, (m, *pc.v.shape))], axis=1)
+        k0 = np.maximum(0, np.searchsorted(pc.t_knots, t0[:, 0], side="right") - 1)
+        valid = np.concatenate([np.isfinite(first), (pc.index[None, :] >= k0[:, None]) & pc.usable[None, :]], axis=1)
+        lo = np.maximum(ta, t0)
+        hi = np.minimum(tb, tr.limit_s)
+        valid &= (hi >= lo) & (tr.limit_s >= t0)
+        w = pa + v * (t0 - ta)[..., None] - b[:, None, :]                     # p(t) - b = w + v tau
+        lo, hi = lo - t0, hi - t0
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            tau = _first_roots(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] - s * s,
+                               2.0 * (w[..., 0] * v[..., 0] + w[..., 1] * v[..., 1]),
+                               w[..., 0] * w[..., 0] + w[..., 1] * w[..., 1], lo, hi, w, v, s)
+        hit = valid & np.isfinite(tau)
+        col = np.argmax(hit, axis=1)
+        rows = np.arange(m)
+        return np.where(hit.any(axis=1), t0[:, 0] + tau[rows, col], np.nan)
+
+    def _pieces(self, tr: _Track) -> _Pieces:
+        pc = self._piece_tables.get(id(tr))
+        if pc is None:
+            n = len(tr.t_s)
+            if n == 1:              # a static target: only its first piece (earliest_intercepts)
+                pc = _Pieces(tr.t_s, np.zeros(0), np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, dtype=int),
+                             np.zeros(0, dtype=bool))
+            else:
+                vel = np.diff(tr.xy, axis=0) / np.diff(tr.t_s)[:, None]
+                pc = _Pieces(tr.t_s, np.r_[tr.t_s[:-1], tr.t_s[-1]], np.r_[tr.t_s[1:], tr.limit_s],
+                             np.vstack([tr.xy[:-1], tr.xy[-1:]]), np.vstack([vel, vel[-1:]]), np.arange(n),
+                             np.r_[np.ones(n - 1, dtype=bool), tr.limit_s > tr.t_s[-1]])
+            self._piece_tables[id(tr)] = pc
+        return pc
+
+
+@dataclass(frozen=True, eq=False)
+class _Pieces:
+    """A track's linear pieces (query.earliest_intercept's), in time order."""
+    t_knots: np.ndarray       # (N,) the prediction's times
+    ta: np.ndarray            # (P,) piece start [s]
+    tb: np.ndarray            # (P,) piece end [s]
+    pa: np.ndarray            # (P, 2) position at the start [m]
+    v: np.ndarray             # (P, 2) velocity [m/s]
+    index: np.ndarray         # (P,) piece number (k of query._segments)
+    usable: np.ndarray        # (P,) the piece exists (the one beyond the horizon only up to a later limit)
+
+
+def _first_roots(a, b, c, lo, hi, w, v, s):
+    """drift_predictor.query._first_root for arrays: the smallest tau in [lo, hi] with
+    a tau^2 + b tau + c = 0, lo itself where the gap |w + v tau| - s tau is already closed there;
+    NaN where there is none."""
+    gap_lo = np.hypot(w[..., 0] + v[..., 0] * lo, w[..., 1] + v[..., 1] * lo) - s * lo
+    closed = gap_lo <= 1e-9 * np.maximum(1.0, np.sqrt(np.abs(c)))
+    linear = np.abs(a) <= 1e-12 * np.maximum(np.maximum(1.0, np.abs(b)), np.abs(c))
+    r_lin = np.where(np.abs(b) > 0.0, -c / b, np.nan)
+    disc = b * b - 4.0 * a * c
+    sq = np.sqrt(np.where(disc >= 0.0, disc, np.nan))
+    q = np.where(b != 0.0, -0.5 * (b + np.copysign(sq, b)), -0.5 * sq)
+    r1 = np.where(q != 0.0, q / a, 0.0)
+    r2 = np.where(q != 0.0, c / q, np.nan)
+    r1 = np.where(linear, r_lin, r1)
+    r2 = np.where(linear, np.nan, r2)
+
+    def inside(r):
+        return np.where((r >= lo - 1e-9) & (r <= hi + 1e-9), r, np.nan)
+    best = np.fmin(inside(r1), inside(r2))                 # fmin: the smaller, ignoring NaN
+    return np.where(closed, lo, np.minimum(np.maximum(best, lo), hi))
