@@ -5,7 +5,7 @@ One run:
 
 1. parse flags; load the scenario (a bad one is refused before any process starts: exit 2);
 2. start the recorder (unless --no-record), then sim_node, mavlink_bridge, uav_flow_sensor,
-   floater_tracker, drift_predictor, global_planner, dwa_controller, each as
+   floater_tracker, drift_predictor, global_planner, dwa_controller, tf_publisher, each as
    ``python -m <module> --ros-args -r __node:=<name> [--params-file bringup/config/<name>.yaml]
    [-p use_sim_time:=true] -p k:=v ...`` in its own process group, output in OUT/logs/<name>.log,
    waiting until each node shows up in the ROS graph before starting the next;
@@ -86,6 +86,7 @@ class NodeSpec:
     name: str              # ROS node name (also the config file stem and the log file stem)
     module: str            # python -m <module>
     use_sim_time: bool = True
+    lockstep: bool = True  # takes part in lockstep (--lockstep); False: only listens, like the recorder
 
 
 RECORDER = NodeSpec("recorder", "asv_bringup.recorder")
@@ -98,6 +99,7 @@ STACK = (
     NodeSpec("drift_predictor", "drift_predictor.predictor_node"),
     NodeSpec("global_planner", "global_planner.node"),
     NodeSpec("dwa_controller", "dwa_controller.node"),
+    NodeSpec("tf_publisher", "asv_bringup.tf_node", lockstep=False),   # /tf from the odometry and the UAV pose
 )
 NODE_ALIASES = {"asv_sim": "sim_node"}
 
@@ -356,6 +358,7 @@ def node_overrides(scenario, opts: RunOptions, metadata_json: str) -> dict[str, 
                            "hull_radius_m": float(scenario.hull_radius_m),
                            "capture_radius_m": float(scenario.capture_radius_m),
                            "arrive_radius_m": float(scenario.arrive_radius_m)},
+        "tf_publisher": {},
         "recorder": {"output_dir": str(opts.out_dir / "bag"), "metadata_json": metadata_json},
         **({"rerun_viewer": _viewer_parameters(opts)} if opts.viewer else {}),
     }
@@ -365,8 +368,9 @@ def node_overrides(scenario, opts: RunOptions, metadata_json: str) -> dict[str, 
 
 
 def lockstep_participants(opts: RunOptions) -> list[str]:
-    """The nodes that take part in lockstep: every stack node but the simulator (it coordinates)."""
-    return [n.name for n in opts.nodes if n in STACK and n.name != "sim_node"]
+    """The nodes that take part in lockstep: every stack node but the simulator (it coordinates)
+    and the listeners (tf_publisher)."""
+    return [n.name for n in opts.nodes if n in STACK and n.lockstep and n.name != "sim_node"]
 
 
 def add_lockstep_overrides(table: dict[str, dict[str, Any]], opts: RunOptions) -> None:

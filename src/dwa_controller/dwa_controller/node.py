@@ -13,7 +13,7 @@ NO_ESTIMATE -> zero current), /tracker/tracks (FloaterTrackArray), /asv/collecte
 
 Publishes: /asv/cmd_vel (TwistStamped, base_link FLU, COMMAND: linear.x = surge through the water,
 angular.z = yaw rate CCW), /dwa/evaluation (DwaEvaluation, SENSOR), /dwa/markers (MarkerArray,
-SENSOR), /dwa/replan_request (ReplanRequest, COMMAND) on stuck / oscillation / blocked / segment done.
+VIEW: reliable, for RViz), /dwa/replan_request (ReplanRequest, COMMAND) on stuck / oscillation / blocked / segment done.
 
 Zero command: no odometry, odometry older than ``odom_timeout_s`` (sim time) or with a NaN pose,
 no plan, plan older than ``plan_timeout_s`` (0 = plans never go stale), no water map yet
@@ -89,7 +89,7 @@ class DwaControllerNode(LockstepNode):
 
         self._pub_cmd = self.create_publisher(TwistStamped, "asv/cmd_vel", qos.COMMAND)
         self._pub_eval = self.create_publisher(DwaEvaluation, "dwa/evaluation", qos.SENSOR)
-        self._pub_markers = self.create_publisher(MarkerArray, "dwa/markers", qos.SENSOR)
+        self._pub_markers = self.create_publisher(MarkerArray, "dwa/markers", qos.VIEW)
         self._pub_replan = self.create_publisher(ReplanRequest, "dwa/replan_request", qos.COMMAND)
         self.create_subscription(Odometry, "asv/odom", self._on_odom, qos.STATE)
         self.create_subscription(CleaningPlan, "planner/plan", self._on_plan, qos.LATCHED)

@@ -1,6 +1,6 @@
 """uav_flow_sensor node: the simulated UAV (survey flight, radar, camera, water map).
 
-Publishes (see docs/ARCHITECTURE.md): /uav/pose (SENSOR), /uav/flow_samples (STATE),
+Publishes (see docs/ARCHITECTURE.md): /uav/pose (VIEW: reliable), /uav/flow_samples (STATE),
 /uav/detections (STATE), /uav/water_map and /map (LATCHED), /uav/survey_status (LATCHED).
 Service /uav/survey (std_srvs/Trigger, for operators) and topic /uav/survey_request
 (asv_uav_msgs/SurveyRequest, from the planner) request a re-survey. Reads /sim/floaters (truth) for the
@@ -39,7 +39,7 @@ from std_srvs.srv import Trigger
 from asv_common.lockstep import LockstepNode
 from asv_common.node_main import run_node
 from asv_common.params import SettingsBinding
-from asv_common.qos import COMMAND, LATCHED, SENSOR, STATE
+from asv_common.qos import COMMAND, LATCHED, STATE, VIEW
 from asv_common.spec import require, spec
 from asv_common.timeutil import from_sec, now_sec, to_sec
 from asv_common.validate import RejectCounter, check_header, finite
@@ -120,7 +120,7 @@ class UavFlowSensorNode(LockstepNode):
         self._camera_rng = np.random.default_rng(camera_ss)
 
         self._rejects = RejectCounter(self.get_logger(), "uav_flow_sensor")
-        self._pub_pose = self.create_publisher(PoseStamped, "uav/pose", SENSOR)
+        self._pub_pose = self.create_publisher(PoseStamped, "uav/pose", VIEW)
         self._pub_samples = self.create_publisher(FlowSampleArray, "uav/flow_samples", STATE)
         self._pub_detections = self.create_publisher(FloaterDetectionArray, "uav/detections", STATE)
         self._pub_water = self.create_publisher(WaterMap, "uav/water_map", LATCHED)
