@@ -51,7 +51,8 @@ from .config import CONFIG_DIR          # share/asv_bringup/config, or bringup/c
 from .domain import acquire_domain
 
 REPO = Path(__file__).resolve().parents[2]
-RUNS_DIR = REPO / "runs"
+# runs/ of the source tree; installed (ros2 launch), runs/ in the working directory
+RUNS_DIR = (REPO if (REPO / "bringup" / "run_all.py").is_file() else Path.cwd()) / "runs"
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
 DEFAULT_RTF = 2.0   # sim s per wall s. Planning takes 0.3-2 s of wall time on 2 shared cores, i.e. rtf x
@@ -87,10 +88,20 @@ class NodeSpec:
     module: str            # python -m <module>
     use_sim_time: bool = True
     lockstep: bool = True  # takes part in lockstep (--lockstep); False: only listens, like the recorder
+    executable: str = ""   # console script of the installed package (``ros2 run <package> <executable>``); "" = name
+
+    @property
+    def package(self) -> str:
+        """The ROS package that installs the node (the module's top-level package)."""
+        return self.module.split(".")[0]
+
+    @property
+    def console_script(self) -> str:
+        return self.executable or self.name
 
 
 RECORDER = NodeSpec("recorder", "asv_bringup.recorder")
-VIEWER = NodeSpec("rerun_viewer", "asv_bringup.rerun_node")       # --viewer: live rerun web viewer
+VIEWER = NodeSpec("rerun_viewer", "asv_bringup.rerun_node", executable="viewer")       # --viewer: live rerun web viewer
 STACK = (
     NodeSpec("sim_node", "asv_sim.sim_node", use_sim_time=False),
     NodeSpec("mavlink_bridge", "asv_mavlink.bridge_node"),
@@ -420,28 +431,55 @@ def param_literal(v: Any) -> str:
     raise TypeError(f"unsupported parameter type {type(v).__name__}")
 
 
+def stack_remappings(namespace: str) -> list[tuple[str, str]]:
+    """The absolute names (/clock, /tf, /tf_static) moved into the stack's namespace; none for
+    the root namespace."""
+    if namespace == "/":
+        return []
+    return [(topic, f"{namespace}{topic}") for topic in STACK_REMAPPED]
+
+
 def namespace_arguments(namespace: str) -> list[str]:
     """``--ros-args`` remappings that move a node into the stack's namespace: ``__ns`` (every
     relative name) and the absolute /clock, /tf, /tf_static. Nothing for the root namespace."""
     if namespace == "/":
         return []
     args = ["-r", f"__ns:={namespace}"]
-    for topic in STACK_REMAPPED:
-        args += ["-r", f"{topic}:={namespace}{topic}"]
+    for src, dst in stack_remappings(namespace):
+        args += ["-r", f"{src}:={dst}"]
     return args
+
+
+def params_file(spec: NodeSpec, config_dir: Path = CONFIG_DIR) -> Path | None:
+    """The node's parameter file (config/<name>.yaml), if it has one."""
+    path = config_dir / f"{spec.name}.yaml"
+    return path if path.is_file() else None
+
+
+def run_parameters(spec: NodeSpec, overrides: dict[str, Any]) -> dict[str, Any]:
+    """The parameters given on top of the node's file: use_sim_time (not in lockstep: lockstep
+    nodes take the barriers' time), then the orchestrator's overrides."""
+    extra = {"use_sim_time": True} if spec.use_sim_time and not overrides.get("lockstep") else {}
+    return {**extra, **overrides}
 
 
 def node_command(spec: NodeSpec, overrides: dict[str, Any], *, python: str = sys.executable,
                  config_dir: Path = CONFIG_DIR, namespace: str = "/") -> list[str]:
     cmd = [python, "-m", spec.module, "--ros-args", "-r", f"__node:={spec.name}", *namespace_arguments(namespace)]
-    params_file = config_dir / f"{spec.name}.yaml"
-    if params_file.is_file():
-        cmd += ["--params-file", str(params_file)]
-    if spec.use_sim_time and not overrides.get("lockstep"):      # lockstep nodes take the barriers' time
-        cmd += ["-p", "use_sim_time:=true"]
-    for k, v in overrides.items():
+    pfile = params_file(spec, config_dir)
+    if pfile is not None:
+        cmd += ["--params-file", str(pfile)]
+    for k, v in run_parameters(spec, overrides).items():
         cmd += ["-p", f"{k}:={param_literal(v)}"]
     return cmd
+
+
+def start_overrides(spec: NodeSpec, overrides: dict[str, Any], opts: RunOptions) -> dict[str, Any]:
+    """The overrides a node starts with: in real time sim_node starts held at HOLD_RTF (the
+    mission clock must not run while the stack comes up) until :func:`release_simulator`."""
+    if spec.name == "sim_node" and not opts.lockstep and opts.rtf > HOLD_RTF:
+        return {**overrides, "rtf": HOLD_RTF}
+    return overrides
 
 
 def missing_modules(specs: Iterable[NodeSpec]) -> list[str]:
@@ -772,6 +810,41 @@ class Monitor:
             self._rclpy.try_shutdown(context=self.context)
 
 
+def release_simulator(monitor: Monitor, *, lockstep: bool, rtf: float, start_timeout_s: float,
+                      abort: Callable[[], bool] = lambda: False) -> tuple[str, str | None]:
+    """Start the mission once the stack is up: real time, give sim_node the requested real-time
+    factor (it starts held at HOLD_RTF, :func:`start_overrides`); lockstep, register as the gate
+    (sim_node steps once every participant and the gate registered). Returns (what was done,
+    None or the reason it failed). run_all.py and the launch file's mission_monitor both use it."""
+    if lockstep:
+        monitor.release_lockstep()
+        return "the orchestrator registered (lockstep gate)", None
+    what = f"rtf {HOLD_RTF} -> {rtf}"
+    if rtf <= HOLD_RTF:
+        return what, None
+    return what, monitor.set_parameters("sim_node", {"rtf": float(rtf)}, start_timeout_s, abort=abort)
+
+
+def wait_recorder(monitor: Monitor, timeout_s: float, abort: Callable[[], bool] = lambda: False) -> list[str]:
+    """Wait up to timeout_s until the recorder subscribes to every topic the stack publishes;
+    returns the topics it still misses."""
+    deadline = time.monotonic() + timeout_s
+    missing: list[str] = []
+    while time.monotonic() < deadline and not abort():
+        missing = monitor.unrecorded_topics()
+        if not missing:
+            return []
+        monitor.spin_once(0.1)
+    return missing
+
+
+def final_outcome(status: dict | None) -> str | None:
+    """"completed" or "timeout" once /sim/mission_status says the mission ended, else None."""
+    if status and status["state"] in (summary_mod.STATE_COMPLETED, summary_mod.STATE_TIMEOUT):
+        return "completed" if status["state"] == summary_mod.STATE_COMPLETED else "timeout"
+    return None
+
+
 # --------------------------------------------------------------------------------------------
 # the run
 
@@ -838,12 +911,11 @@ class Run:
     def _start_all(self, overrides: dict) -> None:
         env = child_env(self.domain_id)
         for spec in self.opts.nodes:
-            cmd = node_command(spec, overrides.get(spec.name, {}), namespace=self.opts.namespace)
-            if spec.name == "sim_node" and self.opts.lockstep:
-                self._sim_run_cmd = cmd                       # the start waits for our registration
-            elif spec.name == "sim_node" and self.opts.rtf > HOLD_RTF:
-                self._sim_run_cmd = cmd                       # what a restart after the release uses
-                cmd = node_command(spec, {**overrides[spec.name], "rtf": HOLD_RTF}, namespace=self.opts.namespace)
+            own = overrides.get(spec.name, {})
+            cmd = node_command(spec, start_overrides(spec, own, self.opts), namespace=self.opts.namespace)
+            if spec.name == "sim_node" and (self.opts.lockstep or self.opts.rtf > HOLD_RTF):
+                # lockstep: the start waits for our registration; real time: what a restart after the release uses
+                self._sim_run_cmd = node_command(spec, own, namespace=self.opts.namespace)
             child = Child(spec, cmd, env, self.logs_dir / f"{spec.name}.log")
             self.children.append(child)
             t0 = time.monotonic()
@@ -868,19 +940,14 @@ class Run:
             self._release_sim()
 
     def _release_sim(self) -> None:
-        """Start the mission: real time, give sim_node the requested real-time factor (it was held at
-        HOLD_RTF during the start); lockstep, lift its hold (it was not stepping)."""
+        """Start the mission (:func:`release_simulator`), the recorder subscribed first in lockstep."""
         sim = next(c for c in self.children if c.name == "sim_node")
         if self.opts.lockstep:
             self._wait_recorder()
-            self.monitor.release_lockstep()
-            what = "the orchestrator registered (lockstep gate)"
-        else:
-            what = f"rtf {HOLD_RTF} -> {self.opts.rtf}"
-            reason = self.monitor.set_parameters("sim_node", {"rtf": float(self.opts.rtf)}, self.opts.start_timeout_s,
-                                                 abort=lambda: self.interrupted)
-            if reason is not None and not self.interrupted:
-                raise StartError(f"could not release sim_node ({what}): {reason}")
+        what, reason = release_simulator(self.monitor, lockstep=self.opts.lockstep, rtf=self.opts.rtf,
+                                         start_timeout_s=self.opts.start_timeout_s, abort=lambda: self.interrupted)
+        if reason is not None and not self.interrupted:
+            raise StartError(f"could not release sim_node ({what}): {reason}")
         sim.cmd = self._sim_run_cmd
         self.monitor.clock_first = None          # the achieved rtf is measured from here
         t = self.monitor.clock_s
@@ -891,13 +958,7 @@ class Run:
         subscribe to every topic the stack publishes."""
         if not self.opts.record:
             return
-        deadline = time.monotonic() + timeout_s
-        missing: list[str] = []
-        while time.monotonic() < deadline and not self.interrupted:
-            missing = self.monitor.unrecorded_topics()
-            if not missing:
-                return
-            self.monitor.spin_once(0.1)
+        missing = wait_recorder(self.monitor, timeout_s, abort=lambda: self.interrupted)
         if missing:
             self.say(f"the recorder has not subscribed to {', '.join(missing[:5])} yet: starting anyway")
 
@@ -929,14 +990,14 @@ class Run:
             failure = self._supervise()
             if failure:
                 return "failed", failure
-            st = self.monitor.status
-            if st and st["state"] in (summary_mod.STATE_COMPLETED, summary_mod.STATE_TIMEOUT):
+            outcome = final_outcome(self.monitor.status)
+            if outcome is not None:
                 # the recorder receives the final status on its own subscription: stopping at once
                 # could leave it out of the bag while the summary has it
                 until = time.monotonic() + RECORD_GRACE_WALL_S
                 while time.monotonic() < until and not self.interrupted:
                     self.monitor.spin_once(0.05)
-                return ("completed" if st["state"] == summary_mod.STATE_COMPLETED else "timeout"), None
+                return outcome, None
             stall = self._lockstep_stall()
             if stall:
                 return "failed", stall
