@@ -613,6 +613,26 @@ def _running(p: psutil.Process) -> bool:
         return False
 
 
+@dataclass(frozen=True)
+class NodeHealth:
+    """One node's line of the orchestrator's /diagnostics (diagnostic_msgs/DiagnosticStatus)."""
+    name: str
+    level: int                     # 0 OK, 1 WARN, 2 ERROR (DiagnosticStatus levels)
+    message: str
+    values: tuple[tuple[str, str], ...] = ()
+
+
+def node_health(name: str, alive: bool, returncode: int | None, restarts: int, pid: int | None,
+                cpu_s: float | None) -> NodeHealth:
+    """OK while running as started; WARN running after restarts; ERROR when not running."""
+    values = (("pid", str(pid)), ("restarts", str(restarts)), ("cpu_s", "" if cpu_s is None else f"{cpu_s:.2f}"))
+    if not alive:
+        return NodeHealth(name, 2, f"not running (exit code {returncode})", values)
+    if restarts:
+        return NodeHealth(name, 1, f"running, restarted {restarts} time(s)", values)
+    return NodeHealth(name, 0, "running", values)
+
+
 def stop_children(children: list[Child], say: Callable[[str], None], *, sigint_timeout_s: float = 10.0,
                   recorder_timeout_s: float = 20.0, sigterm_timeout_s: float = 4.0,
                   hurry: Callable[[], bool] = lambda: False,
@@ -708,6 +728,8 @@ class Monitor:
         self.clock_resets = 0
         self.node.create_subscription(Clock, qualify(namespace, "clock"), self._on_clock, qos.CLOCK)
         self.node.create_subscription(MissionStatus, "sim/mission_status", self._on_status, qos.STATE)
+        from diagnostic_msgs.msg import DiagnosticArray
+        self._diagnostics = self.node.create_publisher(DiagnosticArray, qualify(namespace, "diagnostics"), qos.STATE)
         self._stalled: tuple[int, float, list[str], float] | None = None   # (barrier, t [s], waiting, wall)
         if lockstep:
             from asv_common import lockstep as ls
@@ -715,6 +737,18 @@ class Monitor:
             self.node.create_subscription(LockstepTick, ls.STALLED_TOPIC, self._on_stalled, ls.READER_QOS)
             self._gate = (self.node.create_publisher(LockstepReady, ls.READY_TOPIC, ls.READY_QOS),
                           ls.gate_registration(LockstepReady, self.node.get_fully_qualified_name()))
+
+    def publish_diagnostics(self, rows: Iterable[NodeHealth]) -> None:
+        """/diagnostics (in the stack's namespace): one DiagnosticStatus per node, stamped with
+        the sim time last seen."""
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+        from asv_common.timeutil import from_sec
+        msg = DiagnosticArray()
+        msg.header.stamp = from_sec(self.clock_s if self.clock_s is not None and self.clock_s >= 0.0 else 0.0)
+        msg.status = [DiagnosticStatus(level=bytes([r.level]), name=f"{MONITOR_NODE}: {r.name}", message=r.message,
+                                       hardware_id=self.namespace,
+                                       values=[KeyValue(key=k, value=v) for k, v in r.values]) for r in rows]
+        self._diagnostics.publish(msg)
 
     def release_lockstep(self) -> None:
         """Register as the lockstep gate: sim_node starts once every participant registered too
@@ -977,6 +1011,8 @@ class Run:
         else:
             mission = "no mission status yet"
         rtf_txt = f"{rtf:4.1f}x" if rtf is not None else "    -"
+        m.publish_diagnostics(node_health(c.name, c.alive(), c.returncode, c.restarts, c.proc.pid if c.proc else None,
+                                          c.cpu_s()) for c in self.children)
         print(f"[run_all] sim {sim} s / {self.opts.timeout_s:.0f}  rtf {rtf_txt}  {mission}  restarts {restarts}",
               file=self.out, flush=True)
 

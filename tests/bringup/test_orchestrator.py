@@ -630,3 +630,14 @@ def test_lockstep_run_names_the_node_that_holds_a_barrier(orchestrator):
     assert s["lockstep"] is True and "planning_latency_s = 0.3 s" in s["latency_rule"]
     assert s["sim_duration_s"] > 0.0                       # it did run until the bridge stopped
     assert not [p.pid for p in run.seen.values() if _alive(p)], "orphaned child processes"
+
+
+@pytest.mark.parametrize("alive, rc, restarts, level, message", [
+    (True, None, 0, 0, "running"),
+    (True, None, 2, 1, "running, restarted 2 time(s)"),
+    (False, -11, 1, 2, "not running (exit code -11)"),
+])
+def test_node_health_levels(alive, rc, restarts, level, message):
+    h = orch.node_health("dwa_controller", alive, rc, restarts, 123, 4.5)
+    assert (h.name, h.level, h.message) == ("dwa_controller", level, message)
+    assert dict(h.values) == {"pid": "123", "restarts": str(restarts), "cpu_s": "4.50"}

@@ -1,7 +1,8 @@
 """The TF tree of a short run, as RViz, Foxglove and rosbag readers see it: the bag's /tf holds
 tf2_msgs/msg/TFMessage with the official type hash, decoded by rosbags with its own Jazzy type
 store (independent of the project's definitions), ``map <- odom <- base_link`` at the odometry's
-pose and ``map <- uav_base_link``; /tf_static holds the UAV camera."""
+pose and ``map <- uav_base_link``; /tf_static holds the UAV camera. And the orchestrator's
+/diagnostics (diagnostic_msgs) name every node of the run."""
 from __future__ import annotations
 
 import socket
@@ -44,8 +45,17 @@ def test_short_run_bag_has_the_tf_tree(domain_id, tmp_path):
             assert by_topic[topic].digest == TF_HASH
         tf = [reader.deserialize(raw, c.msgtype) for c, _t, raw in reader.messages([by_topic["/tf"]])]
         static = [reader.deserialize(raw, c.msgtype) for c, _t, raw in reader.messages([by_topic["/tf_static"]])]
+        diagnostics = [reader.deserialize(raw, c.msgtype) for c, _t, raw in reader.messages([by_topic["/diagnostics"]])]
         odom = {_stamp(m.header): m.pose.pose for m in
                 (reader.deserialize(raw, c.msgtype) for c, _t, raw in reader.messages([by_topic["/asv/odom"]]))}
+
+    # the orchestrator's node health: every node of the run, running
+    assert diagnostics, "no /diagnostics"
+    last = {st.name: st for st in diagnostics[-1].status}
+    assert set(last) == {f"run_all: {n}" for n in ("recorder", "sim_node", "mavlink_bridge", "uav_flow_sensor",
+                                                   "floater_tracker", "drift_predictor", "global_planner",
+                                                   "dwa_controller", "tf_publisher")}, sorted(last)
+    assert all(st.level == 0 and st.message == "running" for st in last.values()), last
 
     edges = {(t.header.frame_id, t.child_frame_id) for m in tf for t in m.transforms}
     assert edges == {("map", "odom"), ("odom", "base_link"), ("map", "uav_base_link")}
