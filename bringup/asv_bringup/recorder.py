@@ -182,6 +182,10 @@ class RecorderNode(Node):
         for name, types in self.get_topic_names_and_types():
             if name in s.exclude_topics or name in self._failed:
                 continue
+            if self.resolve_topic_name(name) != name:
+                # one of our remappings (/clock -> /asv2/clock): the graph query and the subscription
+                # would follow it to the wire name, which is recorded under its own name
+                continue
             infos = self.get_publishers_info_by_topic(name)
             if name not in GLOBAL_TOPICS:
                 infos = [i for i in infos if in_namespace(i.node_namespace, self._namespace)]

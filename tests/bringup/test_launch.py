@@ -60,6 +60,7 @@ def boat_track(bag_dir: Path, topic: str = "/asv/odom") -> list[tuple[float, flo
 
 
 @pytest.mark.integration
+@pytest.mark.timeout(600)
 def test_cleanup_launch_runs_the_mission_and_shuts_down_cleanly(domain_id, tmp_path):
     out = tmp_path / "out"
     proc = run_launch(["scenario:=static", "seed:=1", "lockstep:=true", "timeout:=40", f"out:={out}"],

@@ -29,6 +29,7 @@ def _stamp(h) -> int:
 
 
 @pytest.mark.integration
+@pytest.mark.timeout(450)
 def test_short_run_bag_has_the_tf_tree(domain_id, tmp_path):
     out = tmp_path / "run"
     cmd = [sys.executable, str(REPO / "bringup" / "run_all.py"), "--scenario", "static", "--lockstep",
