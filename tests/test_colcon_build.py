@@ -1,9 +1,9 @@
 """``colcon build`` of src/ and bringup/ in a fresh workspace (colcon from PyPI, the venv as the
 only underlay) builds every package; nodes and data then come from that install tree: sim_node
 finds its scenario under share/asv_bringup, tf_publisher (with the built tf2_msgs) publishes
-/tf_static, and the launch file is installed. The build takes about 4 min on 2 idle cores (the
-interface packages' C code dominates; colcon from PyPI has only the sequential executor) and
-25 min under a load of 17 on them."""
+/tf_static, and the launch file is installed. The interface packages' generated C code dominates
+the build time (colcon from PyPI has only the sequential executor): 25 min wall on 2 cores under a
+load average of 17, hence the long timeout."""
 from __future__ import annotations
 
 import os
