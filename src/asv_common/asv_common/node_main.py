@@ -26,6 +26,11 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], args=None, *,
             executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():
+            raise
+        # a take racing Ctrl-C's context shutdown ("Unable to convert call argument"): the node
+        # was being stopped anyway, so it ends as cleanly as after KeyboardInterrupt
     finally:
         if executor is not None:
             executor.shutdown()
