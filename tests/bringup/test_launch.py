@@ -1,6 +1,7 @@
 """bringup/launch/cleanup.launch.py run by ROS 2's own launch (real ``launch``/``launch_ros`` when
-installed, else the Jazzy sources in ../shared/ros-launch): the mission runs (the boat moves, a
-floater is collected, the monitor reports the end) and every process finishes cleanly."""
+installed, else the Jazzy sources in ../shared/ros-launch), in lockstep and in real time in a
+namespace: the mission runs (the boat moves, a floater is collected, the monitor reports the end)
+and every process finishes cleanly."""
 from __future__ import annotations
 
 import importlib.util
@@ -61,10 +62,14 @@ def boat_track(bag_dir: Path, topic: str = "/asv/odom") -> list[tuple[float, flo
 
 @pytest.mark.integration
 @pytest.mark.timeout(600)
-def test_cleanup_launch_runs_the_mission_and_shuts_down_cleanly(domain_id, tmp_path):
+@pytest.mark.parametrize("mode, namespace, timeout_s", [
+    ("lockstep", "/", 40),          # the same mission on any machine load
+    ("real time", "/asv2", 60),     # the default pacing (mission_monitor releases sim_node's rtf), a namespace
+])
+def test_cleanup_launch_runs_the_mission_and_shuts_down_cleanly(mode, namespace, timeout_s, domain_id, tmp_path):
     out = tmp_path / "out"
-    proc = run_launch(["scenario:=static", "seed:=1", "lockstep:=true", "timeout:=40", f"out:={out}"],
-                      domain_id, tmp_path)
+    args = ["scenario:=static", "seed:=1", f"timeout:={timeout_s}", f"out:={out}", f"namespace:={namespace}"]
+    proc = run_launch(args + (["lockstep:=true"] if mode == "lockstep" else []), domain_id, tmp_path)
     log = proc.stdout + proc.stderr
     assert proc.returncode == 0, log[-4000:]
     ended = re.search(r"\[mission_monitor\] mission (completed|timeout): collected (\d+)/(\d+)", log)
@@ -75,7 +80,8 @@ def test_cleanup_launch_runs_the_mission_and_shuts_down_cleanly(domain_id, tmp_p
     assert len(started) == 10 and sorted(finished) == sorted(started), log[-4000:]   # 9 nodes + the monitor
     assert "process has died" not in log and "failed to terminate" not in log, log[-4000:]
 
-    track = boat_track(out / "bag")
+    prefix = "" if namespace == "/" else namespace
+    track = boat_track(out / "bag", prefix + "/asv/odom")
     assert len(track) > 50
     x0, y0 = track[0]
     assert max(abs(x - x0) + abs(y - y0) for x, y in track) > 2.0          # the boat moved
