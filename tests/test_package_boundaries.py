@@ -33,10 +33,10 @@ def test_no_package_but_the_simulator_itself_imports_the_boat_simulator(package)
     assert "asv_sim" not in imported_packages(package), imported_packages(package).get("asv_sim")
 
 
-def test_the_world_description_needs_no_ros_and_no_other_project_package():
+def test_the_world_description_needs_no_ros_node_and_no_project_package_but_the_common_one():
     project = {p.name for p in SRC.iterdir() if (p / "package.xml").is_file()}
     used = imported_packages("asv_world")
-    assert not ({"rclpy"} | project - {"asv_world"}) & set(used), sorted(used)
+    assert not ({"rclpy"} | project - {"asv_world", "asv_common"}) & set(used), sorted(used)
 
 
 def test_the_check_sees_imports():

@@ -5,7 +5,7 @@ One run:
 
 1. parse flags; load the scenario (a bad one is refused before any process starts: exit 2);
 2. start the recorder (unless --no-record), then sim_node, mavlink_bridge, uav_flow_sensor,
-   floater_tracker, drift_predictor, global_planner, dwa_controller, each as
+   floater_tracker, drift_predictor, global_planner, dwa_controller, tf_publisher, each as
    ``python -m <module> --ros-args -r __node:=<name> [--params-file bringup/config/<name>.yaml]
    [-p use_sim_time:=true] -p k:=v ...`` in its own process group, output in OUT/logs/<name>.log,
    waiting until each node shows up in the ROS graph before starting the next;
@@ -55,11 +55,12 @@ from typing import Any, Callable, Iterable, TextIO
 import psutil
 
 from . import summary as summary_mod
+from .config import CONFIG_DIR          # share/asv_bringup/config, or bringup/config in the source tree
 from .domain import acquire_domain
 
 REPO = Path(__file__).resolve().parents[2]
-CONFIG_DIR = REPO / "bringup" / "config"
-RUNS_DIR = REPO / "runs"
+# runs/ of the source tree; installed (ros2 launch), runs/ in the working directory
+RUNS_DIR = (REPO if (REPO / "bringup" / "run_all.py").is_file() else Path.cwd()) / "runs"
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
 DEFAULT_RTF = 2.0   # sim s per wall s. Planning takes 0.3-2 s of wall time on 2 shared cores, i.e. rtf x
@@ -72,7 +73,11 @@ RECORD_GRACE_WALL_S = 1.0      # after the final status, before stopping: the re
 # (its smallest) and gets the requested --rtf once every node is up: otherwise the mission clock
 # would run (and the uncontrolled boat drift with the current) for --rtf x the start-up time.
 HOLD_RTF = 0.01
-MONITOR_NODE = "/run_all"      # the orchestrator's own ROS node; in lockstep the gate of the start
+MONITOR_NODE = "run_all"       # the orchestrator's own ROS node (in the stack's namespace); in lockstep the gate of the start
+# Names that stay absolute in the node code and are remapped into the stack's namespace with
+# --namespace (two stacks on one domain must not share a clock or a TF tree)
+STACK_REMAPPED = ("/clock", "/tf", "/tf_static")
+MAVLINK_PORT_STEP = 10         # --namespace without --mavlink-port: the first free of 5760 + 10 k (ArduPilot SITL's instance offset)
 DEFAULT_LOCKSTEP_GRACE_S = 60.0  # wall seconds a lockstep barrier may wait before the run fails
 DEFAULT_STOP_BUDGET_S = 30.0   # wall seconds from the first stop signal to the orchestrator's exit
 # After a stop signal, the end of each stop phase as a share of the stop budget (the rest is for
@@ -96,10 +101,21 @@ class NodeSpec:
     name: str              # ROS node name (also the config file stem and the log file stem)
     module: str            # python -m <module>
     use_sim_time: bool = True
+    lockstep: bool = True  # takes part in lockstep (--lockstep); False: only listens, like the recorder
+    executable: str = ""   # console script of the installed package (``ros2 run <package> <executable>``); "" = name
+
+    @property
+    def package(self) -> str:
+        """The ROS package that installs the node (the module's top-level package)."""
+        return self.module.split(".")[0]
+
+    @property
+    def console_script(self) -> str:
+        return self.executable or self.name
 
 
 RECORDER = NodeSpec("recorder", "asv_bringup.recorder")
-VIEWER = NodeSpec("rerun_viewer", "asv_bringup.rerun_node")       # --viewer: live rerun web viewer
+VIEWER = NodeSpec("rerun_viewer", "asv_bringup.rerun_node", executable="viewer")       # --viewer: live rerun web viewer
 STACK = (
     NodeSpec("sim_node", "asv_sim.sim_node", use_sim_time=False),
     NodeSpec("mavlink_bridge", "asv_mavlink.bridge_node"),
@@ -108,6 +124,7 @@ STACK = (
     NodeSpec("drift_predictor", "drift_predictor.predictor_node"),
     NodeSpec("global_planner", "global_planner.node"),
     NodeSpec("dwa_controller", "dwa_controller.node"),
+    NodeSpec("tf_publisher", "asv_bringup.tf_node", lockstep=False),   # /tf from the odometry and the UAV pose
 )
 NODE_ALIASES = {"asv_sim": "sim_node"}
 
@@ -159,8 +176,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-record", action="store_true", help="do not start the recorder (no OUT/bag)")
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID (default: a free one, see asv_bringup.domain)")
-    p.add_argument("--mavlink-port", type=int, default=DEFAULT_MAVLINK_PORT,
-                   help="TCP port of the simulated autopilot on 127.0.0.1 (default: %(default)s)")
+    p.add_argument("--mavlink-port", type=int, default=None,
+                   help=f"TCP port of the simulated autopilot on 127.0.0.1 (default: {DEFAULT_MAVLINK_PORT}; "
+                        f"with --namespace the first free of {DEFAULT_MAVLINK_PORT} + {MAVLINK_PORT_STEP} k)")
+    p.add_argument("--namespace", default="/",
+                   help="ROS namespace of the whole stack (e.g. /asv2): every topic, service and node moves "
+                        "under it, /clock, /tf and /tf_static are remapped into it, so a second stack runs "
+                        "beside the first on the same --domain-id (default: %(default)s)")
     p.add_argument("--mavlink-key-file", type=Path, default=None, metavar="PATH",
                    help="MAVLink 2 signing: a file with the 32-byte key as 64 hex characters, given to the "
                         "simulated autopilot and the bridge (commands only when signed with it; "
@@ -204,6 +226,48 @@ class RunOptions:
     planning_latency_s: float | None = None   # lockstep: passed to the planner (None: its default)
     stop_budget_s: float = DEFAULT_STOP_BUDGET_S  # wall s from the first stop signal to the exit
     mavlink_key_file: str = ""           # MAVLink 2 signing key file ("" = no signing)
+    namespace: str = "/"                      # the stack's ROS namespace
+
+    def fqn(self, node: str) -> str:
+        """The fully qualified name of one of the stack's nodes (``/asv2/sim_node``)."""
+        return qualify(self.namespace, node)
+
+
+def check_namespace(ns: str) -> str:
+    """A ROS namespace as --namespace takes it: absolute, tokens of letters, digits and _ not
+    starting with a digit (``/``, ``/asv2``, ``/fleet/asv2``); a trailing / is dropped."""
+    import re
+    ns = ns.strip()
+    if ns != "/":
+        ns = ns.rstrip("/")
+    if ns != "/" and not re.fullmatch(r"(/[A-Za-z_][A-Za-z0-9_]*)+", ns):
+        raise UsageError(f"--namespace must be absolute ROS namespace like /asv2 (letters, digits, _; "
+                         f"no token starting with a digit), got {ns!r}")
+    return ns
+
+
+def qualify(namespace: str, name: str) -> str:
+    """``name`` (relative) in ``namespace``: ``("/", "sim_node")`` -> ``/sim_node``."""
+    return ("" if namespace == "/" else namespace) + "/" + name.lstrip("/")
+
+
+def mavlink_port(ns: argparse.Namespace, namespace: str, needs_sim: bool) -> int:
+    """--mavlink-port, or its default: 5760; with --namespace the first free of 5760 + 10 k."""
+    if ns.mavlink_port is not None:
+        if not 1 <= ns.mavlink_port <= 65535:
+            raise UsageError(f"--mavlink-port must be in 1..65535, got {ns.mavlink_port}")
+        if needs_sim and not _port_free(ns.mavlink_port):
+            raise UsageError(f"--mavlink-port {ns.mavlink_port}: 127.0.0.1:{ns.mavlink_port} is already in use")
+        return ns.mavlink_port
+    if namespace == "/" or not needs_sim:
+        if needs_sim and not _port_free(DEFAULT_MAVLINK_PORT):
+            raise UsageError(f"--mavlink-port {DEFAULT_MAVLINK_PORT}: 127.0.0.1:{DEFAULT_MAVLINK_PORT} is already "
+                             "in use (another stack? give it --namespace, or choose --mavlink-port)")
+        return DEFAULT_MAVLINK_PORT
+    for port in range(DEFAULT_MAVLINK_PORT, DEFAULT_MAVLINK_PORT + 100 * MAVLINK_PORT_STEP, MAVLINK_PORT_STEP):
+        if _port_free(port):
+            return port
+    raise UsageError("no free MAVLink port among 5760 + 10 k: choose --mavlink-port")
 
 
 def select_nodes(nodes_arg: str | None) -> list[NodeSpec]:
@@ -278,8 +342,7 @@ def resolve_options(ns: argparse.Namespace, now: datetime | None = None):
         raise UsageError(f"--timeout must be > 0 sim seconds, got {timeout_s}")
     if ns.domain_id is not None and not 0 <= ns.domain_id <= 232:
         raise UsageError(f"--domain-id must be in 0..232, got {ns.domain_id}")
-    if not 1 <= ns.mavlink_port <= 65535:
-        raise UsageError(f"--mavlink-port must be in 1..65535, got {ns.mavlink_port}")
+    namespace = check_namespace(ns.namespace)
     if ns.start_timeout <= 0 or ns.max_restarts < 0:
         raise UsageError("--start-timeout must be > 0 and --max-restarts >= 0")
     if not (math.isfinite(ns.stop_budget) and 2.0 <= ns.stop_budget <= 3600.0):
@@ -293,23 +356,23 @@ def resolve_options(ns: argparse.Namespace, now: datetime | None = None):
             raise UsageError(f"--mavlink-key-file: {exc}") from exc
         key_file = str(Path(ns.mavlink_key_file).expanduser().resolve())
     nodes = select_nodes(ns.nodes)
-    if any(n.name == "sim_node" for n in nodes) and not _port_free(ns.mavlink_port):
-        raise UsageError(f"--mavlink-port {ns.mavlink_port}: 127.0.0.1:{ns.mavlink_port} is already in use")
+    port = mavlink_port(ns, namespace, any(n.name == "sim_node" for n in nodes))
     record = not ns.no_record
     stamp = (now or datetime.now()).strftime("%Y%m%d-%H%M%S")
-    out_dir = (ns.out if ns.out is not None else RUNS_DIR / f"{stamp}-{scenario.name}").resolve()
+    suffix = "" if namespace == "/" else "-" + namespace.strip("/").replace("/", "_")
+    out_dir = (ns.out if ns.out is not None else RUNS_DIR / f"{stamp}-{scenario.name}{suffix}").resolve()
     bag = out_dir / "bag"
     if record and bag.exists() and any(bag.iterdir()):
         raise UsageError(f"--out {out_dir}: {bag} already holds a recording (choose another --out)")
     flags = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(ns).items()}
     opts = RunOptions(scenario_name=scenario.name, scenario_path=path, seed=ns.seed, rtf=rtf,
                       timeout_s=float(timeout_s), nodes=tuple(([RECORDER] if record else []) + ([VIEWER] if ns.viewer else []) + nodes),
-                      record=record, domain_id=ns.domain_id, mavlink_port=ns.mavlink_port,
+                      record=record, domain_id=ns.domain_id, mavlink_port=port,
                       predict=ns.predict, planner=ns.planner, viewer=ns.viewer, out_dir=out_dir,
                       start_timeout_s=ns.start_timeout, max_restarts=ns.max_restarts, flags=flags,
                       lockstep=ns.lockstep, lockstep_grace_s=ns.lockstep_grace,
                       planning_latency_s=latency if ns.lockstep else None, stop_budget_s=float(ns.stop_budget),
-                      mavlink_key_file=key_file)
+                      mavlink_key_file=key_file, namespace=namespace)
     return opts, scenario
 
 
@@ -342,6 +405,7 @@ def node_overrides(scenario, opts: RunOptions, metadata_json: str) -> dict[str, 
                            "hull_radius_m": float(scenario.hull_radius_m),
                            "capture_radius_m": float(scenario.capture_radius_m),
                            "arrive_radius_m": float(scenario.arrive_radius_m)},
+        "tf_publisher": {},
         # resume: a restarted recorder continues the run's bag (the run refuses an existing one at its start)
         "recorder": {"output_dir": str(opts.out_dir / "bag"), "metadata_json": metadata_json, "resume": True},
         **({"rerun_viewer": _viewer_parameters(opts)} if opts.viewer else {}),
@@ -355,8 +419,9 @@ def node_overrides(scenario, opts: RunOptions, metadata_json: str) -> dict[str, 
 
 
 def lockstep_participants(opts: RunOptions) -> list[str]:
-    """The nodes that take part in lockstep: every stack node but the simulator (it coordinates)."""
-    return [n.name for n in opts.nodes if n in STACK and n.name != "sim_node"]
+    """The nodes that take part in lockstep: every stack node but the simulator (it coordinates)
+    and the listeners (tf_publisher)."""
+    return [n.name for n in opts.nodes if n in STACK and n.lockstep and n.name != "sim_node"]
 
 
 def add_lockstep_overrides(table: dict[str, dict[str, Any]], opts: RunOptions) -> None:
@@ -370,11 +435,11 @@ def add_lockstep_overrides(table: dict[str, dict[str, Any]], opts: RunOptions) -
         table["global_planner"]["planning_latency_s"] = float(opts.planning_latency_s)
     table["sim_node"].pop("rtf", None)
     table["sim_node"].update({
-        "lockstep": True, "lockstep_gates": [MONITOR_NODE], "lockstep_max_rtf": float(opts.rtf),
+        "lockstep": True, "lockstep_gates": [opts.fqn(MONITOR_NODE)], "lockstep_max_rtf": float(opts.rtf),
         "start_type_description_service": False,
         "lockstep_mavlink_clients": 1 if "mavlink_bridge" in names else 0})
     if names:
-        table["sim_node"]["lockstep_participants"] = ["/" + n for n in names]
+        table["sim_node"]["lockstep_participants"] = [opts.fqn(n) for n in names]
 
 
 def _viewer_parameters(opts: RunOptions) -> dict:
@@ -406,17 +471,55 @@ def param_literal(v: Any) -> str:
     raise TypeError(f"unsupported parameter type {type(v).__name__}")
 
 
+def stack_remappings(namespace: str) -> list[tuple[str, str]]:
+    """The absolute names (/clock, /tf, /tf_static) moved into the stack's namespace; none for
+    the root namespace."""
+    if namespace == "/":
+        return []
+    return [(topic, f"{namespace}{topic}") for topic in STACK_REMAPPED]
+
+
+def namespace_arguments(namespace: str) -> list[str]:
+    """``--ros-args`` remappings that move a node into the stack's namespace: ``__ns`` (every
+    relative name) and the absolute /clock, /tf, /tf_static. Nothing for the root namespace."""
+    if namespace == "/":
+        return []
+    args = ["-r", f"__ns:={namespace}"]
+    for src, dst in stack_remappings(namespace):
+        args += ["-r", f"{src}:={dst}"]
+    return args
+
+
+def params_file(spec: NodeSpec, config_dir: Path = CONFIG_DIR) -> Path | None:
+    """The node's parameter file (config/<name>.yaml), if it has one."""
+    path = config_dir / f"{spec.name}.yaml"
+    return path if path.is_file() else None
+
+
+def run_parameters(spec: NodeSpec, overrides: dict[str, Any]) -> dict[str, Any]:
+    """The parameters given on top of the node's file: use_sim_time (not in lockstep: lockstep
+    nodes take the barriers' time), then the orchestrator's overrides."""
+    extra = {"use_sim_time": True} if spec.use_sim_time and not overrides.get("lockstep") else {}
+    return {**extra, **overrides}
+
+
 def node_command(spec: NodeSpec, overrides: dict[str, Any], *, python: str = sys.executable,
-                 config_dir: Path = CONFIG_DIR) -> list[str]:
-    cmd = [python, "-m", spec.module, "--ros-args", "-r", f"__node:={spec.name}"]
-    params_file = config_dir / f"{spec.name}.yaml"
-    if params_file.is_file():
-        cmd += ["--params-file", str(params_file)]
-    if spec.use_sim_time and not overrides.get("lockstep"):      # lockstep nodes take the barriers' time
-        cmd += ["-p", "use_sim_time:=true"]
-    for k, v in overrides.items():
+                 config_dir: Path = CONFIG_DIR, namespace: str = "/") -> list[str]:
+    cmd = [python, "-m", spec.module, "--ros-args", "-r", f"__node:={spec.name}", *namespace_arguments(namespace)]
+    pfile = params_file(spec, config_dir)
+    if pfile is not None:
+        cmd += ["--params-file", str(pfile)]
+    for k, v in run_parameters(spec, overrides).items():
         cmd += ["-p", f"{k}:={param_literal(v)}"]
     return cmd
+
+
+def start_overrides(spec: NodeSpec, overrides: dict[str, Any], opts: RunOptions) -> dict[str, Any]:
+    """The overrides a node starts with: in real time sim_node starts held at HOLD_RTF (the
+    mission clock must not run while the stack comes up) until :func:`release_simulator`."""
+    if spec.name == "sim_node" and not opts.lockstep and opts.rtf > HOLD_RTF:
+        return {**overrides, "rtf": HOLD_RTF}
+    return overrides
 
 
 def missing_modules(specs: Iterable[NodeSpec]) -> list[str]:
@@ -550,6 +653,26 @@ def _running(p: psutil.Process) -> bool:
         return False
 
 
+@dataclass(frozen=True)
+class NodeHealth:
+    """One node's line of the orchestrator's /diagnostics (diagnostic_msgs/DiagnosticStatus)."""
+    name: str
+    level: int                     # 0 OK, 1 WARN, 2 ERROR (DiagnosticStatus levels)
+    message: str
+    values: tuple[tuple[str, str], ...] = ()
+
+
+def node_health(name: str, alive: bool, returncode: int | None, restarts: int, pid: int | None,
+                cpu_s: float | None) -> NodeHealth:
+    """OK while running as started; WARN running after restarts; ERROR when not running."""
+    values = (("pid", str(pid)), ("restarts", str(restarts)), ("cpu_s", "" if cpu_s is None else f"{cpu_s:.2f}"))
+    if not alive:
+        return NodeHealth(name, 2, f"not running (exit code {returncode})", values)
+    if restarts:
+        return NodeHealth(name, 1, f"running, restarted {restarts} time(s)", values)
+    return NodeHealth(name, 0, "running", values)
+
+
 def stop_children(children: list[Child], say: Callable[[str], None], *, sigint_timeout_s: float = 10.0,
                   recorder_timeout_s: float = 20.0, sigterm_timeout_s: float = 4.0,
                   hurry: Callable[[], bool] = lambda: False,
@@ -625,9 +748,10 @@ def status_to_dict(msg) -> dict:
 
 
 class Monitor:
-    """An rclpy node in a private context on the run's domain (no rclpy signal handlers)."""
+    """An rclpy node in a private context on the run's domain (no rclpy signal handlers), in the
+    stack's namespace: it sees only its own stack's nodes and topics."""
 
-    def __init__(self, domain_id: int, *, lockstep: bool = False) -> None:
+    def __init__(self, domain_id: int, *, lockstep: bool = False, namespace: str = "/") -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
@@ -639,7 +763,8 @@ class Monitor:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(MONITOR_NODE.lstrip("/"), context=self.context)
+        self.namespace = namespace
+        self.node = rclpy.create_node(MONITOR_NODE, namespace=namespace, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.status: dict | None = None
@@ -647,15 +772,29 @@ class Monitor:
         self.clock_first: tuple[float, float] | None = None    # (sim s, wall monotonic s)
         self.clock_last: tuple[float, float] | None = None
         self.clock_resets = 0
-        self.node.create_subscription(Clock, "/clock", self._on_clock, qos.CLOCK)
-        self.node.create_subscription(MissionStatus, "/sim/mission_status", self._on_status, qos.STATE)
+        self.node.create_subscription(Clock, qualify(namespace, "clock"), self._on_clock, qos.CLOCK)
+        self.node.create_subscription(MissionStatus, "sim/mission_status", self._on_status, qos.STATE)
+        from diagnostic_msgs.msg import DiagnosticArray
+        self._diagnostics = self.node.create_publisher(DiagnosticArray, qualify(namespace, "diagnostics"), qos.STATE)
         self._stalled: tuple[int, float, list[str], float] | None = None   # (barrier, t [s], waiting, wall)
         if lockstep:
             from asv_common import lockstep as ls
             from asv_uav_msgs.msg import LockstepReady, LockstepTick
             self.node.create_subscription(LockstepTick, ls.STALLED_TOPIC, self._on_stalled, ls.READER_QOS)
             self._gate = (self.node.create_publisher(LockstepReady, ls.READY_TOPIC, ls.READY_QOS),
-                          ls.gate_registration(LockstepReady, MONITOR_NODE))
+                          ls.gate_registration(LockstepReady, self.node.get_fully_qualified_name()))
+
+    def publish_diagnostics(self, rows: Iterable[NodeHealth]) -> None:
+        """/diagnostics (in the stack's namespace): one DiagnosticStatus per node, stamped with
+        the sim time last seen."""
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+        from asv_common.timeutil import from_sec
+        msg = DiagnosticArray()
+        msg.header.stamp = from_sec(self.clock_s if self.clock_s is not None and self.clock_s >= 0.0 else 0.0)
+        msg.status = [DiagnosticStatus(level=bytes([r.level]), name=f"{MONITOR_NODE}: {r.name}", message=r.message,
+                                       hardware_id=self.namespace,
+                                       values=[KeyValue(key=k, value=v) for k, v in r.values]) for r in rows]
+        self._diagnostics.publish(msg)
 
     def release_lockstep(self) -> None:
         """Register as the lockstep gate: sim_node starts once every participant registered too
@@ -701,19 +840,20 @@ class Monitor:
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
 
-        client = self.node.create_client(SetParameters, f"/{node_name}/set_parameters")
+        service = qualify(self.namespace, f"{node_name}/set_parameters")
+        client = self.node.create_client(SetParameters, service)
         try:
             deadline = time.monotonic() + timeout_s
             while not client.service_is_ready():
                 if time.monotonic() > deadline or abort():
-                    return f"/{node_name}/set_parameters is not available"
+                    return f"{service} is not available"
                 self.spin_once(0.05)
             req = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
                                                     for k, v in values.items()])
             future = client.call_async(req)
             while not future.done():
                 if time.monotonic() > deadline or abort():
-                    return f"/{node_name}/set_parameters did not answer within {timeout_s:.0f} s"
+                    return f"{service} did not answer within {timeout_s:.0f} s"
                 self.spin_once(0.05)
             bad = [r.reason for r in future.result().results if not r.successful]
             return "; ".join(bad) if bad else None
@@ -721,21 +861,23 @@ class Monitor:
             self.node.destroy_client(client)
 
     def unrecorded_topics(self, recorder: str = "recorder") -> list[str]:
-        """Topics with a publisher (other than the recorder's) that the recorder does not subscribe to."""
+        """Topics with a publisher of this stack (other than the recorder) that the recorder does
+        not subscribe to."""
         try:
-            recorded = {t for t, _ in self.node.get_subscriber_names_and_types_by_node(recorder, "/")}
+            recorded = {t for t, _ in self.node.get_subscriber_names_and_types_by_node(recorder, self.namespace)}
         except Exception:  # noqa: BLE001 - the recorder is not (yet) in the graph
             return ["(recorder not found)"]
         out = []
         for topic, _types in self.node.get_topic_names_and_types():
             if topic in recorded or topic in ("/rosout", "/parameter_events"):
                 continue
-            if self.node.count_publishers(topic) > 0:
+            if any(i.node_namespace == self.namespace and i.node_name != MONITOR_NODE
+                   for i in self.node.get_publishers_info_by_topic(topic)):
                 out.append(topic)
         return out
 
     def node_up(self, name: str) -> bool:
-        return any(n == name for n, _ns in self.node.get_node_names_and_namespaces())
+        return any(n == name and ns == self.namespace for n, ns in self.node.get_node_names_and_namespaces())
 
     def spin_once(self, timeout_s: float) -> None:
         self.executor.spin_once(timeout_sec=timeout_s)
@@ -746,6 +888,41 @@ class Monitor:
             self.node.destroy_node()
         finally:
             self._rclpy.try_shutdown(context=self.context)
+
+
+def release_simulator(monitor: Monitor, *, lockstep: bool, rtf: float, start_timeout_s: float,
+                      abort: Callable[[], bool] = lambda: False) -> tuple[str, str | None]:
+    """Start the mission once the stack is up: real time, give sim_node the requested real-time
+    factor (it starts held at HOLD_RTF, :func:`start_overrides`); lockstep, register as the gate
+    (sim_node steps once every participant and the gate registered). Returns (what was done,
+    None or the reason it failed). run_all.py and the launch file's mission_monitor both use it."""
+    if lockstep:
+        monitor.release_lockstep()
+        return "the orchestrator registered (lockstep gate)", None
+    what = f"rtf {HOLD_RTF} -> {rtf}"
+    if rtf <= HOLD_RTF:
+        return what, None
+    return what, monitor.set_parameters("sim_node", {"rtf": float(rtf)}, start_timeout_s, abort=abort)
+
+
+def wait_recorder(monitor: Monitor, timeout_s: float, abort: Callable[[], bool] = lambda: False) -> list[str]:
+    """Wait up to timeout_s until the recorder subscribes to every topic the stack publishes;
+    returns the topics it still misses."""
+    deadline = time.monotonic() + timeout_s
+    missing: list[str] = []
+    while time.monotonic() < deadline and not abort():
+        missing = monitor.unrecorded_topics()
+        if not missing:
+            return []
+        monitor.spin_once(0.1)
+    return missing
+
+
+def final_outcome(status: dict | None) -> str | None:
+    """"completed" or "timeout" once /sim/mission_status says the mission ended, else None."""
+    if status and status["state"] in (summary_mod.STATE_COMPLETED, summary_mod.STATE_TIMEOUT):
+        return "completed" if status["state"] == summary_mod.STATE_COMPLETED else "timeout"
+    return None
 
 
 # --------------------------------------------------------------------------------------------
@@ -801,6 +978,7 @@ class Run:
     # phases ---------------------------------------------------------------------------------
     def metadata_json(self) -> str:
         meta = {"scenario": self.opts.scenario_name, "scenario_path": str(self.opts.scenario_path),
+                "namespace": self.opts.namespace,
                 "seed": self.opts.seed, "domain_id": self.domain_id, "flags": self.opts.flags,
                 "started": datetime.now().isoformat(timespec="seconds"), **git_describe()}
         return json.dumps(summary_mod.jsonable(meta), sort_keys=True)
@@ -828,12 +1006,11 @@ class Run:
     def _start_all(self, overrides: dict) -> None:
         env = child_env(self.domain_id)
         for spec in self.opts.nodes:
-            cmd = node_command(spec, overrides.get(spec.name, {}))
-            if spec.name == "sim_node" and self.opts.lockstep:
-                self._sim_run_cmd = cmd                       # the start waits for our registration
-            elif spec.name == "sim_node" and self.opts.rtf > HOLD_RTF:
-                self._sim_run_cmd = cmd                       # what a restart after the release uses
-                cmd = node_command(spec, {**overrides[spec.name], "rtf": HOLD_RTF})
+            own = overrides.get(spec.name, {})
+            cmd = node_command(spec, start_overrides(spec, own, self.opts), namespace=self.opts.namespace)
+            if spec.name == "sim_node" and (self.opts.lockstep or self.opts.rtf > HOLD_RTF):
+                # lockstep: the start waits for our registration; real time: what a restart after the release uses
+                self._sim_run_cmd = node_command(spec, own, namespace=self.opts.namespace)
             child = Child(spec, cmd, env, self.logs_dir / f"{spec.name}.log")
             self.children.append(child)
             t0 = time.monotonic()
@@ -858,19 +1035,14 @@ class Run:
             self._release_sim()
 
     def _release_sim(self) -> None:
-        """Start the mission: real time, give sim_node the requested real-time factor (it was held at
-        HOLD_RTF during the start); lockstep, lift its hold (it was not stepping)."""
+        """Start the mission (:func:`release_simulator`), the recorder subscribed first in lockstep."""
         sim = next(c for c in self.children if c.name == "sim_node")
         if self.opts.lockstep:
             self._wait_recorder()
-            self.monitor.release_lockstep()
-            what = "the orchestrator registered (lockstep gate)"
-        else:
-            what = f"rtf {HOLD_RTF} -> {self.opts.rtf}"
-            reason = self.monitor.set_parameters("sim_node", {"rtf": float(self.opts.rtf)}, self.opts.start_timeout_s,
-                                                 abort=lambda: self.interrupted)
-            if reason is not None and not self.interrupted:
-                raise StartError(f"could not release sim_node ({what}): {reason}")
+        what, reason = release_simulator(self.monitor, lockstep=self.opts.lockstep, rtf=self.opts.rtf,
+                                         start_timeout_s=self.opts.start_timeout_s, abort=lambda: self.interrupted)
+        if reason is not None and not self.interrupted:
+            raise StartError(f"could not release sim_node ({what}): {reason}")
         sim.cmd = self._sim_run_cmd
         self.released = True
         self.monitor.clock_first = None          # the achieved rtf is measured from here
@@ -882,13 +1054,7 @@ class Run:
         subscribe to every topic the stack publishes."""
         if not self.opts.record:
             return
-        deadline = time.monotonic() + timeout_s
-        missing: list[str] = []
-        while time.monotonic() < deadline and not self.interrupted:
-            missing = self.monitor.unrecorded_topics()
-            if not missing:
-                return
-            self.monitor.spin_once(0.1)
+        missing = wait_recorder(self.monitor, timeout_s, abort=lambda: self.interrupted)
         if missing:
             self.say(f"the recorder has not subscribed to {', '.join(missing[:5])} yet: starting anyway")
 
@@ -907,6 +1073,8 @@ class Run:
         else:
             mission = "no mission status yet"
         rtf_txt = f"{rtf:4.1f}x" if rtf is not None else "    -"
+        m.publish_diagnostics(node_health(c.name, c.alive(), c.returncode, c.restarts, c.proc.pid if c.proc else None,
+                                          c.cpu_s()) for c in self.children)
         print(f"[run_all] sim {sim} s / {self.opts.timeout_s:.0f}  rtf {rtf_txt}  {mission}  restarts {restarts}",
               file=self.out, flush=True)
 
@@ -920,14 +1088,14 @@ class Run:
             failure = self._supervise()
             if failure:
                 return "failed", failure
-            st = self.monitor.status
-            if st and st["state"] in (summary_mod.STATE_COMPLETED, summary_mod.STATE_TIMEOUT):
+            outcome = final_outcome(self.monitor.status)
+            if outcome is not None:
                 # the recorder receives the final status on its own subscription: stopping at once
                 # could leave it out of the bag while the summary has it
                 until = time.monotonic() + RECORD_GRACE_WALL_S
                 while time.monotonic() < until and not self.interrupted:
                     self.monitor.spin_once(0.05)
-                return ("completed" if st["state"] == summary_mod.STATE_COMPLETED else "timeout"), None
+                return outcome, None
             stall = self._lockstep_stall()
             if stall:
                 return "failed", stall
@@ -950,7 +1118,7 @@ class Run:
         waiting = m.lockstep_waiting()
         who = (f"barrier {waiting[0]} at t = {waiting[1]:.2f} s waits for {', '.join(waiting[2])}"
                if waiting and waiting[2] else "sim_node does not step (and reports nothing)")
-        logs = [c for c in self.children if waiting and c.spec.name in [n.lstrip("/") for n in waiting[2]]]
+        logs = [c for c in self.children if waiting and self.opts.fqn(c.spec.name) in waiting[2]]
         tail = "".join(f"; last lines of {c.log_path}:\n{c.log_tail(8)}" for c in logs)
         return (f"lockstep: sim time stuck at {m.clock_s:.2f} s for {stalled:.0f} s wall: {who}{tail}")
 
@@ -976,9 +1144,9 @@ class Run:
             pace = (("lockstep, rtf cap " + (f"{self.opts.rtf}" if self.opts.rtf > 0 else "none"))
                     if self.opts.lockstep else f"rtf {self.opts.rtf}")
             self.say(f"scenario {self.opts.scenario_name} ({self.opts.scenario_path}), seed {self.opts.seed}, "
-                     f"{pace}, timeout {self.opts.timeout_s:.0f} sim s, domain {self.domain_id}, "
+                     f"{pace}, timeout {self.opts.timeout_s:.0f} sim s, domain {self.domain_id}, namespace {self.opts.namespace}, "
                      f"out {self.opts.out_dir}")
-            self.monitor = Monitor(self.domain_id, lockstep=self.opts.lockstep)
+            self.monitor = Monitor(self.domain_id, lockstep=self.opts.lockstep, namespace=self.opts.namespace)
             overrides = node_overrides(self.scenario, self.opts, self.metadata_json())
             if self.opts.viewer:
                 from .rerun_node import viewer_url
@@ -1015,7 +1183,7 @@ class Run:
             "seed": self.opts.seed, "predict": self.opts.predict, "planner": self.opts.planner,
             "rtf_requested": self.opts.rtf, "timeout_s": self.opts.timeout_s, "domain_id": self.domain_id,
             "lockstep": self.opts.lockstep, "latency_rule": self.latency_rule,
-            "mavlink_port": self.opts.mavlink_port, "out_dir": str(self.opts.out_dir),
+            "mavlink_port": self.opts.mavlink_port, "namespace": self.opts.namespace, "out_dir": str(self.opts.out_dir),
             "logs_dir": str(self.logs_dir), "bag": str(self.opts.out_dir / "bag") if self.opts.record else None,
             "node_pids": {c.name: c.pids for c in self.children}, "orphans_killed": killed,
             "sim_clock_resets": m.clock_resets if m else 0, "startup_wall_s": self.startup_wall_s,

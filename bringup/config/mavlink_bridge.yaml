@@ -4,5 +4,5 @@
 # use_sim_time. Every field of asv_mavlink.bridge_core.BridgeSettings can be set here (overrides
 # only: its defaults are the tuned values); see docs/mavlink.md for a real ArduPilot Rover boat.
 # Floats need a decimal point.
-mavlink_bridge:
+/**/mavlink_bridge:   # any namespace (run_all.py --namespace)
   ros__parameters: {}

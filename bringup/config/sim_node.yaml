@@ -4,5 +4,5 @@
 # sysid_enforce with --mavlink-key-file). sim_node runs on wall
 # time and publishes /clock (never give it use_sim_time:=true). Floats must be written with a
 # decimal point.
-sim_node:
+/**/sim_node:   # any namespace (run_all.py --namespace)
   ros__parameters: {}

@@ -6,6 +6,7 @@
   <description>The world a mission runs in: scenario schema (area, reefs, floaters, moving obstacles, true current) and the flow model, shared by the boat and UAV simulators.</description>
   <maintainer email="maintainers@asv-uav-cleanup.org">ASV-UAV cleanup maintainers</maintainer>
   <license>Apache-2.0</license>
+  <exec_depend>asv_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-shapely</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -149,7 +149,7 @@ def test_lockstep_overrides(tmp_path):
     opts, scenario = _opts(tmp_path, DEFAULT_SCENARIO, "--lockstep")
     assert opts.lockstep and opts.rtf == 0.0
     ov = orch.node_overrides(scenario, opts, "{}")
-    participants = [n.name for n in orch.STACK if n.name != "sim_node"]
+    participants = [n.name for n in orch.STACK if n.name not in ("sim_node", "tf_publisher")]
     for name in participants:
         assert ov[name]["lockstep"] is True, name
         assert ov[name]["start_type_description_service"] is False, name
@@ -159,9 +159,10 @@ def test_lockstep_overrides(tmp_path):
     assert sim["lockstep"] is True and sim["lockstep_gates"] == ["/run_all"] and sim["lockstep_max_rtf"] == 0.0
     assert sim["lockstep_participants"] == ["/" + n for n in participants]
     assert sim["lockstep_mavlink_clients"] == 1
-    assert "lockstep" not in ov["recorder"]                  # the recorder only listens
+    assert "lockstep" not in ov["recorder"] and "lockstep" not in ov["tf_publisher"]   # they only listen
     # lockstep nodes take the barriers' time, not /clock
-    cmd = orch.node_command(orch.STACK[-1], ov["dwa_controller"], python="PY", config_dir=tmp_path)
+    dwa = next(n for n in orch.STACK if n.name == "dwa_controller")
+    cmd = orch.node_command(dwa, ov["dwa_controller"], python="PY", config_dir=tmp_path)
     assert "use_sim_time:=true" not in cmd and "lockstep:=true" in cmd
     # --rtf caps the pace; the boat alone has no participant and no MAVLink client to wait for
     opts2, _ = _opts(tmp_path, DEFAULT_SCENARIO, "--lockstep", "--rtf", "3", "--nodes", "asv_sim")
@@ -826,3 +827,14 @@ def test_sigterm_ends_the_run_within_the_stop_budget(orchestrator, budget):
     else:
         assert s["post_processing"]["evaluation"].startswith(("cut after", "skipped")), s["post_processing"]
         assert "recording_rrd" not in s
+
+
+@pytest.mark.parametrize("alive, rc, restarts, level, message", [
+    (True, None, 0, 0, "running"),
+    (True, None, 2, 1, "running, restarted 2 time(s)"),
+    (False, -11, 1, 2, "not running (exit code -11)"),
+])
+def test_node_health_levels(alive, rc, restarts, level, message):
+    h = orch.node_health("dwa_controller", alive, rc, restarts, 123, 4.5)
+    assert (h.name, h.level, h.message) == ("dwa_controller", level, message)
+    assert dict(h.values) == {"pid": "123", "restarts": str(restarts), "cpu_s": "4.50"}

@@ -4,20 +4,15 @@ from __future__ import annotations
 
 import dataclasses
 
-import yaml
-
+from asv_bringup.config import node_parameters
 from global_planner.node import PlannerNodeSettings
 from global_planner.ordering import OrderSettings
 from global_planner.rrt import RrtSettings
-from rostest_helpers import REPO
-
-CONFIG = REPO / "bringup" / "config" / "global_planner.yaml"
 SETTINGS = (PlannerNodeSettings, RrtSettings, OrderSettings)
 
 
 def _params() -> dict:
-    doc = yaml.safe_load(CONFIG.read_text()) or {}
-    return doc["global_planner"]["ros__parameters"] or {}
+    return node_parameters("global_planner")
 
 
 def test_every_key_is_a_settings_field():

@@ -66,9 +66,11 @@ import yaml
 from shapely.geometry import Point, Polygon, box
 from shapely.validation import explain_validity
 
+from asv_common.share import share_path
+
 from .flow import FLOW_TERM_TYPES, FlowModel
 
-SCENARIO_DIR = Path(__file__).resolve().parents[3] / "bringup" / "scenarios"
+SCENARIO_DIR = share_path("scenarios")   # share/asv_bringup/scenarios, or bringup/scenarios in the source tree
 # the caps of the schema (module docstring)
 MAX_FILE_BYTES = 8 << 20
 MAX_ABS_LATITUDE_DEG = 85.0
