@@ -318,3 +318,23 @@ def test_grid_flow_is_bilinear_and_clamped():
     assert one(np.array([7.0, -3.0]))[0] == pytest.approx([0.2, 0.1])
     with pytest.raises(ValueError):
         GridFlow((0.0, 0.0), 1.0, [[np.nan]], [[0.1]], [[0.0]], [[0.0]])
+
+
+@pytest.mark.parametrize("bad", [(math.nan, 2.0), (3.0, math.inf), (-math.inf, math.nan)])
+@pytest.mark.parametrize("where", [0, 1, 2])
+def test_a_non_finite_detection_is_rejected_and_the_rest_tracked_as_without_it(bad, where):
+    """The node filters first; the core fails closed too: a NaN/Inf detection is named in
+    `rejected`, feeds no track and starts none; the other detections give the same tracks as a
+    frame without it."""
+    good = [np.array([2.0, 2.0]), np.array([6.0, 6.0])]
+    ref, test = Tracker(TrackerSettings()), Tracker(TrackerSettings())
+    for k in range(5):
+        ref.update(DetectionFrame(float(k), np.array(good)))
+        frame = list(good)
+        frame.insert(where, np.array(bad))
+        res = test.update(DetectionFrame(float(k), np.array(frame)))
+        assert res.rejected == (where,) and where not in res.assignments.values()
+    a, b = ref.tracks(), test.tracks()
+    assert [(t.id, t.status) for t in a] == [(t.id, t.status) for t in b]
+    assert all(np.all(np.isfinite(t.xy)) and np.allclose(t.xy, u.xy) for t, u in zip(a, b))
+    assert all(t.status == TrackStatus.CONFIRMED for t in b) and len(b) == 2

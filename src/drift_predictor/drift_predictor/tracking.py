@@ -129,6 +129,8 @@ class UpdateResult:
     lost: tuple[int, ...]               # ids that became LOST
     deleted: tuple[int, ...]            # tentative ids that were dropped
     suppressed: tuple[int, ...]         # detection indices ignored near collected tracks
+    rejected: tuple[int, ...] = ()      # detection indices ignored as non-finite (the node filters
+                                        # first; the core fails closed too: no track is fed a NaN)
 
 
 def ou_model(dt: float, tau: float, sigma: np.ndarray, diffusion: float) -> tuple[np.ndarray, np.ndarray, float]:
@@ -254,12 +256,15 @@ class Tracker:
         for tr in self._tracks:
             self._predict_to(tr, t)
 
-        # 2. suppression near freshly collected floaters
-        keep = np.ones(m, dtype=bool)
+        # 2. non-finite detections out; suppression near freshly collected floaters
+        finite = np.all(np.isfinite(z), axis=1)
+        rejected = tuple(int(i) for i in np.flatnonzero(~finite))
+        z = np.where(finite[:, None], z, 0.0)            # (never used: keeps the arithmetic below clean)
+        keep = finite.copy()
         for tr in self._tracks:
             if tr.status == TrackStatus.COLLECTED and abs(t - tr.collected_s) <= s.collect_suppress_s and m:
                 keep &= np.hypot(*(z - tr.x[:2]).T) > s.collect_suppress_radius_m
-        suppressed = tuple(int(i) for i in np.flatnonzero(~keep))
+        suppressed = tuple(int(i) for i in np.flatnonzero(~keep & finite))
         det_idx = np.flatnonzero(keep)
 
         # 3./4. gating and global assignment, in priority cascade: CONFIRMED tracks first, then
@@ -323,7 +328,7 @@ class Tracker:
                 confirmed.append(tr.id)
             created.append(tr.id)
         return UpdateResult(assignments, tuple(created), tuple(confirmed), tuple(lost),
-                            tuple(deleted), suppressed)
+                            tuple(deleted), suppressed, rejected)
 
     def collect(self, t_s: float, xy) -> int | None:
         """A collection event at the boat's capture point xy at t_s: id of the collected track or None."""
