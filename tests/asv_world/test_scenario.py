@@ -60,7 +60,7 @@ BAD_CASES = {
     "negative speed": ((("boat", "max_speed_mps"), -0.8), "boat.max_speed_mps", "must be"),
     "string for a number": ((("mission", "timeout_s"), "long"), "mission.timeout_s", "expected a number"),
     "target outside the area": ((("mission", "final_target"), [11.0, 2.0]), "mission.final_target", "outside"),
-    # caps (module docstring of asv_sim.scenario)
+    # caps (module docstring of asv_world.scenario)
     "latitude past 85": ((("home",), {"latitude_deg": 85.5}), "home.latitude_deg", "must be <= 85"),
     "latitude -90": ((("home",), {"latitude_deg": -90.0}), "home.latitude_deg", "must be >= -85"),
     "area wider than 2 km": ((("area", "x_max"), 2000.5), "area.x_max", "cap of 2000 m"),
@@ -115,7 +115,7 @@ def test_values_at_the_caps_load(tmp_path):
 
 
 def test_oversized_file_is_refused_before_parsing(tmp_path):
-    from asv_sim.scenario import MAX_FILE_BYTES
+    from asv_world.scenario import MAX_FILE_BYTES
     p = tmp_path / "huge.yaml"
     p.write_text("description: x\n# " + "x" * MAX_FILE_BYTES + "\n")
     with pytest.raises(ScenarioError, match="larger than the cap") as ei:

@@ -339,7 +339,7 @@ def test_hold_threatened_by_an_approaching_obstacle_only():
 def test_distance_field_of_the_lake_map_respects_the_cap():
     """bench_lake (1 km, 30 islands) at the default 0.05 m would be 4e8 nodes (3 GB): coarsened to
     the cap, and still the signed distance to the nearest island or bank at its nodes."""
-    from asv_sim.scenario import load_scenario, resolve_scenario
+    from asv_world.scenario import load_scenario, resolve_scenario
     sc = load_scenario(resolve_scenario("bench_lake"))
     boundary = list(sc.area_shape.exterior.coords)[:-1]
     f = build_distance_field(boundary, [list(r.polygon) for r in sc.reefs], 0.05, max_cells=250_000)

@@ -4,7 +4,7 @@ Every node that allocates a grid over the mission area (the DWA distance field, 
 /sim/flow_truth, the predictor's /predictor/flow_field, the UAV's /map) asks :func:`capped_grid`
 for its cell size: the requested resolution when the grid fits in ``max_cells`` cells, else the
 smallest coarser resolution that fits (``coarsened`` is then true and the node logs it). With
-the scenario caps (asv_sim.scenario: area side <= 2 km) no grid can outgrow its cap, whatever
+the scenario caps (asv_world.scenario: area side <= 2 km) no grid can outgrow its cap, whatever
 resolution a parameter asks for.
 """
 from __future__ import annotations
