@@ -17,6 +17,7 @@
   <exec_depend>asv_uav_msgs</exec_depend>
   <exec_depend>asv_common</exec_depend>
   <exec_depend>asv_sim</exec_depend>
+  <exec_depend>asv_world</exec_depend>
   <exec_depend>asv_mavlink</exec_depend>
   <exec_depend>uav_flow_sensor</exec_depend>
   <exec_depend>drift_predictor</exec_depend>

@@ -84,7 +84,7 @@ def test_installed_tree_finds_its_data(built_workspace):
     ws, proc = built_workspace
     if proc.returncode != 0:
         pytest.fail("colcon build failed (see test_colcon_builds_every_package)")
-    code = ("import asv_common.share as s, asv_sim.scenario as sc, asv_bringup.config as c; "
+    code = ("import asv_common.share as s, asv_world.scenario as sc, asv_bringup.config as c; "
             "print(s.__file__); print(s.bringup_share()); print(sc.resolve_scenario('static')); print(c.CONFIG_DIR)")
     out = subprocess.run([sys.executable, "-c", code], cwd=ws, env=workspace_env(ws / "install"),
                          capture_output=True, text=True, timeout=120)
