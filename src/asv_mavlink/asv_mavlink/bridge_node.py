@@ -398,8 +398,10 @@ class MavlinkBridgeNode(LockstepNode):
         elif mtype == "GPS_GLOBAL_ORIGIN":
             self._check_origin(msg)
         elif mtype == "STATUSTEXT":                          # MAV_SEVERITY 0..4: emergency .. warning
-            log = self.get_logger().warning if msg.severity <= 4 else self.get_logger().info
-            log(f"vehicle: {msg.text}", throttle_duration_sec=1.0)
+            if msg.severity <= 4:                            # (one call site per severity: rclpy)
+                self.get_logger().warning(f"vehicle: {msg.text}", throttle_duration_sec=1.0)
+            else:
+                self.get_logger().info(f"vehicle: {msg.text}", throttle_duration_sec=1.0)
         return False
 
     def _request_streams(self, now: float) -> None:
@@ -471,7 +473,20 @@ class MavlinkBridgeNode(LockstepNode):
         mav.heartbeat_send(bc.MAV_TYPE_GCS, bc.MAV_AUTOPILOT_INVALID, 0, 0, bc.MAV_STATE_ACTIVE)
 
     def _send_gcs_heartbeat(self) -> None:
+        self._hb_sent_s = self.get_clock().now().nanoseconds * 1e-9
         self._write("HEARTBEAT", self._heartbeat)
+
+    def _heartbeat_watchdog(self) -> None:
+        """Real time: the heartbeat's sim-time timer can stall when /clock restarts from zero (a
+        restarted simulator), and then the vehicle's GCS failsafe trips. When the node clock went
+        back, or two periods passed without a heartbeat, the timer restarts and one goes out now."""
+        last = getattr(self, "_hb_sent_s", None)
+        if self.lockstep or last is None:
+            return
+        now_s = self.get_clock().now().nanoseconds * 1e-9
+        if now_s < last - 1e-6 or now_s - last > 2.0 / self._settings.gcs_heartbeat_hz:
+            self._rate_timers["gcs_heartbeat_hz"].reset()
+            self._send_gcs_heartbeat()
 
     def _send_command(self) -> None:
         now = self._mono()
@@ -519,6 +534,7 @@ class MavlinkBridgeNode(LockstepNode):
         now = self._mono()
         s = self._settings
         self._publish_state(False)                  # a link timeout is a change too
+        self._heartbeat_watchdog()
         with self._lock:
             st = self._link.snapshot(now)
             streams_stale = (st.connected and now - self._last_local_s > s.stream_retry_s
