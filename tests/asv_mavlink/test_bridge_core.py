@@ -18,6 +18,7 @@ S_LATERAL = bc.BridgeSettings(max_lateral_mps=1.0, max_reverse_mps=0.5)
 @pytest.mark.parametrize("ours, name", [
     (bc.MAV_FRAME_BODY_NED, "MAV_FRAME_BODY_NED"), (bc.MAV_TYPE_GCS, "MAV_TYPE_GCS"),
     (bc.MAV_AUTOPILOT_INVALID, "MAV_AUTOPILOT_INVALID"), (bc.MAV_STATE_ACTIVE, "MAV_STATE_ACTIVE"),
+    (bc.MAV_STATE_CRITICAL, "MAV_STATE_CRITICAL"), (bc.MAV_STATE_EMERGENCY, "MAV_STATE_EMERGENCY"),
     (bc.MAV_MODE_FLAG_SAFETY_ARMED, "MAV_MODE_FLAG_SAFETY_ARMED"),
     (bc.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, "MAV_MODE_FLAG_CUSTOM_MODE_ENABLED"),
     (bc.MAV_CMD_DO_SET_MODE, "MAV_CMD_DO_SET_MODE"),
@@ -393,3 +394,25 @@ def test_stream_requests_follow_the_rates():
     streams = dict(bc.data_stream_requests(s))
     assert streams[mavlink.MAV_DATA_STREAM_POSITION] == 20 and streams[mavlink.MAV_DATA_STREAM_EXTRA1] == 20
     assert streams[mavlink.MAV_DATA_STREAM_EXTENDED_STATUS] == 2
+
+
+def _link(connected=True, armed=True, mode="GUIDED", status=4, age=0.3):
+    return bc.LinkState(connected=connected, armed=armed, mode=mode, custom_mode=15, system_status=status,
+                        heartbeat_age_s=age, reconnects=1, target_system=1, target_component=1)
+
+
+@pytest.mark.parametrize("state, level, words", [
+    (_link(), 0, "connected, armed, mode GUIDED"),
+    (_link(armed=False, mode="MANUAL"), 1, "disarmed (mode MANUAL)"),
+    (_link(status=5, mode="HOLD"), 1, "failsafe (mode HOLD)"),        # MAV_STATE_CRITICAL: Rover's failsafe
+    (_link(status=6, mode="HOLD"), 1, "failsafe"),
+    (_link(connected=False, age=4.0), 2, "no vehicle heartbeat for 4.0 s"),
+    (_link(connected=False, armed=False, age=float("inf")), 2, "link down: no vehicle heartbeat"),
+])
+def test_link_diagnostic_levels(state, level, words):
+    d = bc.link_diagnostic(state, commands_sent=7)
+    assert d.level == level and words in d.message
+    v = dict(d.values)
+    assert v["commands_sent"] == "7" and v["reconnects"] == "1" and v["mode"] == state.mode
+    assert v["armed"] == str(state.armed and state.connected).lower()
+    assert v["heartbeat_age_s"] == ("-" if state.heartbeat_age_s == float("inf") else f"{state.heartbeat_age_s:.2f}")

@@ -58,6 +58,10 @@ class Probe:
         node.create_subscription(VehicleState, "/asv/state", self._on_state, qos.STATE)
         node.create_subscription(Odometry, "/asv/odom", self._on_odom, qos.STATE)
         node.create_subscription(Odometry, "/sim/odom", self._on_truth, qos.STATE)
+        from diagnostic_msgs.msg import DiagnosticArray
+        self.link_diag: list = []                  # the bridge's /diagnostics link lines, in order
+        node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: self.link_diag.extend(
+            st for st in m.status if st.name == "mavlink_bridge: link"), qos.STATE)
         self.pub = node.create_publisher(TwistStamped, "/asv/cmd_vel", qos.COMMAND)
         self.arm = node.create_client(SetBool, "/asv/arm")
         self.guided = node.create_client(Trigger, "/asv/set_guided")
@@ -225,11 +229,16 @@ def test_link_loss_and_automatic_reconnect(ros):
     ros.wait_for(probe.ready, 90.0, "bridge connected, auto GUIDED + armed")
     reconnects = probe.state.reconnects
     assert reconnects == 0
+    ok = bytes([0])
+    ros.wait_for(lambda: probe.link_diag and probe.link_diag[-1].level == ok, 30.0, "/diagnostics: link OK")
+    assert "armed, mode GUIDED" in probe.link_diag[-1].message
 
     sim.stop()
     ros.processes.remove(sim)                 # stopped on purpose: not a crash
     ros.wait_for(lambda: not probe.state.connected, 30.0, "state connected=false after the sim stopped")
     assert not probe.state.armed
+    ros.wait_for(lambda: probe.link_diag[-1].level == bytes([2]), 30.0, "/diagnostics: link ERROR")
+    assert "link down" in probe.link_diag[-1].message
 
     probe.odom_count = 0
     probe.truth.clear()

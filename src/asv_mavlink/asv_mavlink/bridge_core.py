@@ -29,6 +29,8 @@ MAV_FRAME_BODY_NED = 8
 MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
 MAV_STATE_ACTIVE = 4
+MAV_STATE_CRITICAL = 5
+MAV_STATE_EMERGENCY = 6
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 MAV_CMD_DO_SET_MODE = 176
@@ -304,6 +306,31 @@ class LinkState:
     def key(self) -> tuple:
         """What counts as a change worth publishing at once."""
         return (self.connected, self.armed, self.mode, self.system_status)
+
+
+@dataclass(frozen=True)
+class LinkDiagnostic:
+    """The bridge's line of /diagnostics (diagnostic_msgs/DiagnosticStatus levels)."""
+    level: int                  # 0 OK, 1 WARN, 2 ERROR
+    message: str
+    values: tuple[tuple[str, str], ...]
+
+
+def link_diagnostic(st: LinkState, commands_sent: int) -> LinkDiagnostic:
+    """ERROR while the link is down; WARN while the vehicle reports a failsafe (MAV_STATE_CRITICAL
+    or EMERGENCY, as Rover does) or is disarmed; OK when connected and armed."""
+    values = (("mode", st.mode or "-"), ("armed", str(bool(st.armed and st.connected)).lower()),
+              ("system_status", str(st.system_status)),
+              ("heartbeat_age_s", "-" if math.isinf(st.heartbeat_age_s) else f"{st.heartbeat_age_s:.2f}"),
+              ("reconnects", str(st.reconnects)), ("commands_sent", str(commands_sent)))
+    if not st.connected:
+        return LinkDiagnostic(2, "link down: no vehicle heartbeat" if math.isinf(st.heartbeat_age_s)
+                              else f"link down: no vehicle heartbeat for {st.heartbeat_age_s:.1f} s", values)
+    if st.system_status in (MAV_STATE_CRITICAL, MAV_STATE_EMERGENCY):
+        return LinkDiagnostic(1, f"vehicle failsafe (mode {st.mode})", values)
+    if not st.armed:
+        return LinkDiagnostic(1, f"connected, disarmed (mode {st.mode})", values)
+    return LinkDiagnostic(0, f"connected, armed, mode {st.mode}", values)
 
 
 class LinkMonitor:

@@ -42,6 +42,7 @@ from collections import deque
 
 import rclpy
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
@@ -136,6 +137,7 @@ class MavlinkBridgeNode(LockstepNode):
 
         self._odom_pub = self.create_publisher(Odometry, "asv/odom", qos.STATE)
         self._state_pub = self.create_publisher(VehicleState, "asv/state", qos.STATE)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", qos.STATE)
         work = MutuallyExclusiveCallbackGroup()
         services = ReentrantCallbackGroup()
         self.create_subscription(TwistStamped, "asv/cmd_vel", self._on_cmd_vel, qos.COMMAND,
@@ -527,8 +529,20 @@ class MavlinkBridgeNode(LockstepNode):
         m.reconnects = st.reconnects
         m.commands_sent = sent
         self._publish(self._state_pub, m)
+        if periodic:
+            self._publish(self._diag_pub, self._diagnostics(st, sent, m.header.stamp))
         if changed and not st.connected and self._settings.link_timeout_s < st.heartbeat_age_s < float("inf"):
             self.get_logger().warning(f"no vehicle HEARTBEAT for {st.heartbeat_age_s:.1f} s: link down")
+
+    def _diagnostics(self, st: bc.LinkState, sent: int, stamp) -> DiagnosticArray:
+        """/diagnostics: the link's line (bridge_core.link_diagnostic), with the state's rate."""
+        d = bc.link_diagnostic(st, sent)
+        msg = DiagnosticArray()
+        msg.header.stamp = stamp
+        msg.status = [DiagnosticStatus(level=bytes([d.level]), name=f"{self.get_name()}: link",
+                                       message=d.message, hardware_id=self._settings.connection,
+                                       values=[KeyValue(key=k, value=v) for k, v in d.values])]
+        return msg
 
     def _supervise(self) -> None:
         now = self._mono()
