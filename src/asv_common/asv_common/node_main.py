@@ -35,5 +35,11 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], args=None, *,
         if executor is not None:
             executor.shutdown()
         if node is not None:
-            node.destroy_node()
+            try:
+                node.destroy_node()
+            except RuntimeError:
+                if rclpy.ok():
+                    raise
+                # the same race in the teardown after Ctrl-C's context shutdown (the recorder's bag
+                # is closed before its entities go): nothing is left to clean up
         rclpy.try_shutdown()
