@@ -983,12 +983,12 @@ class Run:
                 "started": datetime.now().isoformat(timespec="seconds"), **git_describe()}
         return json.dumps(summary_mod.jsonable(meta), sort_keys=True)
 
-    def _supervise(self, starting: Child | None = None) -> str | None:
+    def _supervise(self, starting: Iterable[Child] = ()) -> str | None:
         """Restart children that exited (not the one being started). Returns a failure or None.
         sim_node after the mission's start is not restarted: a new plant would start the world
         and its clock from zero and forget the collisions before it."""
         for c in self.children:
-            if c is starting or c.alive() or c.stopping:
+            if c in starting or c.alive() or c.stopping:
                 continue
             rc = c.returncode
             if c.name == "sim_node" and self.released:
@@ -1004,35 +1004,53 @@ class Run:
         return None
 
     def _start_all(self, overrides: dict) -> None:
+        """Start the simulator (the MAVLink server the bridge dials), then every other node at once:
+        their imports and DDS discovery overlap instead of adding up. None of them acts before the
+        release (the simulator holds its clock until then), so their start order does not matter."""
         env = child_env(self.domain_id)
-        for spec in self.opts.nodes:
-            own = overrides.get(spec.name, {})
-            cmd = node_command(spec, start_overrides(spec, own, self.opts), namespace=self.opts.namespace)
-            if spec.name == "sim_node" and (self.opts.lockstep or self.opts.rtf > HOLD_RTF):
-                # lockstep: the start waits for our registration; real time: what a restart after the release uses
-                self._sim_run_cmd = node_command(spec, own, namespace=self.opts.namespace)
-            child = Child(spec, cmd, env, self.logs_dir / f"{spec.name}.log")
-            self.children.append(child)
-            t0 = time.monotonic()
-            child.start()
-            self.say(f"started {spec.name} (pid {child.proc.pid}), waiting for it in the ROS graph")
-            while not self.monitor.node_up(spec.name):
-                if self.interrupted:
-                    return
-                if not child.alive():
-                    raise StartError(f"{spec.name} exited with code {child.returncode} before it came up; "
-                                     f"last lines of {child.log_path}:\n{child.log_tail()}")
-                if time.monotonic() - t0 > self.opts.start_timeout_s:
-                    raise StartError(f"{spec.name} did not appear in the ROS graph within "
-                                     f"{self.opts.start_timeout_s:.0f} s; last lines of {child.log_path}:\n"
-                                     f"{child.log_tail()}")
-                failure = self._supervise(starting=child)
-                if failure:
-                    raise StartError(failure)
-                self.monitor.spin_once(0.1)
-            self.say(f"{spec.name} is up ({time.monotonic() - t0:.1f} s)")
+        first = [s for s in self.opts.nodes if s.name == "sim_node"]
+        rest = [s for s in self.opts.nodes if s.name != "sim_node"]
+        for group in (first, rest):
+            if group and not self.interrupted:
+                self._start_group([self._spawn(spec, overrides.get(spec.name, {}), env) for spec in group])
         if self._sim_run_cmd is not None and not self.interrupted:
             self._release_sim()
+
+    def _spawn(self, spec: NodeSpec, own: dict, env: dict) -> Child:
+        cmd = node_command(spec, start_overrides(spec, own, self.opts), namespace=self.opts.namespace)
+        if spec.name == "sim_node" and (self.opts.lockstep or self.opts.rtf > HOLD_RTF):
+            # lockstep: the start waits for our registration; real time: what a restart after the release uses
+            self._sim_run_cmd = node_command(spec, own, namespace=self.opts.namespace)
+        child = Child(spec, cmd, env, self.logs_dir / f"{spec.name}.log")
+        self.children.append(child)
+        child.start()
+        self.say(f"started {spec.name} (pid {child.proc.pid}), waiting for it in the ROS graph")
+        return child
+
+    def _start_group(self, group: list[Child]) -> None:
+        """Wait until every child of ``group`` is in the ROS graph; StartError names the first that
+        exited or did not appear within --start-timeout."""
+        t0 = time.monotonic()
+        waiting = list(group)
+        while waiting and not self.interrupted:
+            for child in list(waiting):
+                if self.monitor.node_up(child.name):
+                    waiting.remove(child)
+                    self.say(f"{child.name} is up ({time.monotonic() - t0:.1f} s)")
+                elif not child.alive():
+                    raise StartError(f"{child.name} exited with code {child.returncode} before it came up; "
+                                     f"last lines of {child.log_path}:\n{child.log_tail()}")
+            if not waiting:
+                break
+            if time.monotonic() - t0 > self.opts.start_timeout_s:
+                late = waiting[0]
+                raise StartError(f"{late.name} did not appear in the ROS graph within "
+                                 f"{self.opts.start_timeout_s:.0f} s; last lines of {late.log_path}:\n"
+                                 f"{late.log_tail()}")
+            failure = self._supervise(starting=group)
+            if failure:
+                raise StartError(failure)
+            self.monitor.spin_once(0.1)
 
     def _release_sim(self) -> None:
         """Start the mission (:func:`release_simulator`), the recorder subscribed first in lockstep."""
