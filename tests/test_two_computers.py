@@ -1,6 +1,6 @@
 """Two computers: the UAV's nodes (uav_flow_sensor, floater_tracker, drift_predictor) in one Linux
 network namespace, the boat's (sim_node with its autopilot, mavlink_bridge, global_planner,
-dwa_controller, tf_publisher, the recorder) in another, joined only by a veth pair whose two
+dwa_controller, the recorder) in another, joined only by a veth pair whose two
 addresses exist only inside those namespaces. DDS discovery crosses the link through
 ROS_STATIC_PEERS (the other side's address; discovery range stays LOCALHOST, no multicast, as over
 a radio link), and the mission works: the boat gets the UAV's map, tracks and predictions, plans
@@ -21,7 +21,7 @@ from mcap.reader import make_reader
 
 REPO = Path(__file__).resolve().parents[1]
 UAV_NODES = "uav_flow_sensor,floater_tracker,drift_predictor"
-BOAT_NODES = "sim_node,mavlink_bridge,global_planner,dwa_controller,tf_publisher"
+BOAT_NODES = "sim_node,mavlink_bridge,global_planner,dwa_controller"
 SIM_TIMEOUT_S = 120.0
 
 

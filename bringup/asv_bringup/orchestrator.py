@@ -4,11 +4,11 @@ the run and writes OUT/summary.json (plain Python and rclpy, no launch).
 One run:
 
 1. parse flags; load the scenario (a bad one is refused before any process starts: exit 2);
-2. start the recorder (unless --no-record), then sim_node, mavlink_bridge, uav_flow_sensor,
-   floater_tracker, drift_predictor, global_planner, dwa_controller, tf_publisher, each as
+2. start the recorder (unless --no-record), then sim_node, then mavlink_bridge, uav_flow_sensor,
+   floater_tracker, drift_predictor, global_planner and dwa_controller together, each as
    ``python -m <module> --ros-args -r __node:=<name> [--params-file bringup/config/<name>.yaml]
    [-p use_sim_time:=true] -p k:=v ...`` in its own process group, output in OUT/logs/<name>.log,
-   waiting until each node shows up in the ROS graph before starting the next;
+   waiting until they show up in the ROS graph (the bridge and the UAV node send the TF tree);
 3. supervise: a child that exits is restarted (same command) up to --max-restarts times --
    except sim_node once the mission has started: the plant (world, clock, collisions) cannot be
    restarted mid-mission honestly, so its death ends the run as failed, with the last mission
@@ -124,7 +124,6 @@ STACK = (
     NodeSpec("drift_predictor", "drift_predictor.predictor_node"),
     NodeSpec("global_planner", "global_planner.node"),
     NodeSpec("dwa_controller", "dwa_controller.node"),
-    NodeSpec("tf_publisher", "asv_bringup.tf_node", lockstep=False),   # /tf from the odometry and the UAV pose
 )
 NODE_ALIASES = {"asv_sim": "sim_node"}
 
@@ -405,7 +404,6 @@ def node_overrides(scenario, opts: RunOptions, metadata_json: str) -> dict[str, 
                            "hull_radius_m": float(scenario.hull_radius_m),
                            "capture_radius_m": float(scenario.capture_radius_m),
                            "arrive_radius_m": float(scenario.arrive_radius_m)},
-        "tf_publisher": {},
         # resume: a restarted recorder continues the run's bag (the run refuses an existing one at its start)
         "recorder": {"output_dir": str(opts.out_dir / "bag"), "metadata_json": metadata_json, "resume": True},
         **({"rerun_viewer": _viewer_parameters(opts)} if opts.viewer else {}),
@@ -419,8 +417,7 @@ def node_overrides(scenario, opts: RunOptions, metadata_json: str) -> dict[str, 
 
 
 def lockstep_participants(opts: RunOptions) -> list[str]:
-    """The nodes that take part in lockstep: every stack node but the simulator (it coordinates)
-    and the listeners (tf_publisher)."""
+    """The nodes that take part in lockstep: every stack node but the simulator (it coordinates)."""
     return [n.name for n in opts.nodes if n in STACK and n.lockstep and n.name != "sim_node"]
 
 
@@ -1004,13 +1001,15 @@ class Run:
         return None
 
     def _start_all(self, overrides: dict) -> None:
-        """Start the simulator (the MAVLink server the bridge dials), then every other node at once:
-        their imports and DDS discovery overlap instead of adding up. None of them acts before the
-        release (the simulator holds its clock until then), so their start order does not matter."""
+        """Start the recorder and the simulator (the MAVLink server the bridge dials) one by one,
+        then every other node at once: their imports and DDS discovery overlap instead of adding
+        up. None of them acts before the release (the simulator holds its clock until then), so
+        their order does not matter."""
         env = child_env(self.domain_id)
-        first = [s for s in self.opts.nodes if s.name == "sim_node"]
-        rest = [s for s in self.opts.nodes if s.name != "sim_node"]
-        for group in (first, rest):
+        names = [s.name for s in self.opts.nodes]
+        split = names.index("sim_node") + 1 if "sim_node" in names else 0
+        first, rest = self.opts.nodes[:split], self.opts.nodes[split:]
+        for group in [[spec] for spec in first] + [rest]:
             if group and not self.interrupted:
                 self._start_group([self._spawn(spec, overrides.get(spec.name, {}), env) for spec in group])
         if self._sim_run_cmd is not None and not self.interrupted:

@@ -149,7 +149,7 @@ def test_lockstep_overrides(tmp_path):
     opts, scenario = _opts(tmp_path, DEFAULT_SCENARIO, "--lockstep")
     assert opts.lockstep and opts.rtf == 0.0
     ov = orch.node_overrides(scenario, opts, "{}")
-    participants = [n.name for n in orch.STACK if n.name not in ("sim_node", "tf_publisher")]
+    participants = [n.name for n in orch.STACK if n.name != "sim_node"]
     for name in participants:
         assert ov[name]["lockstep"] is True, name
         assert ov[name]["start_type_description_service"] is False, name
@@ -159,7 +159,7 @@ def test_lockstep_overrides(tmp_path):
     assert sim["lockstep"] is True and sim["lockstep_gates"] == ["/run_all"] and sim["lockstep_max_rtf"] == 0.0
     assert sim["lockstep_participants"] == ["/" + n for n in participants]
     assert sim["lockstep_mavlink_clients"] == 1
-    assert "lockstep" not in ov["recorder"] and "lockstep" not in ov["tf_publisher"]   # they only listen
+    assert "lockstep" not in ov["recorder"]   # it only listens
     # lockstep nodes take the barriers' time, not /clock
     dwa = next(n for n in orch.STACK if n.name == "dwa_controller")
     cmd = orch.node_command(dwa, ov["dwa_controller"], python="PY", config_dir=tmp_path)

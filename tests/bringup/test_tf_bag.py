@@ -55,7 +55,7 @@ def test_short_run_bag_has_the_tf_tree(domain_id, tmp_path):
     last = {st.name: st for st in diagnostics[-1].status}
     assert set(last) == {f"run_all: {n}" for n in ("recorder", "sim_node", "mavlink_bridge", "uav_flow_sensor",
                                                    "floater_tracker", "drift_predictor", "global_planner",
-                                                   "dwa_controller", "tf_publisher")}, sorted(last)
+                                                   "dwa_controller")}, sorted(last)
     assert all(st.level == 0 and st.message == "running" for st in last.values()), last
 
     edges = {(t.header.frame_id, t.child_frame_id) for m in tf for t in m.transforms}

@@ -158,6 +158,9 @@ class BridgeSettings:
     max_lateral_mps: float = field(default=0.0, metadata=spec(
         "lateral speed limit [m/s]; a boat cannot strafe and Rover adds vy to the speed", 0.0, 20.0))
     max_yaw_rate_rps: float = field(default=1.5, metadata=spec("yaw rate limit [rad/s]", 0.0, 10.0))
+    publish_tf: bool = field(default=True, metadata=spec(
+        "send map -> odom -> base_link on /tf with every odometry message (as mavros' local_position/tf/send)",
+        read_only=True))
     auto_arm: bool = field(default=False, metadata=spec(
         "once per mission start (the bridge's start) set GUIDED and arm, retrying until acknowledged; "
         "never over a HOLD or a failsafe, never again after a reconnect (AutoArmSequence)"))

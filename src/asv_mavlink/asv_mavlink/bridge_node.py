@@ -3,7 +3,8 @@
 Subscribes ``/asv/cmd_vel`` (geometry_msgs/TwistStamped, base_link FLU), re-sends the latest fresh
 command as SET_POSITION_TARGET_LOCAL_NED (MAV_FRAME_BODY_NED) at ``cmd_rate_hz``; publishes
 ``/asv/odom`` (nav_msgs/Odometry, map ENU / base_link FLU) from LOCAL_POSITION_NED + ATTITUDE and
-``/asv/state`` (asv_uav_msgs/VehicleState, frame base_link) at ``state_rate_hz`` and on change.
+``/asv/state`` (asv_uav_msgs/VehicleState, frame base_link) at ``state_rate_hz`` and on change;
+with each odometry message ``map -> odom -> base_link`` on ``/tf`` (``publish_tf``, asv_common.tf_ros).
 Services ``/asv/arm`` (SetBool), ``/asv/set_guided`` and ``/asv/hold`` (Trigger) send the command
 and await its COMMAND_ACK (coroutine callbacks: the single-threaded executor goes on meanwhile).
 
@@ -50,12 +51,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.task import Future
 from std_srvs.srv import SetBool, Trigger
 
-from asv_common import qos
+from asv_common import qos, tf
 from asv_common.lockstep import MAVLINK_KEY, MAVLINK_SYNC_KEY, LockstepNode
 from asv_common.mavlink_signing import read_key_file, signing_timestamp_now
 from asv_common.node_main import run_node
 from asv_common.params import SettingsBinding
-from asv_common.timeutil import from_sec, now_sec
+from asv_common.tf_ros import TfBroadcaster
+from asv_common.timeutil import from_sec, now_sec, to_sec
 from asv_common.validate import RejectCounter, check_header, finite
 from asv_uav_msgs.msg import VehicleState
 
@@ -134,10 +136,13 @@ class MavlinkBridgeNode(LockstepNode):
         self._last_state_key = None
         self._origin_ok: bool | None = None
         self._rejects = RejectCounter(self.get_logger(), NODE_NAME)
+        self._hb_sent_s: float | None = None       # node clock of the last GCS heartbeat timer call
+        self._hb_sent_mono = time.monotonic()
 
         self._odom_pub = self.create_publisher(Odometry, "asv/odom", qos.STATE)
         self._state_pub = self.create_publisher(VehicleState, "asv/state", qos.STATE)
         self._diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", qos.STATE)
+        self._tf = TfBroadcaster(self, self._rejects, publish=self._publish) if s.publish_tf else None
         work = MutuallyExclusiveCallbackGroup()
         services = ReentrantCallbackGroup()
         self.create_subscription(TwistStamped, "asv/cmd_vel", self._on_cmd_vel, qos.COMMAND,
@@ -469,6 +474,8 @@ class MavlinkBridgeNode(LockstepNode):
         t.linear.x, t.linear.y, t.linear.z = o.linear
         t.angular.x, t.angular.y, t.angular.z = o.angular
         self._publish(self._odom_pub, m)
+        if self._tf is not None:
+            self._tf.send_pose("odometry", tf.boat_transforms, to_sec(stamp), m.pose.pose)
 
     # --- timers ----------------------------------------------------------------------------------
     def _heartbeat(self, mav) -> None:
@@ -476,17 +483,20 @@ class MavlinkBridgeNode(LockstepNode):
 
     def _send_gcs_heartbeat(self) -> None:
         self._hb_sent_s = self.get_clock().now().nanoseconds * 1e-9
+        self._hb_sent_mono = time.monotonic()
         self._write("HEARTBEAT", self._heartbeat)
 
     def _heartbeat_watchdog(self) -> None:
         """Real time: the heartbeat's sim-time timer can stall when /clock restarts from zero (a
-        restarted simulator), and then the vehicle's GCS failsafe trips. When the node clock went
-        back, or two periods passed without a heartbeat, the timer restarts and one goes out now."""
-        last = getattr(self, "_hb_sent_s", None)
+        restarted simulator) or stops, and then the vehicle's GCS failsafe trips. When the node
+        clock went back, two periods of it passed without a heartbeat, or one period of wall time
+        did (a clock that stands still), the timer restarts and one goes out now."""
+        last = self._hb_sent_s
         if self.lockstep or last is None:
             return
         now_s = self.get_clock().now().nanoseconds * 1e-9
-        if now_s < last - 1e-6 or now_s - last > 2.0 / self._settings.gcs_heartbeat_hz:
+        period_s = 1.0 / self._settings.gcs_heartbeat_hz
+        if now_s < last - 1e-6 or now_s - last > 2.0 * period_s or time.monotonic() - self._hb_sent_mono > period_s:
             self._rate_timers["gcs_heartbeat_hz"].reset()
             self._send_gcs_heartbeat()
 

@@ -1,7 +1,8 @@
 """uav_flow_sensor node: the simulated UAV (survey flight, radar, camera, water map).
 
 Publishes (see docs/ARCHITECTURE.md): /uav/pose (VIEW: reliable), /uav/flow_samples (STATE),
-/uav/detections (STATE), /uav/water_map and /map (LATCHED), /uav/survey_status (LATCHED).
+/uav/detections (STATE), /uav/water_map and /map (LATCHED), /uav/survey_status (LATCHED); with each
+pose ``map -> uav_base_link`` on /tf and the camera once on /tf_static (``publish_tf``, asv_common.tf_ros).
 Service /uav/survey (std_srvs/Trigger, for operators) and topic /uav/survey_request
 (asv_uav_msgs/SurveyRequest, from the planner) request a re-survey. Reads /sim/floaters (truth) for the
 camera; the radar reads the scenario's true flow model. Sim time throughout.
@@ -36,11 +37,13 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from asv_common import tf
 from asv_common.lockstep import LockstepNode
 from asv_common.node_main import run_node
 from asv_common.params import SettingsBinding
 from asv_common.qos import COMMAND, LATCHED, STATE, VIEW
 from asv_common.spec import require, spec
+from asv_common.tf_ros import TfBroadcaster
 from asv_common.timeutil import from_sec, now_sec, to_sec
 from asv_common.validate import RejectCounter, check_header, finite
 from asv_common.frames import yaw_to_quaternion
@@ -59,6 +62,8 @@ class UavNodeSettings:
     tick_rate_hz: float = field(default=10.0, metadata=spec("main timer rate [Hz, sim time]", 1.0, 100.0, read_only=True))
     pose_rate_hz: float = field(default=5.0, metadata=spec("/uav/pose rate [Hz, sim time]", 0.1, 100.0))
     truth_max_age_s: float = field(default=2.0, metadata=spec("oldest /sim/floaters the camera uses [s]", 0.1, 60.0))
+    publish_tf: bool = field(default=True, metadata=spec(
+        "send map -> uav_base_link on /tf with every /uav/pose and the camera on /tf_static", read_only=True))
 
     def __post_init__(self) -> None:
         for name in ("tick_rate_hz", "pose_rate_hz", "truth_max_age_s"):
@@ -121,6 +126,7 @@ class UavFlowSensorNode(LockstepNode):
 
         self._rejects = RejectCounter(self.get_logger(), "uav_flow_sensor")
         self._pub_pose = self.create_publisher(PoseStamped, "uav/pose", VIEW)
+        self._tf = TfBroadcaster(self, self._rejects, tf.STATIC_TRANSFORMS) if self._node.settings.publish_tf else None
         self._pub_samples = self.create_publisher(FlowSampleArray, "uav/flow_samples", STATE)
         self._pub_detections = self.create_publisher(FloaterDetectionArray, "uav/detections", STATE)
         self._pub_water = self.create_publisher(WaterMap, "uav/water_map", LATCHED)
@@ -288,6 +294,8 @@ class UavFlowSensorNode(LockstepNode):
         msg.pose.orientation.x, msg.pose.orientation.y = qx, qy
         msg.pose.orientation.z, msg.pose.orientation.w = qz, qw
         self._pub_pose.publish(msg)
+        if self._tf is not None:
+            self._tf.send_pose("uav pose", tf.uav_transforms, now, msg.pose)
 
     def _camera_frame(self, now: float) -> None:
         if now < self._next_frame_s or self._truth is None:
