@@ -45,8 +45,7 @@ def _typed(old, text: str):
 def build_settings(assignments: list[str], planner: str) -> LoopSettings:
     """--set group.name=value: group is node, dwa, segments, progress or critics.<critic> (the
     controller's), planner, rrt or order (the planner's), or prediction."""
-    s = LoopSettings.from_config()
-    s = dataclasses.replace(s, planner=dataclasses.replace(s.planner, variant=planner))
+    s = LoopSettings.from_config().with_variant(planner)
     groups = s.controller.groups()
     for a in assignments:
         key, sep, value = a.partition("=")

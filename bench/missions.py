@@ -22,8 +22,15 @@ clearance (hull to reef or moving obstacle, over every run), median prediction e
 collection time (every run). ``--json PATH`` writes {scenario: {"<predict>/<planner>": {"runs": n,
 "successes": k, "success_rate": x, "success_ci95": [low, high], "collected": n, "total": n,
 "contacts": n, "no_summary": n, "mission_time_s_median": x, "path_length_m_median": x,
-"min_clearance_m_min": x, "prediction_error_m_median": x}}} (null where no run gave the number),
+"min_clearance_m_min": x, "prediction_error_m_median": x, "oracle_successes": n,
+"time_vs_oracle_median": x, "path_vs_oracle_median": x}}} (null where no run gave the number),
 the summary rows under their names; ``--markdown PATH`` writes the table as Markdown (for the README).
+
+The oracle (``--oracle``, default on): each scenario, seed and planner also runs once in the
+closed-loop harness (asv_bringup.closed_loop.oracle: the same planner and controller cores with the
+true floater futures and current, no perception, no latency; kept in
+``<--out>/<scenario>/oracle_<planner>/seed<K>.json``); the table gives its successes and the
+medians of mission time and path length over the oracle's, over the runs where both succeeded.
 
     python3 bench/missions.py [--scenarios uniform_0p10 vortex random:0-49] [--modes field/improved none/improved]
                               [--seeds 0 1 2 | --n-seeds 3] [--no-lockstep [--rtf 2]] [--no-record]
@@ -53,13 +60,13 @@ import socket  # noqa: E402
 import subprocess  # noqa: E402
 import threading  # noqa: E402
 import time  # noqa: E402
-from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait  # noqa: E402
+from dataclasses import dataclass, replace  # noqa: E402
 from datetime import datetime  # noqa: E402
 
 from asv_bringup import mission_stats as ms  # noqa: E402
 from asv_bringup.random_scenario import generate, random_seed  # noqa: E402
-from asv_world.scenario import SCENARIO_DIR, load_scenario  # noqa: E402
+from asv_world.scenario import SCENARIO_DIR, load_scenario, resolve_scenario  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 RUN_ALL = REPO / "bringup" / "run_all.py"
@@ -128,8 +135,8 @@ def run_dir(out_root: Path, folder: str, predict: str, planner: str, seed: int) 
 class Runner:
     """Starts run_all.py processes; stop() forwards Ctrl-C to the running ones."""
 
-    def __init__(self, rtf: float | None, lockstep: bool, record: bool = True) -> None:
-        self.rtf, self.lockstep, self.record = rtf, lockstep, record
+    def __init__(self, rtf: float | None, lockstep: bool, record: bool = True, resume: bool = False) -> None:
+        self.rtf, self.lockstep, self.record, self.resume = rtf, lockstep, record, resume
         self._live: set[subprocess.Popen] = set()
         self._lock = threading.Lock()
         self.stopping = False
@@ -143,7 +150,14 @@ class Runner:
 
     def run_one(self, scenario: str, predict: str, planner: str, seed: int, out: Path,
                 wall_budget_s: float) -> tuple[dict | None, int | None, float, str]:
-        """One run_all.py run. Returns (summary or None, exit code or None, wall s, note)."""
+        """One run_all.py run. Returns (summary or None, exit code or None, wall s, note). With
+        ``resume``, a run folder that already holds a summary.json is read instead."""
+        if self.resume and (out / "summary.json").is_file():
+            try:
+                return json.loads((out / "summary.json").read_text()), 0, 0.0, "read from an earlier bench"
+            except json.JSONDecodeError:
+                pass
+            # unreadable: run_all.py refuses the folder, so the run counts as failed with its reason
         out.mkdir(parents=True, exist_ok=True)
         cmd = [sys.executable, str(RUN_ALL), "--scenario", scenario, "--seed", str(seed), "--predict", predict,
                "--planner", planner, "--out", str(out), "--mavlink-port", str(free_port())]
@@ -186,6 +200,39 @@ class Runner:
             return None, rc, wall, "summary.json unreadable"
 
 
+def oracle_path(out_root: Path, folder: str, planner: str, seed: int) -> Path:
+    return out_root / folder / f"oracle_{planner}" / f"seed{seed}.json"
+
+
+def run_oracle(job: tuple[str, str, int, str]) -> dict:
+    """One oracle run (asv_bringup.closed_loop.oracle), in a worker process; kept in its JSON file,
+    which a later bench into the same --out reads instead of running it again."""
+    from asv_bringup.closed_loop import oracle
+    arg, planner, seed, path = job
+    p = Path(path)
+    if p.is_file():
+        return json.loads(p.read_text())
+    rnd = random_seed(arg)
+    scenario = generate(rnd) if rnd is not None else load_scenario(resolve_scenario(arg))
+    res = oracle(scenario, seed, planner)
+    result = ms.oracle_result(res.success, res.mission.elapsed_s, res.mission.distance_travelled_m)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(json.dumps(result) + "\n")
+    return result
+
+
+def add_oracles(rows: list[ms.RunResult], jobs, out_root: Path, n_jobs: int) -> list[ms.RunResult]:
+    """Every row with the oracle of its scenario, seed and planner (one oracle per such triple,
+    shared by the modes that differ only in the prediction)."""
+    infos = {info.label: info for info, *_ in jobs}
+    keys = sorted({(r.scenario, r.mode.split("/")[1], r.seed) for r in rows})
+    work = [(infos[s].arg, pl, k, str(oracle_path(out_root, infos[s].folder, pl, k))) for s, pl, k in keys]
+    print(f"[missions] {len(work)} oracle runs (closed-loop harness: true futures, no latency)", flush=True)
+    with ProcessPoolExecutor(max_workers=n_jobs) as pool:
+        found = dict(zip(keys, pool.map(run_oracle, work)))
+    return [replace(r, oracle=found[(r.scenario, r.mode.split("/")[1], r.seed)]) for r in rows]
+
+
 def describe(summary: dict | None) -> str:
     if summary is None:
         return "FAIL (no summary)"
@@ -213,6 +260,12 @@ def parse_args(argv):
     p.add_argument("--record", action=argparse.BooleanOptionalAction, default=True,
                    help="record each run's bag (default: on; the prediction-error column needs it)")
     p.add_argument("--jobs", type=int, default=1, metavar="N", help="runs at the same time (default 1)")
+    p.add_argument("--resume", action="store_true",
+                   help="--out holds an earlier bench of these runs: read the runs that have a summary.json, "
+                        "run only the others")
+    p.add_argument("--oracle", action=argparse.BooleanOptionalAction, default=True,
+                   help="also run each scenario, seed and planner in the closed-loop harness with the true "
+                        "floater futures and no latency, and report time and path over the oracle's (default: on)")
     p.add_argument("--out", type=Path, default=None,
                    help="bench folder (default runs/bench-missions-<YYYYmmdd-HHMMSS>)")
     p.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the table as JSON")
@@ -237,7 +290,7 @@ def main(argv=None) -> int:
     jobs = plan_jobs(infos, modes, seed_list)
     dirs = [run_dir(out_root, info.folder, pr, pl, k) for info, pr, pl, k in jobs]
     used = [d for d in dirs if (d / "summary.json").exists() or (d / "bag").exists()]
-    if used:        # run_all.py would refuse them and their old summary.json would count as this run's
+    if used and not args.resume:   # run_all.py would refuse them and their old summary.json would count as this run's
         p.error(f"{len(used)} run folder(s) under {out_root} already hold a run (e.g. {used[0]}): choose another --out")
     if args.jobs > 1 and not lockstep:
         print(f"[missions] warning: --jobs {args.jobs} without lockstep: the runs share the cores in real-time "
@@ -245,14 +298,19 @@ def main(argv=None) -> int:
     pace = ("lockstep" + (f", rtf cap {rtf:g}" if rtf else "")) if lockstep else f"real time at rtf {rtf:g}"
     print(f"[missions] {len(jobs)} runs ({len(infos)} scenarios x {len(modes)} modes x {len(seed_list)} seeds) "
           f"in {pace}, {args.jobs} at a time, into {out_root}", flush=True)
-    rows, interrupted = run_all_jobs(jobs, dirs, Runner(rtf, lockstep, args.record), args.jobs)
+    rows, interrupted = run_all_jobs(jobs, dirs, Runner(rtf, lockstep, args.record, resume=args.resume), args.jobs)
+    if args.oracle and rows and not interrupted:
+        rows = add_oracles(rows, jobs, out_root, args.jobs)
     table = ms.aggregate(rows)
     print(ms.format_table(table))
     note = (f"{len(rows)} runs, seeds {seed_list}, {pace}; success = all "
             f"floaters collected, final target reached, no collision; 95 % CI: Wilson score interval (ALL rows: the "
             f"runs of every scenario pooled); contacts = runs with a collision; time and path: medians over the "
             f"successful runs; min clearance = smallest hull clearance to a reef or moving obstacle; pred. err = "
-            f"median distance at collection time between the prediction made >= 10 s before and the truth.")
+            f"median distance at collection time between the prediction made >= 10 s before and the truth; "
+            f"oracle: the closed-loop harness (same planner and controller, true floater futures and current, no "
+            f"perception, no latency) on the same scenario, seed and planner: oracle ok = its successes, "
+            f"time/oracle and path/oracle = median ratios over the runs where both succeeded.")
     if args.json:
         args.json.write_text(json.dumps(ms.table_json(table), indent=2) + "\n")
         print(f"[missions] wrote {args.json}")

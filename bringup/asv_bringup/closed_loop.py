@@ -84,6 +84,10 @@ class LoopSettings:
         base.update(overrides)
         return cls(**base)
 
+    def with_variant(self, variant: str) -> "LoopSettings":
+        """The same settings with the planner's variant (``improved`` or ``rrt_star``)."""
+        return dataclasses.replace(self, planner=dataclasses.replace(self.planner, variant=variant))
+
     def for_scenario(self, scenario: Scenario, seed: int) -> "LoopSettings":
         """With what the orchestrator passes the planner and the controller for this scenario and
         seed (parameters given on the command line win over the parameter files)."""
@@ -277,3 +281,11 @@ class ClosedLoop:
     def _finished(self) -> bool:
         w = self.world
         return w.remaining == 0 and w.final_target_reached
+
+
+def oracle(scenario: Scenario, seed: int, variant: str) -> LoopResult:
+    """The oracle of a node-graph mission: this loop with the nodes' parameter files, the planner
+    ``variant``, the same scenario and seed. It knows the floaters' true futures and the true
+    current and plans without latency, so the graph's mission time and path length over the
+    oracle's measure what perception, prediction and latency cost (``bench/missions.py``)."""
+    return ClosedLoop(scenario, seed=seed, settings=LoopSettings.from_config().with_variant(variant)).run()

@@ -34,6 +34,7 @@ class RunResult:
     seed: int
     summary: dict | None           # summary.json; None: the run gave none (crash, over budget)
     floaters: int                  # floaters of the scenario (counted as not collected without a summary)
+    oracle: dict | None = None     # the oracle's run of the same scenario, seed and planner (oracle_result)
 
 
 @dataclass(frozen=True)
@@ -50,6 +51,9 @@ class CellStats:
     path_length_m_median: float | None    # over the successful runs
     min_clearance_m_min: float | None     # over every run with a summary
     prediction_error_m_median: float | None
+    time_vs_oracle_median: float | None = None    # mission time / the oracle's, runs where both succeeded
+    path_vs_oracle_median: float | None = None    # path length / the oracle's, the same runs
+    oracle_successes: int | None = None           # runs whose oracle succeeded (None: no oracle)
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -72,6 +76,26 @@ def _median(xs: Iterable) -> float | None:
     return statistics.median(v) if v else None
 
 
+def oracle_result(success: bool, mission_time_s: float, path_length_m: float) -> dict:
+    """What a run's oracle contributes: the closed-loop harness (asv_bringup.closed_loop: the same
+    planner and controller cores with the true floater futures and current, no perception, no
+    latency) on the same scenario, seed and planner."""
+    return {"success": bool(success), "mission_time_s": float(mission_time_s), "path_length_m": float(path_length_m)}
+
+
+def _ratios(runs: Sequence[RunResult], key: str) -> list[float]:
+    """summary[key] / oracle[key] of every run where both succeeded."""
+    out = []
+    for r in runs:
+        if r.summary is None or r.oracle is None or r.summary.get("success") is not True \
+                or not r.oracle.get("success"):
+            continue
+        num, den = r.summary.get(key), r.oracle.get(key)
+        if num is not None and den is not None and float(den) > 0.0:
+            out.append(float(num) / float(den))
+    return out
+
+
 def cell_stats(runs: Sequence[RunResult]) -> CellStats:
     s = [r.summary for r in runs if r.summary is not None]
     good = [x for x in s if x.get("success") is True]
@@ -85,7 +109,11 @@ def cell_stats(runs: Sequence[RunResult]) -> CellStats:
         mission_time_s_median=_median(x.get("mission_time_s") for x in good),
         path_length_m_median=_median(x.get("path_length_m") for x in good),
         min_clearance_m_min=min(clear) if clear else None,
-        prediction_error_m_median=_median(x.get("prediction_error_m_median") for x in s))
+        prediction_error_m_median=_median(x.get("prediction_error_m_median") for x in s),
+        time_vs_oracle_median=_median(_ratios(runs, "mission_time_s")),
+        path_vs_oracle_median=_median(_ratios(runs, "path_length_m")),
+        oracle_successes=(sum(1 for r in runs if r.oracle and r.oracle.get("success"))
+                          if any(r.oracle is not None for r in runs) else None))
 
 
 def summary_groups(scenarios: Iterable[str]) -> dict[str, set[str]]:
@@ -120,7 +148,7 @@ def table_json(table: dict[str, dict[str, CellStats]]) -> dict:
 
 
 COLUMNS = ("scenario", "mode", "runs", "success", "95 % CI", "collected", "contacts", "time [s]", "path [m]",
-           "min clear. [m]", "pred. err [m]")
+           "min clear. [m]", "pred. err [m]", "oracle ok", "time/oracle", "path/oracle")
 
 
 def _f(v: float | None, digits: int = 2) -> str:
@@ -135,7 +163,9 @@ def table_rows(table: dict[str, dict[str, CellStats]]) -> list[list[str]]:
             ci = "-" if st.success_ci95 is None else f"{100 * st.success_ci95[0]:.0f}-{100 * st.success_ci95[1]:.0f} %"
             rows.append([scen, mode, str(st.runs), rate, ci, f"{st.collected}/{st.total}", str(st.contacts),
                          _f(st.mission_time_s_median, 1), _f(st.path_length_m_median, 1),
-                         _f(st.min_clearance_m_min), _f(st.prediction_error_m_median)])
+                         _f(st.min_clearance_m_min), _f(st.prediction_error_m_median),
+                         "-" if st.oracle_successes is None else f"{st.oracle_successes}/{st.runs}",
+                         _f(st.time_vs_oracle_median), _f(st.path_vs_oracle_median)])
     return rows
 
 

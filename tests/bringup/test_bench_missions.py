@@ -58,3 +58,20 @@ def test_bad_entries_are_refused_before_any_run(tmp_path):
                            text=True, timeout=120, cwd=REPO)
         assert r.returncode == 2, (args, r.stderr)
         assert not (tmp_path / "b").exists()
+
+
+def test_resume_reads_finished_runs_and_oracles_are_kept(missions, tmp_path):
+    """--resume reads a run folder's summary.json instead of running it; an oracle file is read,
+    not recomputed (both are what a resumed bench relies on)."""
+    out = tmp_path / "static" / "field_improved" / "seed0"
+    out.mkdir(parents=True)
+    (out / "summary.json").write_text('{"success": true, "collected": 3, "total": 3}')
+    runner = missions.Runner(None, True, record=False, resume=True)
+    summary, rc, wall, note = runner.run_one("static", "field", "improved", 0, out, wall_budget_s=1.0)
+    assert summary == {"success": True, "collected": 3, "total": 3} and rc == 0 and "earlier bench" in note
+    path = missions.oracle_path(tmp_path, "static", "improved", 0)
+    path.parent.mkdir(parents=True)
+    path.write_text('{"success": true, "mission_time_s": 50.0, "path_length_m": 20.0}')
+    assert missions.run_oracle(("static", "improved", 0, str(path))) == \
+        {"success": True, "mission_time_s": 50.0, "path_length_m": 20.0}
+

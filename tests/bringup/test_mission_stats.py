@@ -76,6 +76,33 @@ def test_cell_without_successes_has_no_medians_but_an_interval():
     assert st.mission_time_s_median is None and st.path_length_m_median is None
 
 
+def test_oracle_ratios_over_runs_where_both_succeeded():
+    orc = ms.oracle_result
+    runs = [ms.RunResult("static", "field/improved", 0, summary(True, 5, 5, time_s=80.0, path_m=30.0), 5,
+                         orc(True, 64.0, 25.0)),                     # 1.25, 1.2
+            ms.RunResult("static", "field/improved", 1, summary(True, 5, 5, time_s=60.0, path_m=33.0), 5,
+                         orc(True, 60.0, 30.0)),                     # 1.0, 1.1
+            ms.RunResult("static", "field/improved", 2, summary(True, 5, 5, time_s=99.0, path_m=40.0), 5,
+                         orc(True, 45.0, 20.0)),                     # 2.2, 2.0
+            ms.RunResult("static", "field/improved", 3, summary(True, 5, 5, time_s=70.0, path_m=30.0), 5,
+                         orc(False, 10.0, 5.0)),                     # the oracle failed: no ratio
+            ms.RunResult("static", "field/improved", 4, summary(False, 4, 5, time_s=90.0, path_m=30.0), 5,
+                         orc(True, 10.0, 5.0)),                      # the run failed: no ratio
+            ms.RunResult("static", "field/improved", 5, None, 5, orc(True, 10.0, 5.0))]
+    st = ms.cell_stats(runs)
+    assert st.oracle_successes == 5
+    assert st.time_vs_oracle_median == pytest.approx(1.25)
+    assert st.path_vs_oracle_median == pytest.approx(1.2)
+    line = next(r for r in ms.table_rows({"static": {"field/improved": st}}))
+    assert line[-3:] == ["5/6", "1.25", "1.20"]
+
+
+def test_cells_without_oracle_say_so():
+    st = ms.cell_stats(CELL)
+    assert st.oracle_successes is None and st.time_vs_oracle_median is None and st.path_vs_oracle_median is None
+    assert ms.table_rows({"static": {"field/improved": st}})[0][-3:] == ["-", "-", "-"]
+
+
 def _rows():
     rows = list(CELL)
     for seed in range(6):

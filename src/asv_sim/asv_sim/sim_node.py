@@ -37,6 +37,7 @@ from geometry_msgs.msg import Point, Vector3
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 
 from asv_common import lockstep, qos
@@ -376,8 +377,9 @@ class SimNode(Node):
         tick.due = list(bar.due)
         tick.topics = list(bar.announced)
         tick.counts = list(bar.announced.values())
+        raw = serialize_message(tick)       # once for every due node (each publish would convert it again)
         for name in bar.due:
-            self._tick_publisher(name).publish(tick)
+            self._tick_publisher(name).publish(raw)
         self._ls_wait_wall = self._ls_opened_wall = time.monotonic()
         return True
 
