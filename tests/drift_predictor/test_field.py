@@ -229,3 +229,33 @@ def test_table_is_bilinear_inside_and_far_or_exact_outside(far_known):
         np.testing.assert_allclose(got[is_in], _bilinear_fn(pts[is_in]), rtol=0.0, atol=1e-12)
         want_out = np.tile(far, (int(np.sum(~is_in)), 1)) if far_known else _bilinear_fn(pts[~is_in])
         np.testing.assert_array_equal(got[~is_in], want_out)
+
+
+def _wavy_fn(pts):
+    """Three columns no bilinear table reproduces (rounding shows in every lookup)."""
+    x, y = pts[:, 0], pts[:, 1]
+    return np.column_stack([np.sin(1.3 * x) * np.cos(0.7 * y), np.exp(-0.1 * (x * x + y * y)), 0.01 * x - y])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_table_lookup_is_the_shared_bilinear_grid_to_the_last_bit(seed):
+    from asv_common.geometry import BilinearGrid
+    from drift_predictor.field import _Table
+    rng = np.random.default_rng(seed)
+    lo = rng.uniform(-5.0, 0.0, 2)
+    hi = lo + rng.uniform(0.6, 8.0, 2)
+    tab = _Table(lo, hi, float(rng.uniform(0.1, 0.5)), _wavy_fn, np.zeros(3), np.full(3, np.inf))
+    sp = tab.spec
+    ref = BilinearGrid((sp.origin_x, sp.origin_y), sp.resolution_m,
+                       tab.values.reshape(sp.height, sp.width, 3), offset=0.5)
+    upper = np.array([sp.width, sp.height]) - 1.0
+    nodes = np.vstack([rng.uniform(0.0, upper, (200, 2)), [0.0, 0.0], upper, [0.0, upper[1]], [upper[0], 0.0],
+                       upper - 1e-12, [upper[0] - 1e-12, 0.0], [0.0, upper[1] - 1e-12],
+                       np.floor(rng.uniform(0.0, upper, (20, 2)))])        # grid coordinates, cell centres at integers
+    pts = np.array([sp.origin_x, sp.origin_y]) + (nodes + 0.5) * sp.resolution_m
+    g = (pts - np.array([sp.origin_x, sp.origin_y])) / sp.resolution_m - 0.5     # the table's own coordinates
+    keep = np.all((g >= 0.0) & (g <= upper), axis=1)
+    assert np.count_nonzero(keep) >= 200 and np.any(keep[200:])                  # some on the edges
+    for layout in (pts[keep], np.asfortranarray(pts[keep]), pts[keep][::2]):
+        g = (layout - np.array([sp.origin_x, sp.origin_y])) / sp.resolution_m - 0.5
+        np.testing.assert_array_equal(tab(layout), ref.at_nodes(g))

@@ -455,10 +455,19 @@ class _ComponentFit:
     a_inv_sqrt: np.ndarray      # (p, p) S with S S^T = (H^T K^-1 H)^-1, the coefficients' covariance
 
 
+_all = np.logical_and.reduce     # ndarray.all without its Python wrapper (the lookup's hot path)
+
+
 class _Table:
     """Bilinear lookup of per-point values (C columns) tabulated on a grid over [lo, hi] (at most
     _MAX_CELLS a side). Outside the grid: ``far`` when every border value is within ``tol`` of it
-    (the quantity has reached its far-field value), else the exact function."""
+    (the quantity has reached its far-field value), else the exact function.
+
+    The lookup is the arithmetic of ``asv_common.geometry.BilinearGrid`` (the same values to the
+    last bit, tested), on a layout for the integration's hot path: column k of ``_planes`` holds
+    the four corner values of stencil k (lower-left node (i, j), i + j (width - 1)), so a lookup
+    is one gather and a few whole-array operations along the points (the result is the (N, C)
+    transpose of a (C, N) array)."""
     _MAX_CELLS = 200
 
     def __init__(self, lo, hi, res_m: float, exact, far: np.ndarray, tol: np.ndarray) -> None:
@@ -474,32 +483,41 @@ class _Table:
         self.exact = exact
         w, h = self.spec.width, self.spec.height
         self._origin = np.array([self.spec.origin_x, self.spec.origin_y])
+        self._res = self.spec.resolution_m
         self._upper = np.array([w - 1.0, h - 1.0])              # the last cell centres
-        self._grid = BilinearGrid(self._origin, self.spec.resolution_m, v, offset=0.5)
+        self._last_cell = np.array([w - 2, h - 2])              # the last stencil's lower-left node
+        self._strides = np.array([1, w - 1])                    # stencil (i, j) -> its column in _planes
+        c = v.shape[2]
+        planes = np.empty((2, 2, c, h - 1, w - 1))              # [dj, di, channel, j, i] = node (i + di, j + dj)
+        for dj in (0, 1):
+            for di in (0, 1):
+                planes[dj, di] = np.moveaxis(v[dj: h - 1 + dj, di: w - 1 + di], 2, 0)
+        self._planes = planes.reshape(2, 2, c, (h - 1) * (w - 1))
         self._far_row = None if self.far is None else np.asarray(self.far, dtype=float).reshape(1, -1)
 
     def __call__(self, pts: np.ndarray) -> np.ndarray:
-        # Called four times per RK4 step on a few dozen points, most of them often outside the
+        # Called four times per RK4 step on a few dozen points, some of them often outside the
         # table (floaters far from the readings so far): the number of numpy operations is what
         # costs. Points outside are moved onto the table and then replaced by ``far``.
-        sp = self.spec
-        g = (pts - self._origin) / sp.resolution_m - 0.5                   # (N, 2) grid coordinates
+        g = (pts - self._origin) / self._res - 0.5                         # (N, 2) grid coordinates
         ok = (g >= 0.0) & (g <= self._upper)                               # NaN: outside
+        if _all(ok, axis=None):
+            return self._bilinear(g)
         inside = ok[:, 0] & ok[:, 1]
-        n_inside = np.count_nonzero(inside)
-        every = n_inside == len(pts)
-        if not every:
-            if self.far is None:
-                return self._with_exact_outside(pts, g, inside)
-            if n_inside == 0:
-                return self._far_row.repeat(len(pts), axis=0)
-            g = np.where(inside[:, None], g, 0.0)                        # any cell will do
-        val = self._bilinear(g)
-        return val if every else np.where(inside[:, None], val, self.far)
+        if self.far is None:
+            return self._with_exact_outside(pts, g, inside)
+        if not inside.any():
+            return self._far_row.repeat(len(pts), axis=0)
+        val = self._bilinear(np.where(inside[:, None], g, 0.0))          # any cell will do
+        return np.where(inside[:, None], val, self.far)
 
     def _bilinear(self, g: np.ndarray) -> np.ndarray:
-        """Values at grid coordinates g (N, 2), every point within the table."""
-        return self._grid.at_nodes(g)
+        """Values at grid coordinates g (N, 2), every point within the table (so no clamping)."""
+        ij = np.minimum(g.astype(np.intp), self._last_cell)               # the stencil's lower-left node
+        t = g - ij
+        c = self._planes.take(ij @ self._strides, axis=3)                 # (2, 2, C, N): [dj, di]
+        ab = c[:, 0] + t[:, 0] * (c[:, 1] - c[:, 0])                      # along x on rows j, j + 1
+        return (ab[0] + t[:, 1] * (ab[1] - ab[0])).T
 
     def _with_exact_outside(self, pts: np.ndarray, g: np.ndarray, inside: np.ndarray) -> np.ndarray:
         out = np.empty((len(pts), self.values.shape[1]))
@@ -629,14 +647,14 @@ class FlowEstimate:
         t = float(t_s)
         h = self.temporal.basis_at(t)
         p = len(h)
-        err = self._tables()[1](pts)
+        err = np.ascontiguousarray(self._tables()[1](pts))               # (the products' order as ever)
         b = np.zeros((len(pts), 2, self.error_dim))
         outside = max(0.0, t - self.t_last_s) + max(0.0, self.t_first_s - t)
+        b[:, (0, 1), (0, 1)] = np.sqrt(err[:, :2] + self.micro_scale_std_mps ** 2 + self._q ** 2 * outside)
         for j, c in enumerate(self._comps):
-            b[:, j, j] = np.sqrt(err[:, j] + self.micro_scale_std_mps ** 2 + self._q ** 2 * outside)
-            b[:, j, 2 + j * p: 2 + (j + 1) * p] = (h[None, :] - err[:, 2 + j * p: 2 + (j + 1) * p]) @ c.a_inv_sqrt
-            if self.temporal.period_s is not None:
-                b[:, j, -1] = self._period_sigma(c, t)
+            b[:, j, 2 + j * p: 2 + (j + 1) * p] = (h - err[:, 2 + j * p: 2 + (j + 1) * p]) @ c.a_inv_sqrt
+        if self.temporal.period_s is not None:
+            b[:, :, -1] = [self._period_sigma(c, t) for c in self._comps]
         return b
 
     def velocity(self, xy, t_s: float) -> tuple[np.ndarray, np.ndarray]:

@@ -161,6 +161,9 @@ def _integrate_field(x0: np.ndarray, p0: np.ndarray, flow: FlowEstimateLike, tim
     shear or a vortex really spreads them. Covariance = sum over members of
     ``(x_j - x_centre)(x_j - x_centre)^T / 8`` (exact for a linear flow: +-2 sigma, weight 1/8)
     plus the diffusion q^2 tau.
+
+    Every member of every track moves in one array (N M, 2): a step costs a fixed number of
+    whole-array operations, whatever the number of tracks.
     """
     n, k = len(x0), len(times)
     _, b0 = flow.error_basis(x0, float(times[0]))
@@ -168,20 +171,17 @@ def _integrate_field(x0: np.ndarray, p0: np.ndarray, flow: FlowEstimateLike, tim
     m = 1 + 2 * (2 + d)                                       # members per track
     chol = np.linalg.cholesky(p0 + 1e-12 * np.eye(2))        # (N, 2, 2)
     off_x = np.zeros((n, m, 2))
-    z = np.zeros((m, d))
     for a in range(2):
         off_x[:, 1 + 2 * a] = _UT_SCALE * chol[:, :, a]
         off_x[:, 2 + 2 * a] = -_UT_SCALE * chol[:, :, a]
-    for c in range(d):
-        z[5 + 2 * c, c] = _UT_SCALE
-        z[6 + 2 * c, c] = -_UT_SCALE
-    x = (x0[:, None, :] + off_x).reshape(-1, 2)
     traj = np.empty((k, n * m, 2))                          # every member at every time
-    traj[0] = x
+    traj[0] = (x0[:, None, :] + off_x).reshape(-1, 2)
+    push = _Push(flow, n, m)
+    t_list = times.tolist()
+    x = np.asfortranarray(traj[0])                          # components apart: whole-array operations
     for i in range(1, k):
-        t = float(times[i - 1])
-        dt = float(times[i] - times[i - 1])
-        x = traj[i] = _rk4_step(flow, x, t, dt, _push(flow, x[::m], t, z))
+        t = t_list[i - 1]
+        x = traj[i] = _rk4_step(flow, x, t, t_list[i] - t, push(x[::m], t))
     pts = traj.reshape(k, n, m, 2)
     dev = pts[:, :, 1:] - pts[:, :, :1]                    # (K, N, M - 1, 2) about the centres
     cov = np.einsum("knmi,knmj->knij", dev, dev) / (2.0 * _UT_SCALE ** 2) \
@@ -189,18 +189,31 @@ def _integrate_field(x0: np.ndarray, p0: np.ndarray, flow: FlowEstimateLike, tim
     return np.ascontiguousarray(pts[:, :, 0].transpose(1, 0, 2)), np.ascontiguousarray(cov.transpose(1, 0, 2, 3))
 
 
-def _push(flow: FlowEstimateLike, centres: np.ndarray, t: float, z: np.ndarray) -> np.ndarray:
-    """(N M, 2) each member's field error B(centre, t) z_j, held over the step."""
-    columns = getattr(flow, "error_columns", None)                        # without the mean
-    basis = columns(centres, t) if columns is not None else flow.error_basis(centres, t)[1]   # (N, 2, D)
-    return np.einsum("ncd,md->nmc", basis, z).reshape(-1, 2)
+class _Push:
+    """Each member's field error ``B(centre, t) z_j`` (N M, 2), held over a step: members 0-4
+    (centre and start-position points) get none, members 5 + 2c and 6 + 2c get +-2 sigma of
+    error column c (z_j = +-2 e_c). One buffer, rewritten per step, components apart (the
+    (N M, 2) transpose of a (2, N M) array, like the members)."""
+
+    def __init__(self, flow: FlowEstimateLike, n: int, m: int) -> None:
+        columns = getattr(flow, "error_columns", None)                    # without the mean
+        self._basis = columns if columns is not None else (lambda xy, t: flow.error_basis(xy, t)[1])
+        self._buf = np.zeros((2, n, m))
+        self._flat = self._buf.reshape(2, n * m).T
+
+    def __call__(self, centres: np.ndarray, t: float) -> np.ndarray:
+        cols = self._basis(centres, t).transpose(1, 0, 2)                # (2, N, D)
+        np.multiply(cols, _UT_SCALE, out=self._buf[:, :, 5::2])
+        np.multiply(cols, -_UT_SCALE, out=self._buf[:, :, 6::2])
+        return self._flat
 
 
 def _rk4_step(flow: FlowEstimateLike, x: np.ndarray, t: float, dt: float, push: np.ndarray) -> np.ndarray:
     """One classical RK4 step of every member through mean(x, t) + push."""
+    half = 0.5 * dt
     k1 = flow.mean(x, t) + push
-    k2 = flow.mean(x + 0.5 * dt * k1, t + 0.5 * dt) + push
-    k3 = flow.mean(x + 0.5 * dt * k2, t + 0.5 * dt) + push
+    k2 = flow.mean(x + half * k1, t + half) + push
+    k3 = flow.mean(x + half * k2, t + half) + push
     k4 = flow.mean(x + dt * k3, t + dt) + push
     return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
