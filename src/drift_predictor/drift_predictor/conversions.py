@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from asv_uav_msgs.msg import (DriftPrediction, DriftPredictionArray, FloaterTrackArray, FlowField,
                               FlowSampleArray, PredictedPoint)
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
 
 from asv_common.timeutil import from_sec, to_sec
@@ -36,13 +37,18 @@ def predictions_to_msg(predictions: list[TrackPrediction], *, stamp_s: float, mo
     msg.flow_state = int(flow_state)
     msg.horizon_s = float(horizon_s)
     msg.step_s = float(step_s)
+    stamps: dict[float, tuple[int, int]] = {}          # the tracks share their times: convert each once
     for p in predictions:
-        dp = DriftPrediction(track_id=int(p.track_id))
-        for t, xy, c in zip(p.t_s, p.xy, p.cov):
-            dp.points.append(PredictedPoint(stamp=from_sec(max(0.0, float(t))),
-                                            position=Point(x=float(xy[0]), y=float(xy[1]), z=0.0),
-                                            covariance=np.asarray(c, dtype=np.float64).reshape(4)))
-        msg.predictions.append(dp)
+        times = p.t_s.tolist()
+        for t in times:
+            if t not in stamps:
+                st = from_sec(max(0.0, t))
+                stamps[t] = (st.sec, st.nanosec)
+        cov = np.asarray(p.cov, dtype=np.float64).reshape(-1, 4)
+        msg.predictions.append(DriftPrediction(track_id=int(p.track_id), points=[
+            PredictedPoint(stamp=Time(sec=stamps[t][0], nanosec=stamps[t][1]), position=Point(x=x, y=y, z=0.0),
+                           covariance=c)
+            for t, (x, y), c in zip(times, p.xy.tolist(), cov)]))
     return msg
 
 
