@@ -23,7 +23,7 @@ ellipse (Mahalanobis d^2 <= chi2_2(0.95) = 5.991), pooled over the horizons.
 
 Also printed per case: the CPU of one field fit and of one field-mode prediction of 5 tracks over
 the default horizon (what drift_predictor publishes twice a sim second), thread CPU time, median
-over the seeds.
+over the seeds (the prediction's: of 5 calls per seed).
 
     python3 bench/prediction.py [--seeds 5] [--floaters 40] [--cases uniform_0p10 vortex] [--json out.json]
 """
@@ -116,6 +116,16 @@ def truth_at(sc, xy0: np.ndarray, t0: float, horizons, rng: np.random.Generator)
     return np.array(out), np.array(ok)
 
 
+def _cpu_ms(fn, repeats: int = 5) -> float:
+    """Median thread CPU time of fn() over repeats calls [ms] (CPU time: the machine may be shared)."""
+    out = []
+    for _ in range(repeats):
+        t0 = time.thread_time()
+        fn()
+        out.append(1e3 * (time.thread_time() - t0))
+    return float(np.median(out))
+
+
 def run_case(name: str, seeds: int, n_floaters: int, field_settings: FieldSettings,
              pred_settings: PredictionSettings, survey_start_max_s: float = 30.0) -> tuple[dict, dict]:
     sc = load_scenario(resolve_scenario(name))
@@ -134,9 +144,7 @@ def run_case(name: str, seeds: int, n_floaters: int, field_settings: FieldSettin
         field_est = fit_field(samples, field_settings, t_p)
         info["fit_ms"].append(1e3 * (time.thread_time() - t0))
         predict(tracks[:5], field_est, pred_settings, t_p, mode="field")         # the tables, once per fit
-        t0 = time.thread_time()
-        predict(tracks[:5], field_est, pred_settings, t_p, mode="field")
-        info["predict5_ms"].append(1e3 * (time.thread_time() - t0))
+        info["predict5_ms"].append(_cpu_ms(lambda: predict(tracks[:5], field_est, pred_settings, t_p, mode="field")))
         info["models"].append(field_est.model)
         info["samples"].append(len(samples))
         flows = {"none": field_est, "uniform": fit_uniform(samples, field_settings, t_p), "field": field_est}

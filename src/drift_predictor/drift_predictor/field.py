@@ -56,7 +56,8 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve, solve_triangular
+from scipy.linalg import LinAlgError, solve_triangular
+from scipy.linalg.lapack import dpotrf, dpotrs
 from scipy.optimize import minimize_scalar
 
 from asv_common.grid import DEFAULT_MAX_GRID_CELLS, capped_grid
@@ -685,6 +686,26 @@ def _sqdist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.maximum(d2, 0.0)
 
 
+def _cho_factor(a: np.ndarray) -> tuple[np.ndarray, bool]:
+    """scipy.linalg.cho_factor(a, lower=True, check_finite=False): the same LAPACK call (dpotrf),
+    without the wrapper's per-call overhead (a fit makes hundreds of these calls)."""
+    c, info = dpotrf(a, lower=True, overwrite_a=False, clean=False)
+    if info > 0:
+        raise LinAlgError(f"{info}-th leading minor of the array is not positive definite")
+    if info < 0:
+        raise ValueError(f"LAPACK reported an illegal value in {-info}-th argument on entry to POTRF")
+    return c, True
+
+
+def _cho_solve(c_and_lower: tuple[np.ndarray, bool], b: np.ndarray) -> np.ndarray:
+    """scipy.linalg.cho_solve(c_and_lower, b, check_finite=False): the same LAPACK call (dpotrs)."""
+    c, lower = c_and_lower
+    x, info = dpotrs(c, b, lower=lower, overwrite_b=False)
+    if info != 0:
+        raise ValueError(f"illegal value in {-info}th argument of internal potrs")
+    return x
+
+
 class _Scorer:
     """Cholesky factors for one (l, sf) and the profile log-likelihood of any basis."""
 
@@ -697,9 +718,9 @@ class _Scorer:
         self.logdet = np.empty(2)
         for j in range(2):
             k = r + np.diag(noise_var[:, j]) + 1e-12 * np.eye(n)
-            ch = cho_factor(k, lower=True, check_finite=False)
+            ch = _cho_factor(k)
             self.chols.append(ch)
-            kiy = cho_solve(ch, y[:, j], check_finite=False)
+            kiy = _cho_solve(ch, y[:, j])
             self.kiy.append(kiy)
             self.ykiy[j] = y[:, j] @ kiy
             self.logdet[j] = 2.0 * np.sum(np.log(np.diag(ch[0])))
@@ -710,7 +731,7 @@ class _Scorer:
         """Profile log-likelihood (beta at its GLS optimum), both components, basis h (n, p)."""
         total = 0.0
         for j in range(2):
-            ki_h = cho_solve(self.chols[j], h, check_finite=False)
+            ki_h = _cho_solve(self.chols[j], h)
             a = h.T @ ki_h
             b = ki_h.T @ self.y[:, j]
             beta = np.linalg.solve(a + 1e-12 * np.trace(a) * np.eye(len(a)), b)
@@ -724,7 +745,7 @@ class _Scorer:
         flat = np.transpose(hs, (1, 0, 2)).reshape(n, m * p)
         total = np.zeros(m)
         for j in range(2):
-            ki_h = cho_solve(self.chols[j], flat, check_finite=False).reshape(n, m, p).transpose(1, 0, 2)
+            ki_h = _cho_solve(self.chols[j], flat).reshape(n, m, p).transpose(1, 0, 2)
             a = np.einsum("mnp,mnq->mpq", hs, ki_h)
             b = np.einsum("mnp,n->mp", ki_h, self.y[:, j])
             ridge = 1e-12 * np.trace(a, axis1=1, axis2=2)[:, None, None] * np.eye(p)[None]
@@ -737,11 +758,11 @@ class _Scorer:
         out = []
         for j in range(2):
             ch = self.chols[j]
-            ki_h = cho_solve(ch, h, check_finite=False)
+            ki_h = _cho_solve(ch, h)
             a = h.T @ ki_h
             a_inv = np.linalg.inv(a + 1e-12 * np.trace(a) * np.eye(len(a)))
             beta = a_inv @ (ki_h.T @ self.y[:, j])
-            alpha = cho_solve(ch, self.y[:, j] - h @ beta, check_finite=False)
+            alpha = _cho_solve(ch, self.y[:, j] - h @ beta)
             w, vec = np.linalg.eigh(0.5 * (a_inv + a_inv.T))
             out.append(_ComponentFit(ch, alpha, beta, ki_h, vec * np.sqrt(np.maximum(w, 0.0))))
         return tuple(out)
