@@ -36,6 +36,7 @@ Exit codes: 0 mission success, 1 otherwise (failed, timed out, not successful), 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import faulthandler
 import importlib
 import importlib.util
@@ -53,6 +54,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, TextIO
 
 import psutil
+from asv_common.status import Diagnostic, DiagnosticLevel
 
 from . import summary as summary_mod
 from .config import CONFIG_DIR          # share/asv_bringup/config, or bringup/config in the source tree
@@ -69,7 +71,7 @@ DEFAULT_MAVLINK_PORT = 5760
 PROGRESS_PERIOD_S = 2.0
 TIMEOUT_GRACE_WALL_S = 1.5     # after sim time passes --timeout, wait this long for the final status
 RECORD_GRACE_WALL_S = 1.0      # after the final status, before stopping: the recorder gets it into the bag too
-# While the stack starts (about 3 s wall per node on 2 cores), sim_node runs at this real-time factor
+# While the stack starts (a few seconds wall on 2 cores), sim_node runs at this real-time factor
 # (its smallest) and gets the requested --rtf once every node is up: otherwise the mission clock
 # would run (and the uncontrolled boat drift with the current) for --rtf x the start-up time.
 HOLD_RTF = 0.01
@@ -650,24 +652,16 @@ def _running(p: psutil.Process) -> bool:
         return False
 
 
-@dataclass(frozen=True)
-class NodeHealth:
-    """One node's line of the orchestrator's /diagnostics (diagnostic_msgs/DiagnosticStatus)."""
-    name: str
-    level: int                     # 0 OK, 1 WARN, 2 ERROR (DiagnosticStatus levels)
-    message: str
-    values: tuple[tuple[str, str], ...] = ()
-
-
 def node_health(name: str, alive: bool, returncode: int | None, restarts: int, pid: int | None,
-                cpu_s: float | None) -> NodeHealth:
-    """OK while running as started; WARN running after restarts; ERROR when not running."""
+                cpu_s: float | None) -> Diagnostic:
+    """One node's line of the orchestrator's /diagnostics: OK while running as started; WARN
+    running after restarts; ERROR when not running."""
     values = (("pid", str(pid)), ("restarts", str(restarts)), ("cpu_s", "" if cpu_s is None else f"{cpu_s:.2f}"))
     if not alive:
-        return NodeHealth(name, 2, f"not running (exit code {returncode})", values)
+        return Diagnostic(name, DiagnosticLevel.ERROR, f"not running (exit code {returncode})", values)
     if restarts:
-        return NodeHealth(name, 1, f"running, restarted {restarts} time(s)", values)
-    return NodeHealth(name, 0, "running", values)
+        return Diagnostic(name, DiagnosticLevel.WARN, f"running, restarted {restarts} time(s)", values)
+    return Diagnostic(name, DiagnosticLevel.OK, "running", values)
 
 
 def stop_children(children: list[Child], say: Callable[[str], None], *, sigint_timeout_s: float = 10.0,
@@ -781,17 +775,14 @@ class Monitor:
             self._gate = (self.node.create_publisher(LockstepReady, ls.READY_TOPIC, ls.READY_QOS),
                           ls.gate_registration(LockstepReady, self.node.get_fully_qualified_name()))
 
-    def publish_diagnostics(self, rows: Iterable[NodeHealth]) -> None:
-        """/diagnostics (in the stack's namespace): one DiagnosticStatus per node, stamped with
-        the sim time last seen."""
-        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    def publish_diagnostics(self, rows: Iterable[Diagnostic]) -> None:
+        """/diagnostics (in the stack's namespace): one DiagnosticStatus per node ("run_all:
+        <node>", hardware id the namespace), stamped with the sim time last seen."""
+        from asv_common.diagnostics_ros import diagnostic_array
         from asv_common.timeutil import from_sec
-        msg = DiagnosticArray()
-        msg.header.stamp = from_sec(self.clock_s if self.clock_s is not None and self.clock_s >= 0.0 else 0.0)
-        msg.status = [DiagnosticStatus(level=bytes([r.level]), name=f"{MONITOR_NODE}: {r.name}", message=r.message,
-                                       hardware_id=self.namespace,
-                                       values=[KeyValue(key=k, value=v) for k, v in r.values]) for r in rows]
-        self._diagnostics.publish(msg)
+        stamp = from_sec(self.clock_s if self.clock_s is not None and self.clock_s >= 0.0 else 0.0)
+        self._diagnostics.publish(diagnostic_array(stamp, [
+            dataclasses.replace(r, name=f"{MONITOR_NODE}: {r.name}", hardware_id=self.namespace) for r in rows]))
 
     def release_lockstep(self) -> None:
         """Register as the lockstep gate: sim_node starts once every participant registered too

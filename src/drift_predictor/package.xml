@@ -7,6 +7,7 @@
   <maintainer email="maintainers@asv-uav-cleanup.org">ASV-UAV cleanup maintainers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>asv_common</exec_depend>
   <exec_depend>asv_uav_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

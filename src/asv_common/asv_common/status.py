@@ -1,9 +1,11 @@
 """Status numbers shared by every package, as the messages define them (pure: no rclpy).
 
-A test checks them against asv_uav_msgs/FloaterTrack.STATUS_* and MissionStatus.STATE_*.
+A test checks them against asv_uav_msgs/FloaterTrack.STATUS_* and MissionStatus.STATE_*, and
+DiagnosticLevel against diagnostic_msgs/DiagnosticStatus.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from enum import IntEnum
 
 
@@ -25,3 +27,22 @@ class MissionState(IntEnum):
 
 
 MISSION_STATE_NAMES = {s.value: s.name for s in MissionState}
+
+
+class DiagnosticLevel(IntEnum):
+    """diagnostic_msgs/DiagnosticStatus levels."""
+    OK = 0
+    WARN = 1
+    ERROR = 2
+    STALE = 3
+
+
+@dataclass(frozen=True)
+class Diagnostic:
+    """One line of /diagnostics (a diagnostic_msgs/DiagnosticStatus as plain data; the message:
+    asv_common.diagnostics_ros)."""
+    name: str
+    level: DiagnosticLevel
+    message: str
+    values: tuple[tuple[str, str], ...] = ()
+    hardware_id: str = ""

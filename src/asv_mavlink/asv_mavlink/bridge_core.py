@@ -21,6 +21,7 @@ import threading
 from dataclasses import dataclass, field
 
 from asv_common.spec import require, spec
+from asv_common.status import Diagnostic, DiagnosticLevel
 
 from asv_common.frames import attitude_ned_frd_to_enu_flu, euler_to_matrix, euler_to_quaternion, ned_to_enu
 
@@ -311,29 +312,24 @@ class LinkState:
         return (self.connected, self.armed, self.mode, self.system_status)
 
 
-@dataclass(frozen=True)
-class LinkDiagnostic:
-    """The bridge's line of /diagnostics (diagnostic_msgs/DiagnosticStatus levels)."""
-    level: int                  # 0 OK, 1 WARN, 2 ERROR
-    message: str
-    values: tuple[tuple[str, str], ...]
-
-
-def link_diagnostic(st: LinkState, commands_sent: int) -> LinkDiagnostic:
-    """ERROR while the link is down; WARN while the vehicle reports a failsafe (MAV_STATE_CRITICAL
-    or EMERGENCY, as Rover does) or is disarmed; OK when connected and armed."""
+def link_diagnostic(st: LinkState, commands_sent: int, name: str = "link", hardware_id: str = "") -> Diagnostic:
+    """The bridge's line of /diagnostics: ERROR while the link is down; WARN while the vehicle
+    reports a failsafe (MAV_STATE_CRITICAL or EMERGENCY, as Rover does) or is disarmed; OK when
+    connected and armed."""
     values = (("mode", st.mode or "-"), ("armed", str(bool(st.armed and st.connected)).lower()),
               ("system_status", str(st.system_status)),
               ("heartbeat_age_s", "-" if math.isinf(st.heartbeat_age_s) else f"{st.heartbeat_age_s:.2f}"),
               ("reconnects", str(st.reconnects)), ("commands_sent", str(commands_sent)))
     if not st.connected:
-        return LinkDiagnostic(2, "link down: no vehicle heartbeat" if math.isinf(st.heartbeat_age_s)
-                              else f"link down: no vehicle heartbeat for {st.heartbeat_age_s:.1f} s", values)
-    if st.system_status in (MAV_STATE_CRITICAL, MAV_STATE_EMERGENCY):
-        return LinkDiagnostic(1, f"vehicle failsafe (mode {st.mode})", values)
-    if not st.armed:
-        return LinkDiagnostic(1, f"connected, disarmed (mode {st.mode})", values)
-    return LinkDiagnostic(0, f"connected, armed, mode {st.mode}", values)
+        level, message = DiagnosticLevel.ERROR, ("link down: no vehicle heartbeat" if math.isinf(st.heartbeat_age_s)
+                                                 else f"link down: no vehicle heartbeat for {st.heartbeat_age_s:.1f} s")
+    elif st.system_status in (MAV_STATE_CRITICAL, MAV_STATE_EMERGENCY):
+        level, message = DiagnosticLevel.WARN, f"vehicle failsafe (mode {st.mode})"
+    elif not st.armed:
+        level, message = DiagnosticLevel.WARN, f"connected, disarmed (mode {st.mode})"
+    else:
+        level, message = DiagnosticLevel.OK, f"connected, armed, mode {st.mode}"
+    return Diagnostic(name, level, message, values, hardware_id)
 
 
 class LinkMonitor:

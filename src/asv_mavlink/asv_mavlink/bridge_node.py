@@ -43,7 +43,7 @@ from collections import deque
 
 import rclpy
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
@@ -52,6 +52,7 @@ from rclpy.task import Future
 from std_srvs.srv import SetBool, Trigger
 
 from asv_common import qos, tf
+from asv_common.diagnostics_ros import diagnostic_array
 from asv_common.lockstep import MAVLINK_KEY, MAVLINK_SYNC_KEY, LockstepNode
 from asv_common.mavlink_signing import read_key_file, signing_timestamp_now
 from asv_common.node_main import run_node
@@ -546,13 +547,8 @@ class MavlinkBridgeNode(LockstepNode):
 
     def _diagnostics(self, st: bc.LinkState, sent: int, stamp) -> DiagnosticArray:
         """/diagnostics: the link's line (bridge_core.link_diagnostic), with the state's rate."""
-        d = bc.link_diagnostic(st, sent)
-        msg = DiagnosticArray()
-        msg.header.stamp = stamp
-        msg.status = [DiagnosticStatus(level=bytes([d.level]), name=f"{self.get_name()}: link",
-                                       message=d.message, hardware_id=self._settings.connection,
-                                       values=[KeyValue(key=k, value=v) for k, v in d.values])]
-        return msg
+        return diagnostic_array(stamp, [bc.link_diagnostic(st, sent, f"{self.get_name()}: link",
+                                                           self._settings.connection)])
 
     def _supervise(self) -> None:
         now = self._mono()
