@@ -39,7 +39,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .costmap import DistanceField
+from .costmap import DistanceField, GridCurrent
 from asv_common.geometry import wrap_angle
 from asv_common.spec import require as _require
 from asv_common.spec import spec as _spec
@@ -219,56 +219,105 @@ def as_current_fn(current: Current) -> Callable[[np.ndarray], np.ndarray] | None
     return lambda xy: np.broadcast_to(c, np.shape(xy)).copy()
 
 
+def _distinct_rows(*keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sample indices of the distinct combinations of keys (each (S,)) and the row of every sample
+    in them -> (one index of each distinct combination (U,), row of every sample (S,))."""
+    order = np.lexsort(keys)
+    new = np.zeros(order.size, dtype=bool)
+    new[:1] = True
+    for k in keys:
+        ks = k[order]
+        new[1:] |= ks[1:] != ks[:-1]
+    row = np.empty(order.size, dtype=np.intp)
+    row[order] = np.cumsum(new) - 1
+    return order[new], row
+
+
+def _surge_profiles(s: DwaSettings, v0: float, v_cmd: np.ndarray, t_mid: np.ndarray) -> np.ndarray:
+    """(U, T) surge through the water during each step for every command v_cmd (U,)."""
+    if s.velocity_response == "ramp":
+        a = s.max_accel_mps2 * t_mid
+        return v0 + np.minimum(np.maximum(v_cmd[:, None] - v0, -a), a)
+    return np.repeat(v_cmd[:, None], t_mid.size, axis=1)
+
+
+def _yaw_rate_profiles(s: DwaSettings, w0: float, w_cmd: np.ndarray, hold: np.ndarray | None,
+                       t_mid: np.ndarray) -> np.ndarray:
+    """(U, T) yaw rate during each step for every command w_cmd (U,) held hold (U,) seconds."""
+    if s.velocity_response != "ramp":
+        return np.repeat(w_cmd[:, None], t_mid.size, axis=1)
+    aw = s.max_yaw_accel_radps2 * t_mid
+    yaw_rate = w0 + np.minimum(np.maximum(w_cmd[:, None] - w0, -aw), aw)
+    if hold is not None:
+        # after its hold the yaw rate returns to 0 at the yaw acceleration limit
+        hold = hold.reshape(-1, 1)                                            # (U, 1)
+        aw_h = s.max_yaw_accel_radps2 * np.minimum(hold, s.horizon_s)
+        w_h = w0 + np.minimum(np.maximum(w_cmd[:, None] - w0, -aw_h), aw_h)  # at the end of the hold
+        late = np.maximum(t_mid[None, :] - hold, 0.0) * s.max_yaw_accel_radps2
+        after = w_h - np.minimum(np.maximum(w_h, -late), late)
+        yaw_rate = np.where(t_mid[None, :] > hold, after, yaw_rate)
+    return yaw_rate
+
+
+def _positions(vel: np.ndarray, dt: float, x0: float, midpoints: bool = False) -> np.ndarray:
+    """(S, T) one coordinate at the end (or the middle) of every step from the velocity during
+    each step (S, T), starting at x0."""
+    p = np.cumsum(vel * dt, axis=1)
+    if midpoints:
+        p -= (0.5 * dt) * vel
+    p += x0
+    return p
+
+
 def rollout(s: DwaSettings, state: BoatState, v_cmd: np.ndarray, w_cmd: np.ndarray,
             current: Current = None, hold_s: np.ndarray | None = None) -> Rollouts:
     """Forward-simulate every (v, w) command over the horizon, vectorised over samples x steps.
     hold_s (S,) (ramp response only): how long each rollout holds its yaw rate before it
-    straightens out (inf = a constant arc); None = every rollout a constant arc."""
+    straightens out (inf = a constant arc); None = every rollout a constant arc.
+
+    The surge depends on v alone and the heading on (w, hold) alone: both are computed once per
+    distinct value (11 surge and 42 heading profiles for the 462 default samples) and gathered;
+    only the positions (and the current along them) are computed per sample."""
     v_cmd = np.asarray(v_cmd, dtype=float)
     w_cmd = np.asarray(w_cmd, dtype=float)
     T = s.n_steps
     dt = s.step_s
     t_end = dt * np.arange(1, T + 1)
     t_mid = t_end - 0.5 * dt
-    v0 = float(np.clip(state.v, min(s.min_speed_mps, 0.0), s.max_speed_mps))
-    w0 = float(np.clip(state.w, -s.max_yaw_rate_radps, s.max_yaw_rate_radps))
-    if s.velocity_response == "ramp":
-        a = s.max_accel_mps2 * t_mid
-        aw = s.max_yaw_accel_radps2 * t_mid
-        surge = v0 + np.minimum(np.maximum(v_cmd[:, None] - v0, -a), a)   # (S, T) during each step
-        yaw_rate = w0 + np.minimum(np.maximum(w_cmd[:, None] - w0, -aw), aw)
-        if hold_s is not None:
-            # after its hold the yaw rate returns to 0 at the yaw acceleration limit
-            hold = np.asarray(hold_s, dtype=float).reshape(-1, 1)                # (S, 1)
-            aw_h = s.max_yaw_accel_radps2 * np.minimum(hold, s.horizon_s)
-            w_h = w0 + np.minimum(np.maximum(w_cmd[:, None] - w0, -aw_h), aw_h)  # at the end of the hold
-            late = np.maximum(t_mid[None, :] - hold, 0.0) * s.max_yaw_accel_radps2
-            after = w_h - np.minimum(np.maximum(w_h, -late), late)
-            yaw_rate = np.where(t_mid[None, :] > hold, after, yaw_rate)
-    else:
-        surge = np.repeat(v_cmd[:, None], T, axis=1)
-        yaw_rate = np.repeat(w_cmd[:, None], T, axis=1)
+    v0 = min(max(float(state.v), min(s.min_speed_mps, 0.0)), s.max_speed_mps)
+    w0 = min(max(float(state.w), -s.max_yaw_rate_radps), s.max_yaw_rate_radps)
+    hold = None if hold_s is None or s.velocity_response != "ramp" else \
+        np.broadcast_to(np.asarray(hold_s, dtype=float).reshape(-1), v_cmd.shape)
+    v_first, v_row = _distinct_rows(v_cmd)
+    surge = _surge_profiles(s, v0, v_cmd[v_first], t_mid).take(v_row, axis=0)    # (S, T) during each step
+    w_first, w_row = _distinct_rows(w_cmd) if hold is None else _distinct_rows(w_cmd, hold)
+    yaw_rate = _yaw_rate_profiles(s, w0, w_cmd[w_first], None if hold is None else hold[w_first], t_mid)
     yaw_end = np.cumsum(yaw_rate * dt, axis=1)
     yaw_end += state.yaw
     yaw_mid = yaw_end - (0.5 * dt) * yaw_rate
-    ground = np.empty(surge.shape + (2,))
-    ground[..., 0] = surge * np.cos(yaw_mid)
-    ground[..., 1] = surge * np.sin(yaw_mid)
+    # east and north components as separate (S, T) arrays (contiguous along the steps)
+    gx = surge * np.cos(yaw_mid).take(w_row, axis=0)          # ground velocity during each step
+    gy = surge * np.sin(yaw_mid).take(w_row, axis=0)
+    yaw_end = yaw_end.take(w_row, axis=0)
     start = np.array([state.x, state.y], dtype=float)
     fn = as_current_fn(current)
     if fn is not None:
         c0 = np.asarray(fn(start), dtype=float).reshape(2)
         if s.current_mode == "along_rollout" and not getattr(current, "uniform", False):
             # second pass: the current at the first pass's step midpoints
-            first = ground + c0
-            xy_mid = np.cumsum(first * dt, axis=1)
-            xy_mid -= (0.5 * dt) * first
-            xy_mid += start
-            ground += np.asarray(fn(xy_mid), dtype=float)
+            mid = [_positions(g + c, dt, x0, midpoints=True) for g, c, x0 in ((gx, c0[0], start[0]), (gy, c0[1], start[1]))]
+            if isinstance(current, GridCurrent):
+                cu, cv = current.components(*mid)
+            else:
+                cur = np.asarray(fn(np.stack(mid, axis=-1)), dtype=float)
+                cu, cv = cur[..., 0], cur[..., 1]
+            gx += cu
+            gy += cv
         else:
-            ground += c0
-    xy = np.cumsum(ground * dt, axis=1)
-    xy += start
+            gx += c0[0]
+            gy += c0[1]
+    xy = np.stack([_positions(gx, dt, start[0]), _positions(gy, dt, start[1])], axis=-1)
+    ground = np.stack([gx, gy], axis=-1)
     return Rollouts(v_cmd=v_cmd, w_cmd=w_cmd, t_s=t_end, xy=xy, yaw=yaw_end, surge=np.asarray(surge),
                     ground_vel=ground, start_xy=start, start_yaw=float(state.yaw))
 
