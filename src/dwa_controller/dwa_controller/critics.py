@@ -104,6 +104,20 @@ class ObstacleSet:
         return ObstacleSet(now, -self.vel, self.radius_m, 0.0)
 
 
+def _row_min_hypot(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+    """np.hypot(dx, dy).min(axis=1) (S, N) -> (S,), the same values, with hypot (slow: no SIMD)
+    evaluated only where it can be the minimum: where dx^2 + dy^2 is within a relative 1e-12 of
+    the row's least (rounding moves the squares by ~1e-16 and hypot by < 1 ulp, so every other
+    point's hypot is larger)."""
+    d2 = dx * dx
+    d2 += dy * dy
+    low = d2.min(axis=1)
+    rows, cols = np.nonzero(d2 <= low[:, None] * (1.0 + 1e-12) + 1e-300)   # >= 1 per row, row-major
+    h = np.hypot(dx[rows, cols], dy[rows, cols])
+    starts = np.flatnonzero(np.concatenate([[True], rows[1:] != rows[:-1]]))
+    return np.minimum.reduceat(h, starts)
+
+
 class CriticContext:
     """Everything critics read, with shared per-point quantities computed once per cycle."""
 
@@ -196,19 +210,94 @@ class CriticContext:
         c, _ = self.obstacle_clearance()
         if c is None or lookahead_s <= 0.0:
             return c
+        ext = None
+        for gap in self._ahead_gaps(lookahead_s):
+            ext = gap if ext is None else np.minimum(ext, gap)
+        return np.concatenate([c, ext], axis=1)
+
+    def min_obstacle_clearance_ahead(self, lookahead_s: float) -> np.ndarray | None:
+        """(S,) the row minimum of obstacle_clearance_ahead (the same values, without building it)."""
+        c, _ = self.obstacle_clearance()
+        if c is None:
+            return None
+        low = c.min(axis=1)
+        if lookahead_s > 0.0:
+            for gap in self._ahead_gaps(lookahead_s, row_min=True):
+                np.minimum(low, gap, out=low)
+        return low
+
+    def _ahead_gaps(self, lookahead_s: float, row_min: bool = False):
+        """Per obstacle: the clearance (S, E) of the continued rollouts (obstacle_clearance_ahead),
+        or its row minimum (S,) (the minimum of the distances minus the reach: the same value)."""
         r = self.rollouts
         dt = float(r.t_s[0]) if r.n_steps else 0.1
         e = max(1, int(round(lookahead_s / dt)))
         te = r.t_s[-1] + dt * np.arange(1, e + 1)                       # (E,)
-        xy = r.xy[:, -1:, :] + (te - r.t_s[-1])[None, :, None] * r.ground_vel[:, -1:, :]   # (S, E, 2)
+        late = (te - r.t_s[-1])[None, :]
+        x = r.xy[:, -1, 0][:, None] + late * r.ground_vel[:, -1, 0][:, None]   # (S, E)
+        y = r.xy[:, -1, 1][:, None] + late * r.ground_vel[:, -1, 1][:, None]
         ob = self.obstacles
         pos = ob.at(te)                                                # (E, M, 2)
         reach = ob.radius_m + self.hull_radius_m
-        ext = None
         for m in range(len(ob)):
-            gap = np.hypot(xy[..., 0] - pos[None, :, m, 0], xy[..., 1] - pos[None, :, m, 1]) - reach[m]
-            ext = gap if ext is None else np.minimum(ext, gap)
-        return np.concatenate([c, ext], axis=1)
+            dx = x - pos[None, :, m, 0]
+            dy = y - pos[None, :, m, 1]
+            yield (_row_min_hypot(dx, dy) if row_min else np.hypot(dx, dy)) - reach[m]
+
+    def obstacles_beyond(self, clearance_m: float, lookahead_s: float = 0.0) -> bool:
+        """True when no moving obstacle can come within clearance_m (hull to disc) of any rollout
+        point over the horizon -- as predicted, continued lookahead_s beyond it with the rollouts
+        (obstacle_clearance_ahead), or turned back (obstacle_clearance(True)): every exact
+        clearance the critics compute then exceeds clearance_m. A bound: the boat's distance to
+        each obstacle's track (the segment from where it would be after turning back to where it
+        goes on to) minus how far any rollout point gets from the boat, with 1e-6 m to spare."""
+        ob = self.obstacles
+        if len(ob) == 0:
+            return True
+        r = self.rollouts
+        sx, sy = float(r.start_xy[0]), float(r.start_xy[1])
+        dx = r.xy[..., 0] - sx
+        dy = r.xy[..., 1] - sy
+        dx *= dx
+        dy *= dy
+        dx += dy
+        spread = math.sqrt(float(dx.max()))                   # how far any rollout point gets
+        t_on = float(r.t_s[-1])
+        if lookahead_s > 0.0:
+            dt = float(r.t_s[0])
+            late = dt * max(1, int(round(lookahead_s / dt)))
+            g = r.ground_vel[:, -1, :]
+            spread = max(spread, float(np.sqrt(dx[:, -1]).max() + late * np.hypot(g[:, 0], g[:, 1]).max()))
+            t_on += late
+        now = ob.xy + ob.age_s * ob.vel
+        for m in range(len(ob)):
+            track = np.stack([now[m] - t_on * ob.vel[m], now[m] + t_on * ob.vel[m]])
+            lower = float(point_polyline_distance(r.start_xy, track)) - spread - (ob.radius_m[m] + self.hull_radius_m)
+            if not lower > clearance_m + 1e-6:
+                return False
+        return True
+
+    def min_obstacle_clearance(self, turned_back: bool = False) -> np.ndarray | None:
+        """(S,) the row minimum of obstacle_clearance(turned_back)[0] (the same values: the
+        square root of the least squared distance, minus the reach); None without obstacles."""
+        if len(self.obstacles) == 0:
+            return None
+        if turned_back in self._obst_cache:
+            return self._obst_cache[turned_back][0].min(axis=1)
+        r = self.rollouts
+        ob = self.obstacles.turned_back() if turned_back else self.obstacles
+        pos = ob.at(r.t_s)                                        # (T, M, 2)
+        reach = ob.radius_m + self.hull_radius_m
+        low = None
+        for m in range(len(ob)):
+            dx = r.xy[..., 0] - pos[None, :, m, 0]
+            dy = r.xy[..., 1] - pos[None, :, m, 1]
+            dx *= dx
+            dy *= dy
+            dx += dy
+            gap = np.sqrt(dx.min(axis=1)) - reach[m]
+            low = gap if low is None else np.minimum(low, gap)
+        return low
 
     def obstacle_clearance(self, turned_back: bool = False) -> tuple[np.ndarray | None, float]:
         """(S, T) hull-to-obstacle clearance (min over obstacles, each at the step's time) and the
@@ -226,8 +315,12 @@ class CriticContext:
             for m in range(len(ob)):                              # M is small: loop, (S, T) each
                 dx = r.xy[..., 0] - pos[None, :, m, 0]
                 dy = r.xy[..., 1] - pos[None, :, m, 1]
-                gap = np.sqrt(dx * dx + dy * dy) - reach[m]
-                c = gap if c is None else np.minimum(c, gap)
+                dx *= dx
+                dy *= dy
+                dx += dy
+                gap = np.sqrt(dx, out=dx)
+                gap -= reach[m]
+                c = gap if c is None else np.minimum(c, gap, out=c)
             p0 = ob.at(np.zeros(1))[0]
             c0 = float(np.min(np.hypot(*(r.start_xy - p0).T) - reach))
             cache[turned_back] = (c, c0)
@@ -254,6 +347,12 @@ def _contact_mask(clear: np.ndarray, clear_now: float, margin_m: float) -> np.nd
     rollouts that get closer than it is now count (so it can always back out, never creep in)."""
     threshold = min(margin_m, clear_now - 1e-3)
     return np.any(clear < threshold, axis=1)
+
+
+def _contact(min_clear: np.ndarray, clear_now: float, margin_m: float) -> np.ndarray:
+    """_contact_mask from the rollouts' least clearances (S,) (any point below the threshold is
+    the least one below it)."""
+    return min_clear < min(margin_m, clear_now - 1e-3)
 
 
 def _clearance_cost(min_clear: np.ndarray, range_m: float) -> np.ndarray:
@@ -342,16 +441,18 @@ class _ClearanceCritic(_WeightedCritic):
 
     settings_type = ClearanceSettings
 
-    def _clearance(self, ctx: CriticContext) -> tuple[np.ndarray | None, float]:
-        return type(self)._source(ctx)
+    def _min_clearance(self, ctx: CriticContext) -> tuple[np.ndarray | None, float]:
+        """(S,) the least clearance of every rollout (None: nothing to clear) and the current one."""
+        clear, now = type(self)._source(ctx)
+        return (None if clear is None else clear.min(axis=1)), now
 
     def evaluate(self, ctx: CriticContext) -> CriticResult:
-        clear, now = self._clearance(ctx)
+        low, now = self._min_clearance(ctx)
         n = ctx.rollouts.n_samples
-        if clear is None:
+        if low is None:
             return CriticResult(np.zeros(n), np.zeros(n, dtype=bool))
-        invalid = _contact_mask(clear, now, self.settings.contact_margin_m)
-        return CriticResult(_clearance_cost(clear.min(axis=1), self._range_m(ctx)), invalid)
+        invalid = _contact(low, now, self.settings.contact_margin_m)
+        return CriticResult(_clearance_cost(low, self._range_m(ctx)), invalid)
 
     def _range_m(self, ctx: CriticContext) -> float:
         return self.settings.range_m
@@ -406,18 +507,23 @@ class ObstacleClearanceCritic(_ClearanceCritic):
 
     settings_type = ObstacleClearanceSettings
 
-    def _clearance(self, ctx: CriticContext) -> tuple[np.ndarray | None, float]:
-        clear, now = ctx.obstacle_clearance()
+    def _min_clearance(self, ctx: CriticContext) -> tuple[np.ndarray | None, float]:
+        now = ctx.obstacle_clearance()[1]
         if self.settings.lookahead_s > 0.0:
-            clear = ctx.obstacle_clearance_ahead(self.settings.lookahead_s)
-        return clear, now
+            return ctx.min_obstacle_clearance_ahead(self.settings.lookahead_s), now
+        return ctx.min_obstacle_clearance(), now
 
     def evaluate(self, ctx: CriticContext) -> CriticResult:
+        s = self.settings
+        if ctx.obstacles_beyond(max(s.range_m, s.contact_margin_m), s.lookahead_s):
+            # every clearance beyond the range: cost 0 (exactly, as computed), no contact
+            n = ctx.rollouts.n_samples
+            return CriticResult(np.zeros(n), np.zeros(n, dtype=bool))
         res = super().evaluate(ctx)
         if not self.settings.turn_back_check or len(ctx.obstacles) == 0:
             return res
-        back, now = ctx.obstacle_clearance(True)       # over the horizon (the cycle re-plans)
-        return CriticResult(res.cost, res.invalid | _contact_mask(back, now, self.settings.contact_margin_m))
+        back, now = ctx.min_obstacle_clearance(True), ctx.obstacle_clearance()[1]   # over the horizon (the cycle re-plans)
+        return CriticResult(res.cost, res.invalid | _contact(back, now, self.settings.contact_margin_m))
 
 
 @dataclass(frozen=True)
@@ -535,7 +641,9 @@ class ApfCritic(_WeightedCritic):
     def evaluate(self, ctx: CriticContext) -> CriticResult:
         s = self.settings
         rc = ctx.reef_clearance()[0]
-        oc = ctx.obstacle_clearance()[0] if s.include_obstacles else None
+        oc = None
+        if s.include_obstacles and not ctx.obstacles_beyond(s.safety_distance_m):
+            oc = ctx.obstacle_clearance()[0]     # (beyond the safety distance its repulsion is 0)
         if rc is None and oc is None:
             return CriticResult(np.zeros(ctx.rollouts.n_samples))
         u = 0.0
