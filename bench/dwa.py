@@ -110,10 +110,10 @@ def bench(settings: DwaSettings, with_obstacles: bool, scenario, field, current,
         ob = obstacles(scenario, 0.5 * i) if with_obstacles else None
         problem = LocalProblem(goal_xy=tuple(goal), path_xy=ROUTE, distance_field=field,
                                obstacles=ob, current=current)
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0, c0 = time.perf_counter(), time.thread_time()
         res = planner.plan(st, problem)
         wall.append(time.perf_counter() - t0)
-        cpu.append(time.process_time() - c0)
+        cpu.append(time.thread_time() - c0)
         blocked += int(res.blocked)
     wall_ms = 1e3 * np.array(wall[3:])           # the first cycles warm caches up
     cpu_ms = 1e3 * np.array(cpu[3:])
