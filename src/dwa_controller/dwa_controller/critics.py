@@ -244,39 +244,6 @@ class CriticContext:
             dy = y - pos[None, :, m, 1]
             yield (_row_min_hypot(dx, dy) if row_min else np.hypot(dx, dy)) - reach[m]
 
-    def obstacles_beyond(self, clearance_m: float, lookahead_s: float = 0.0) -> bool:
-        """True when no moving obstacle can come within clearance_m (hull to disc) of any rollout
-        point over the horizon -- as predicted, continued lookahead_s beyond it with the rollouts
-        (obstacle_clearance_ahead), or turned back (obstacle_clearance(True)): every exact
-        clearance the critics compute then exceeds clearance_m. A bound: the boat's distance to
-        each obstacle's track (the segment from where it would be after turning back to where it
-        goes on to) minus how far any rollout point gets from the boat, with 1e-6 m to spare."""
-        ob = self.obstacles
-        if len(ob) == 0:
-            return True
-        r = self.rollouts
-        sx, sy = float(r.start_xy[0]), float(r.start_xy[1])
-        dx = r.xy[..., 0] - sx
-        dy = r.xy[..., 1] - sy
-        dx *= dx
-        dy *= dy
-        dx += dy
-        spread = math.sqrt(float(dx.max()))                   # how far any rollout point gets
-        t_on = float(r.t_s[-1])
-        if lookahead_s > 0.0:
-            dt = float(r.t_s[0])
-            late = dt * max(1, int(round(lookahead_s / dt)))
-            g = r.ground_vel[:, -1, :]
-            spread = max(spread, float(np.sqrt(dx[:, -1]).max() + late * np.hypot(g[:, 0], g[:, 1]).max()))
-            t_on += late
-        now = ob.xy + ob.age_s * ob.vel
-        for m in range(len(ob)):
-            track = np.stack([now[m] - t_on * ob.vel[m], now[m] + t_on * ob.vel[m]])
-            lower = float(point_polyline_distance(r.start_xy, track)) - spread - (ob.radius_m[m] + self.hull_radius_m)
-            if not lower > clearance_m + 1e-6:
-                return False
-        return True
-
     def min_obstacle_clearance(self, turned_back: bool = False) -> np.ndarray | None:
         """(S,) the row minimum of obstacle_clearance(turned_back)[0] (the same values: the
         square root of the least squared distance, minus the reach); None without obstacles."""
@@ -514,11 +481,6 @@ class ObstacleClearanceCritic(_ClearanceCritic):
         return ctx.min_obstacle_clearance(), now
 
     def evaluate(self, ctx: CriticContext) -> CriticResult:
-        s = self.settings
-        if ctx.obstacles_beyond(max(s.range_m, s.contact_margin_m), s.lookahead_s):
-            # every clearance beyond the range: cost 0 (exactly, as computed), no contact
-            n = ctx.rollouts.n_samples
-            return CriticResult(np.zeros(n), np.zeros(n, dtype=bool))
         res = super().evaluate(ctx)
         if not self.settings.turn_back_check or len(ctx.obstacles) == 0:
             return res
@@ -641,9 +603,7 @@ class ApfCritic(_WeightedCritic):
     def evaluate(self, ctx: CriticContext) -> CriticResult:
         s = self.settings
         rc = ctx.reef_clearance()[0]
-        oc = None
-        if s.include_obstacles and not ctx.obstacles_beyond(s.safety_distance_m):
-            oc = ctx.obstacle_clearance()[0]     # (beyond the safety distance its repulsion is 0)
+        oc = ctx.obstacle_clearance()[0] if s.include_obstacles else None
         if rc is None and oc is None:
             return CriticResult(np.zeros(ctx.rollouts.n_samples))
         u = 0.0
