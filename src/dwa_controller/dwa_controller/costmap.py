@@ -136,17 +136,61 @@ class DistanceField:
         resolution) [m]."""
         a = np.asarray(a, dtype=float).reshape(2)
         b = np.asarray(b, dtype=float).reshape(2)
-        n = max(2, int(math.ceil(float(np.hypot(*(b - a))) / (0.5 * self.resolution_m))) + 1)
-        f = np.linspace(0.0, 1.0, n)[:, None]
-        return float(self.lookup(a + f * (b - a)).min())
+        return float(self.lookup(_segment_points(a, b, self.resolution_m)).min())
 
-    def line_of_sight(self, clearance_m: float):
+    def line_of_sight(self, clearance_m: float) -> "LineOfSight":
         """line_free(a, b) for the segment manager: the straight line keeps clearance_m from the
         blocked space -- or, for a boat already closer than that, does not get closer than it is."""
-        def line_free(a, b) -> bool:
-            here = float(self.lookup(np.asarray(a, dtype=float).reshape(1, 2))[0])
-            return self.segment_clearance(a, b) >= min(clearance_m, here - 1e-3)
-        return line_free
+        return LineOfSight(self, clearance_m)
+
+
+class LineOfSight:
+    """DistanceField.line_of_sight: ``los(a, b) -> bool``, and ``first_free(a, bs)`` for many
+    lines from one point in one lookup (the same points and thresholds as one call each)."""
+
+    def __init__(self, field: DistanceField, clearance_m: float) -> None:
+        self.field = field
+        self.clearance_m = clearance_m
+
+    def __call__(self, a, b) -> bool:
+        return self.first_free(a, np.asarray(b, dtype=float).reshape(1, 2)) == 0
+
+    def first_free(self, a, bs: np.ndarray) -> int:
+        """Index of the first of the end points bs (K, 2) whose line from a is free; -1: none."""
+        f = self.field
+        a = np.asarray(a, dtype=float).reshape(2)
+        bs = np.asarray(bs, dtype=float).reshape(-1, 2)
+        if len(bs) == 0:
+            return -1
+        here = float(f.lookup(a.reshape(1, 2))[0])
+        need = min(self.clearance_m, here - 1e-3)
+        if f.segment_clearance(a, bs[0]) >= need:        # (the usual answer: the first one)
+            return 0
+        if len(bs) == 1:
+            return -1
+        pts, starts = _segments_points(a, bs[1:], f.resolution_m)
+        low = np.minimum.reduceat(f.lookup(pts), starts)   # segment_clearance of each
+        free = np.flatnonzero(low >= need)
+        return 1 + int(free[0]) if free.size else -1
+
+
+def _segments_points(a: np.ndarray, bs: np.ndarray, resolution_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """_segment_points of every line a -> bs[k], concatenated, and where each line starts. (The
+    fractions are np.linspace's: arange(n) * (1 / (n - 1)), the last one exactly 1.)"""
+    d = bs - a                                                       # (K, 2)
+    n = np.maximum(2, np.ceil(np.hypot(d[:, 0], d[:, 1]) / (0.5 * resolution_m)).astype(np.intp) + 1)
+    starts = np.concatenate([[0], np.cumsum(n[:-1])])
+    line = np.repeat(np.arange(len(n)), n)
+    f = (np.arange(line.size) - starts[line]) * (1.0 / (n - 1))[line]
+    f[starts + n - 1] = 1.0
+    return a + f[:, None] * d[line], starts
+
+
+def _segment_points(a: np.ndarray, b: np.ndarray, resolution_m: float) -> np.ndarray:
+    """The points DistanceField.segment_clearance samples on a -> b (half the resolution apart)."""
+    n = max(2, int(math.ceil(float(np.hypot(*(b - a))) / (0.5 * resolution_m))) + 1)
+    f = np.linspace(0.0, 1.0, n)[:, None]
+    return a + f * (b - a)
 
 
 def build_distance_field(boundary: Sequence[Sequence[float]] | None,

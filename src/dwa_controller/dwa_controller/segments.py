@@ -177,13 +177,19 @@ def project_on_polyline(p: np.ndarray, s_cum: np.ndarray, xy: np.ndarray, s_min:
 
 
 def point_at(p: np.ndarray, s_cum: np.ndarray, s: float) -> np.ndarray:
-    s = float(np.clip(s, 0.0, s_cum[-1]))
+    return points_at(p, s_cum, np.array([s], dtype=float))[0]
+
+
+def points_at(p: np.ndarray, s_cum: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """The points (K, 2) of polyline p at arc lengths s (K,) (clamped to the polyline)."""
+    s = np.minimum(np.maximum(np.asarray(s, dtype=float), 0.0), s_cum[-1])
     if len(p) < 2:
-        return p[0].copy()
-    k = int(np.clip(np.searchsorted(s_cum, s, side="right") - 1, 0, len(p) - 2))
+        return np.repeat(p[:1], len(s), axis=0)
+    k = np.minimum(np.maximum(np.searchsorted(s_cum, s, side="right") - 1, 0), len(p) - 2)
     L = s_cum[k + 1] - s_cum[k]
-    f = 0.0 if L <= 1e-12 else (s - s_cum[k]) / L
-    return p[k] + f * (p[k + 1] - p[k])
+    f = np.zeros(len(s))
+    np.divide(s - s_cum[k], L, out=f, where=L > 1e-12)
+    return p[k] + f[:, None] * (p[k + 1] - p[k])
 
 
 def _same_plan(a: PlanInput, b: PlanInput) -> bool:
@@ -329,13 +335,20 @@ class SegmentManager:
         free = self._line_free
         if free is None:
             return goal
+        pulled = []                                    # s_goal, then lookahead_step_m back at a time
         s = s_goal
         while s > s0 + 1e-9:
-            goal = point_at(seg, s_cum, s)
-            if free(xy, goal):
-                return goal
+            pulled.append(s)
             s -= st.lookahead_step_m
-        return point_at(seg, s_cum, s0)
+        if not pulled:
+            return point_at(seg, s_cum, s0)
+        goals = points_at(seg, s_cum, np.array(pulled))
+        first_free = getattr(free, "first_free", None)     # many lines in one go (costmap.LineOfSight)
+        if first_free is not None:
+            k = first_free(xy, goals)
+        else:
+            k = next((i for i, g in enumerate(goals) if free(xy, g)), -1)
+        return goals[k] if k >= 0 else point_at(seg, s_cum, s0)
 
     def _status(self, xy: np.ndarray, t_s: float, tracks, done) -> SegmentStatus:
         st = self.settings
