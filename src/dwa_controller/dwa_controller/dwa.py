@@ -204,8 +204,7 @@ def sample_window(s: DwaSettings, win: Window) -> tuple[np.ndarray, np.ndarray]:
     vs = np.linspace(win.v_min, win.v_max, s.v_samples) if s.v_samples > 1 else np.array([win.v_max])
     ws = np.linspace(win.w_min, win.w_max, s.w_samples) if s.w_samples > 1 else \
         np.array([float(np.clip(0.0, win.w_min, win.w_max))])
-    vv, ww = np.meshgrid(vs, ws, indexing="ij")
-    return vv.ravel(), ww.ravel()
+    return np.repeat(vs, ws.size), np.tile(ws, vs.size)      # (the ravelled "ij" meshgrid)
 
 
 def as_current_fn(current: Current) -> Callable[[np.ndarray], np.ndarray] | None:
