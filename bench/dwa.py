@@ -7,7 +7,7 @@ scenario's static reefs (signed distance field of its water map) and with its mo
 added; the current is a spatially varying grid (the scenario's flow plus a vortex, so the
 along-rollout lookup really interpolates). The boat state walks along a route through the
 scenario so every cycle sees a different window. Prints a table (wall-clock median / p99 and the
-process CPU time per cycle); the goal is >= 50 Hz (median cycle <= 20 ms) at 1000 x 30.
+CPU time of the planning thread per cycle); the goal is >= 50 Hz (median cycle <= 20 ms) at 1000 x 30.
 
     python3 bench/dwa.py [--cycles N] [--scenario NAME] [--json PATH]
 
