@@ -309,16 +309,10 @@ class Critic(Protocol):
     def evaluate(self, ctx: CriticContext) -> CriticResult: ...
 
 
-def _contact_mask(clear: np.ndarray, clear_now: float, margin_m: float) -> np.ndarray:
-    """Rollouts that come closer than margin_m. When the boat already is inside the margin, only
-    rollouts that get closer than it is now count (so it can always back out, never creep in)."""
-    threshold = min(margin_m, clear_now - 1e-3)
-    return np.any(clear < threshold, axis=1)
-
-
 def _contact(min_clear: np.ndarray, clear_now: float, margin_m: float) -> np.ndarray:
-    """_contact_mask from the rollouts' least clearances (S,) (any point below the threshold is
-    the least one below it)."""
+    """Rollouts (their least clearances (S,)) that come closer than margin_m. When the boat
+    already is inside the margin, only rollouts that get closer than it is now count (so it can
+    always back out, never creep in)."""
     return min_clear < min(margin_m, clear_now - 1e-3)
 
 
