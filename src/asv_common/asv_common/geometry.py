@@ -49,6 +49,12 @@ class BilinearGrid:
     ``origin + (offset + (i, j)) * resolution_m``: ``offset`` 0 for values at grid corners, 0.5 for
     values at cell centres (asv_uav_msgs/FlowField). Points beyond the outermost nodes read the
     edge (clamped). A grid of one node along an axis repeats it, so the stencil always fits.
+
+    Layout (the controller's rollouts and the predictor's RK4 steps look up here on every cycle):
+    the terms of every cell side by side, ``_terms[dj, 0, channel, cell]`` the value of node
+    (i, j + dj) and ``_terms[dj, 1, ...]`` the difference to node (i + 1, j + dj), with
+    ``cell = j (width - 1) + i`` for the cell whose lower-left node is (i, j), so a lookup is one
+    gather and a few whole-array operations over the points and channels together.
     """
 
     def __init__(self, origin_xy, resolution_m: float, values: np.ndarray, *, offset: float = 0.0) -> None:
@@ -67,7 +73,16 @@ class BilinearGrid:
         self.height, self.width, self.channels = v.shape
         self.resolution_m = float(resolution_m)
         self.origin = np.asarray(origin_xy, dtype=float).reshape(2) + float(offset) * self.resolution_m
-        self._planes = [np.ascontiguousarray(v[:, :, k]).ravel() for k in range(self.channels)]
+        h, w, c = v.shape
+        terms = np.empty((2, 2, c, (h - 1) * (w - 1)))
+        for dj in (0, 1):
+            left = np.moveaxis(v[dj:h - 1 + dj, :w - 1], 2, 0).reshape(c, -1)
+            right = np.moveaxis(v[dj:h - 1 + dj, 1:], 2, 0).reshape(c, -1)
+            terms[dj, 0] = left
+            terms[dj, 1] = right - left
+        self._terms = terms
+        self._last_cell = np.array([w - 2, h - 2])        # the last cell's lower-left node
+        self._strides = np.array([1, w - 1])              # cell (i, j) -> its column in _terms
         self.upper = np.array([self.width - 1.0, self.height - 1.0])   # the last node coordinates
 
     def node_coordinates(self, xy) -> np.ndarray:
@@ -81,28 +96,36 @@ class BilinearGrid:
         out = self.at(( xy[..., 0] - self.origin[0]) * inv, (xy[..., 1] - self.origin[1]) * inv)
         return out[0] if self.scalar else np.stack(out, axis=-1)
 
-    def at_nodes(self, g: np.ndarray) -> np.ndarray:
-        """Values (N, C) at fractional node coordinates g (N, 2), clamped to the grid."""
-        return np.stack(self.at(g[:, 0], g[:, 1]), axis=-1)
+    def at_nodes(self, g: np.ndarray, *, inside: bool = False) -> np.ndarray:
+        """Values (N, C) at fractional node coordinates g (N, 2), clamped to the grid; ``inside``:
+        the caller knows every point is within [0, upper] (no clamp)."""
+        g = np.asarray(g, dtype=float)
+        return self._interpolate(g[:, 0], g[:, 1], inside).T
 
-    def at(self, fx: np.ndarray, fy: np.ndarray) -> list[np.ndarray]:
-        """One array per channel, shaped like fx, at fractional node coordinates (fx, fy), clamped.
-        (Component arrays and one flat gather per corner: this runs on every rollout point.)"""
-        w = self.width
-        fx = np.minimum(np.maximum(fx, 0.0), self.upper[0])
-        fy = np.minimum(np.maximum(fy, 0.0), self.upper[1])
-        i0 = np.minimum(fx.astype(np.intp), w - 2)
-        j0 = np.minimum(fy.astype(np.intp), self.height - 2)
+    def at(self, fx, fy) -> np.ndarray:
+        """Values (C, ...) at fractional node coordinates (fx, fy) (...), clamped to the grid."""
+        fx = np.asarray(fx, dtype=float)
+        out = self._interpolate(fx.reshape(-1), np.asarray(fy, dtype=float).reshape(-1), False)
+        return out.reshape((self.channels,) + fx.shape)
+
+    def _interpolate(self, fx: np.ndarray, fy: np.ndarray, inside: bool) -> np.ndarray:
+        """(C, N) at node coordinates (fx, fy) (N): a = g00 + tx (g10 - g00), b = g01 + tx (g11 - g01),
+        a + ty (b - a) on the cell holding the point (the last cell for points on the far edge).
+        Component arrays, not (N, 2): numpy's element-wise loops over a last axis of 2 cost 10x."""
+        if not inside and fx.size and not (fx.min() >= 0.0 and fy.min() >= 0.0 and fx.max() <= self.upper[0]
+                                           and fy.max() <= self.upper[1]):
+            fx = np.minimum(np.maximum(fx, 0.0), self.upper[0])
+            fy = np.minimum(np.maximum(fy, 0.0), self.upper[1])
+        i0 = np.minimum(fx.astype(np.intp), self._last_cell[0])
+        j0 = np.minimum(fy.astype(np.intp), self._last_cell[1])
         tx = fx - i0
         ty = fy - j0
-        idx = j0 * w + i0
-        out = []
-        for plane in self._planes:
-            g00 = plane.take(idx)
-            g10 = plane.take(idx + 1)
-            g01 = plane.take(idx + w)
-            g11 = plane.take(idx + (w + 1))
-            a = g00 + tx * (g10 - g00)
-            b = g01 + tx * (g11 - g01)
-            out.append(a + ty * (b - a))
+        cell = j0 * self._strides[1]
+        cell += i0
+        c = self._terms.take(cell, axis=3)                            # (2, 2, C, N)
+        ab = c[:, 1] * tx                                             # along x on rows j and j + 1
+        ab += c[:, 0]
+        out = ab[1] - ab[0]
+        out *= ty
+        out += ab[0]
         return out

@@ -464,11 +464,8 @@ class _Table:
     _MAX_CELLS a side). Outside the grid: ``far`` when every border value is within ``tol`` of it
     (the quantity has reached its far-field value), else the exact function.
 
-    The lookup is the arithmetic of ``asv_common.geometry.BilinearGrid`` (the same values to the
-    last bit, tested), on a layout for the integration's hot path: column k of ``_planes`` holds
-    the four corner values of stencil k (lower-left node (i, j), i + j (width - 1)), so a lookup
-    is one gather and a few whole-array operations along the points (the result is the (N, C)
-    transpose of a (C, N) array)."""
+    The lookup is ``asv_common.geometry.BilinearGrid`` on the table's cell centres (grid
+    coordinates: the centres at integers)."""
     _MAX_CELLS = 200
 
     def __init__(self, lo, hi, res_m: float, exact, far: np.ndarray, tol: np.ndarray) -> None:
@@ -482,18 +479,10 @@ class _Table:
         border = np.concatenate([v[0], v[-1], v[:, 0], v[:, -1]])
         self.far = far if np.all(np.abs(border - far) <= tol) else None
         self.exact = exact
-        w, h = self.spec.width, self.spec.height
         self._origin = np.array([self.spec.origin_x, self.spec.origin_y])
         self._res = self.spec.resolution_m
-        self._upper = np.array([w - 1.0, h - 1.0])              # the last cell centres
-        self._last_cell = np.array([w - 2, h - 2])              # the last stencil's lower-left node
-        self._strides = np.array([1, w - 1])                    # stencil (i, j) -> its column in _planes
-        c = v.shape[2]
-        planes = np.empty((2, 2, c, h - 1, w - 1))              # [dj, di, channel, j, i] = node (i + di, j + dj)
-        for dj in (0, 1):
-            for di in (0, 1):
-                planes[dj, di] = np.moveaxis(v[dj: h - 1 + dj, di: w - 1 + di], 2, 0)
-        self._planes = planes.reshape(2, 2, c, (h - 1) * (w - 1))
+        self._grid = BilinearGrid(self._origin, self._res, v, offset=0.5)
+        self._upper = self._grid.upper                          # the last cell centres
         self._far_row = None if self.far is None else np.asarray(self.far, dtype=float).reshape(1, -1)
 
     def __call__(self, pts: np.ndarray) -> np.ndarray:
@@ -514,11 +503,7 @@ class _Table:
 
     def _bilinear(self, g: np.ndarray) -> np.ndarray:
         """Values at grid coordinates g (N, 2), every point within the table (so no clamping)."""
-        ij = np.minimum(g.astype(np.intp), self._last_cell)               # the stencil's lower-left node
-        t = g - ij
-        c = self._planes.take(ij @ self._strides, axis=3)                 # (2, 2, C, N): [dj, di]
-        ab = c[:, 0] + t[:, 0] * (c[:, 1] - c[:, 0])                      # along x on rows j, j + 1
-        return (ab[0] + t[:, 1] * (ab[1] - ab[0])).T
+        return self._grid.at_nodes(g, inside=True)
 
     def _with_exact_outside(self, pts: np.ndarray, g: np.ndarray, inside: np.ndarray) -> np.ndarray:
         out = np.empty((len(pts), self.values.shape[1]))

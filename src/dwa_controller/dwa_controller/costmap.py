@@ -9,9 +9,7 @@
   FlowField message layout: cell centres at origin + (i + 0.5) * resolution), clamped at the
   grid edges.
 
-Both look points up through a :class:`CellTable` built once per grid: the four corner terms of
-every cell side by side, so a point costs one gather instead of four per value; the arithmetic is
-asv_common.geometry.BilinearGrid's, operation for operation (the same values to the last bit).
+Both look points up through asv_common.geometry.BilinearGrid, built once per grid.
 
 Frames: map ENU, metres; currents in m/s ENU.
 """
@@ -30,71 +28,6 @@ from asv_common.geometry import BilinearGrid
 from asv_common.grid import DEFAULT_MAX_GRID_CELLS, capped_grid
 
 
-class CellTable:
-    """BilinearGrid.at with one gather per point: for every cell (j, i) and channel the terms
-    g00, g10 - g00, g01, g11 - g01 of its corners, in one row. The interpolation
-    a = g00 + tx (g10 - g00), b = g01 + tx (g11 - g01), a + ty (b - a) and the clamping are
-    BilinearGrid.at's, so the values are identical; points inside the grid skip the clamp."""
-
-    def __init__(self, grid: BilinearGrid, planes: Sequence[np.ndarray]) -> None:
-        h, w = grid.height, grid.width
-        cols = []
-        for plane in planes:
-            v = np.asarray(plane, dtype=float)
-            if v.shape[0] < 2:                      # as BilinearGrid: a one-node axis repeats
-                v = np.concatenate([v, v], axis=0)
-            if v.shape[1] < 2:
-                v = np.concatenate([v, v], axis=1)
-            g00, g10, g01, g11 = v[:-1, :-1], v[:-1, 1:], v[1:, :-1], v[1:, 1:]
-            cols += [g00, g10 - g00, g01, g11 - g01]
-        self.channels = len(planes)
-        self.width, self.height = w, h
-        self.upper_x, self.upper_y = float(grid.upper[0]), float(grid.upper[1])
-        # term-major (4 C, cells): one gather gives every term as a contiguous row
-        self._terms = np.ascontiguousarray(np.stack(cols).reshape(len(cols), (h - 1) * (w - 1)))
-
-    def at(self, fx: np.ndarray, fy: np.ndarray) -> np.ndarray:
-        """Values (C, ...) at fractional node coordinates (fx, fy) (...), clamped to the grid."""
-        shape = np.shape(fx)
-        fx = self._clamped(np.reshape(fx, -1), self.upper_x)
-        fy = self._clamped(np.reshape(fy, -1), self.upper_y)
-        i0 = self._cell_index(fx, self.width)
-        j0 = self._cell_index(fy, self.height)
-        tx = fx - i0
-        ty = fy - j0
-        cell = j0.astype(np.intp)
-        cell *= self.width - 1
-        cell += i0.astype(np.intp)
-        terms = self._terms.take(cell, axis=1)           # (4 C, ...)
-        out = np.empty((self.channels, fx.size))
-        for k in range(self.channels):
-            g00, d10, g01, d11 = terms[4 * k:4 * k + 4]
-            a = d10 * tx
-            a += g00
-            b = d11 * tx
-            b += g01
-            b -= a
-            b *= ty
-            np.add(a, b, out=out[k])
-        return out.reshape((self.channels,) + shape)
-
-    @staticmethod
-    def _clamped(f: np.ndarray, upper: float) -> np.ndarray:
-        f = np.asarray(f, dtype=float)
-        if f.size and f.min() >= 0.0 and f.max() <= upper:
-            return f
-        return np.minimum(np.maximum(f, 0.0), upper)
-
-    @staticmethod
-    def _cell_index(f: np.ndarray, n: int) -> np.ndarray:
-        """The cell's lower node index along an axis of n nodes, as a float (f >= 0: the floor
-        is the integer part, as BilinearGrid's astype)."""
-        i = np.floor(f)
-        if i.size and i.max() <= n - 2:
-            return i
-        return np.minimum(i, n - 2)
-
-
 @dataclass(frozen=True)
 class DistanceField:
     """Signed distance to blocked space at grid nodes (origin + (i, j) * resolution_m)."""
@@ -110,7 +43,6 @@ class DistanceField:
         grid = BilinearGrid((self.origin_x, self.origin_y), self.resolution_m, v)   # nodes at the corners
         object.__setattr__(self, "values", v)
         object.__setattr__(self, "_grid", grid)
-        object.__setattr__(self, "_cells", CellTable(grid, [v]))
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -124,7 +56,7 @@ class DistanceField:
         inv = 1.0 / self.resolution_m
         fx = (xy[..., 0] - self.origin_x) * inv
         fy = (xy[..., 1] - self.origin_y) * inv
-        d = self._cells.at(fx, fy)[0]
+        d = g.at(fx, fy)[0]
         if fx.size and fx.min() >= 0.0 and fy.min() >= 0.0 and fx.max() <= g.upper[0] and fy.max() <= g.upper[1]:
             return d                                  # inside: no distance to the grid to subtract
         ox = np.maximum(0.0, np.maximum(-fx, fx - g.upper[0]))
@@ -257,7 +189,6 @@ class GridCurrent:
         object.__setattr__(self, "u", u)
         object.__setattr__(self, "v", v)
         object.__setattr__(self, "_grid", grid)
-        object.__setattr__(self, "_cells", CellTable(grid, [u, v]))
         object.__setattr__(self, "_uniform", bool(np.ptp(u) == 0.0 and np.ptp(v) == 0.0))
 
     @classmethod
@@ -292,5 +223,5 @@ class GridCurrent:
             return np.full(x.shape, self.u.flat[0]), np.full(x.shape, self.v.flat[0])
         g = self._grid
         inv = 1.0 / g.resolution_m
-        uv = self._cells.at((x - g.origin[0]) * inv, (np.asarray(y, dtype=float) - g.origin[1]) * inv)
+        uv = g.at((x - g.origin[0]) * inv, (np.asarray(y, dtype=float) - g.origin[1]) * inv)
         return uv[0], uv[1]
