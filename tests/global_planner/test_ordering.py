@@ -295,3 +295,25 @@ def test_memoised_timer_answers_like_a_fresh_one(open_world):
             assert got.final_time_s == fresh.final_time_s
             assert [(i.track_id, i.t_s, tuple(i.xy)) for i in got.intercepts] == \
                    [(i.track_id, i.t_s, tuple(i.xy)) for i in fresh.intercepts]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_blockwise_wait_scan_finds_the_first_step_of_the_full_scan(open_world, seed):
+    """_first_step scans in growing blocks and drops the settled meetings; ground truth: every
+    step of the full scan at once, the first one that can meet."""
+    rng = np.random.default_rng(seed)
+    q = drifting({1: (14.5, 8.0)}, {1: (rng.uniform(-0.05, 0.05), 0.06)}, horizon=120.0)
+    timer = RouteTimer(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), world=open_world, reach_tolerance_m=0.35,
+                       max_wait_s=120.0)
+    m = 60
+    t = rng.uniform(0.0, 100.0, m)
+    steps = rng.integers(0, 240, m)
+    from_xy = rng.uniform(1.0, 29.0, (m, 2))
+    t_s, speed = t - rng.uniform(0.0, 30.0, m), np.full(m, SPEED)
+    got = timer._first_step(1, t, steps, from_xy, t_s, speed)
+    k = np.arange(1, steps.max() + 1)
+    good = (k[None, :] <= steps[:, None]) & timer._can_meet(1, t[:, None] + timer.wait_step_s * k[None, :], from_xy,
+                                                             t_s, speed)
+    want = np.where(good.any(axis=1), np.argmax(good, axis=1) + 1, 0)
+    assert np.array_equal(got, want)
+    assert 0 < (want > 0).sum() < m                 # some meet, some never do within their steps

@@ -312,10 +312,22 @@ class CollisionWorld:
         """(N,) snap_to_free(pts[i], max_distance_m) is not None, for many points at once."""
         pts = np.asarray(pts, dtype=float).reshape(-1, 2)
         ok = self.points_free(pts)
+        if max_distance_m <= 0.0:
+            return ok
         ask = np.flatnonzero(~ok)
-        if len(ask) and max_distance_m > 0.0:
-            cand = self._snap_candidates(pts[ask], max_distance_m)               # (A, C, 2)
-            ok[ask] = self.points_free(cand.reshape(-1, 2)).reshape(cand.shape[:2]).any(axis=1)
+        if len(ask) and not self.free.is_empty:
+            # a free candidate within max_distance_m puts the point inside the free space grown by
+            # it; the grown polygon's arcs are chords (inside the true region by far less than the
+            # 1 % + 1 mm added), so a point outside the larger one has no free candidate
+            outer = self._usable_region(1.01 * max_distance_m + 1e-3)
+            ask = ask[shapely.contains_xy(outer, pts[ask, 0], pts[ask, 1])]
+        for radius in np.linspace(max_distance_m / 8.0, max_distance_m, 8):    # snap_to_free's rings, nearest first
+            if not len(ask):
+                break
+            ring = (pts[ask, None, :] + radius * _SNAP_RING[None]).reshape(-1, 2)  # (A * 64, 2)
+            hit = self.points_free(ring).reshape(len(ask), -1).any(axis=1)
+            ok[ask[hit]] = True
+            ask = ask[~hit]                                   # only the points no ring has freed yet
         return ok
 
     @staticmethod

@@ -239,17 +239,14 @@ class RouteTimer:
         where one is found; (M,) found."""
         steps = np.floor((np.minimum(self.query.limit_s(tid), t + self.max_wait_s) - t) / self.wait_step_s)
         steps = np.where(np.isfinite(steps), np.maximum(steps, 0.0), 0.0).astype(int)
-        found = np.zeros(len(t), dtype=bool)
-        if steps.max(initial=0) == 0:
-            return found
-        k = np.arange(1, steps.max() + 1)
-        ts = t[:, None] + self.wait_step_s * k[None, :]                        # (M, K) the scan
-        good = (k[None, :] <= steps[:, None]) & self._can_meet(tid, ts, from_xy, t_s, speed)
-        found = good.any(axis=1)
+        first = self._first_step(tid, t, steps, from_xy, t_s, speed)
+        found = first > 0
         rows = np.flatnonzero(found)
-        first = np.argmax(good[rows], axis=1)
-        lo = np.where(first > 0, ts[rows, np.maximum(first - 1, 0)], t[rows])
-        hi = ts[rows, first]
+        if not len(rows):
+            return found
+        first = first[rows]
+        lo = np.where(first > 1, t[rows] + self.wait_step_s * (first - 1), t[rows])
+        hi = t[rows] + self.wait_step_s * first
         frac = np.arange(1, 16) / 16.0
         for _ in range(5):                                                       # wait_step_s / 16**5
             mid = lo[:, None] + (hi - lo)[:, None] * frac[None, :]                # (R, 15) inside the bracket
@@ -261,6 +258,24 @@ class RouteTimer:
         t[rows] = hi
         xy[rows] = self.tracks.positions(tid, hi)
         return found
+
+    def _first_step(self, tid: int, t: np.ndarray, steps: np.ndarray, from_xy: np.ndarray, t_s: np.ndarray,
+                    speed: np.ndarray) -> np.ndarray:
+        """(M,) the first scan step k (1 <= k <= steps[i]) at which the meeting t[i] + k wait_step_s
+        can be made (_can_meet), 0 where none: scanned in blocks of doubling length, each only for
+        the meetings no block before has settled (most are settled by the first few steps)."""
+        first = np.zeros(len(t), dtype=int)
+        left = np.flatnonzero(steps > 0)
+        k0, size = 1, 8
+        while len(left):
+            k = np.arange(k0, min(k0 + size, int(steps[left].max()) + 1))
+            ts = t[left, None] + self.wait_step_s * k[None, :]                 # (L, K) this block of the scan
+            good = (k[None, :] <= steps[left, None]) & self._can_meet(tid, ts, from_xy[left], t_s[left], speed[left])
+            hit = good.any(axis=1)
+            first[left[hit]] = k[np.argmax(good[hit], axis=1)]
+            left = left[~hit & (steps[left] > k[-1])]
+            k0, size = k0 + size, 2 * size
+        return first
 
     def _can_meet(self, tid: int, ts: np.ndarray, from_xy: np.ndarray, t_s: np.ndarray, speed: np.ndarray) -> np.ndarray:
         """(M, K): at ts[i, j] the floater is at a usable point the boat (from from_xy[i] at t_s[i]
