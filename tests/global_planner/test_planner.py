@@ -450,7 +450,7 @@ def test_a_sprint_that_cannot_collect_more_leaves_the_cruise_plan(world, vis):
 @pytest.mark.parametrize("budget", [0, 1, 60])
 def test_the_plans_rrt_iterations_stay_within_its_budget_the_rest_follows_the_graph(world, vis, budget):
     q = drifting_floaters()
-    rrt = dataclasses.replace(RRT, plan_iterations=budget)
+    rrt = dataclasses.replace(RRT, plan_iterations=budget, plan_rrt_legs=0)     # the budget alone
     plan = plan_mission(PlanRequest(world, PAPER.start_xy, 0.0, PAPER.final_target, q, rrt, SPEED, vis=vis,
                                     reach_tolerance_m=0.35))
     assert plan.success and plan.planned_count >= 4

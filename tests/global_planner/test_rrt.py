@@ -113,6 +113,20 @@ def test_usable_points_are_the_free_ones_and_those_within_reach_of_them(seed):
         assert np.array_equal(w.snappable(pts[:300], reach), [w.snap_to_free(p, reach) is not None for p in pts[:300]])
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_snappable_is_snap_to_free_for_points_round_the_clearance(seed):
+    # ground truth: snap_to_free point by point; the points lie round the clearance's edge (where
+    # the rings decide) and beyond the reach (where none can free them)
+    w = random_world(seed)
+    rng = np.random.default_rng(50 + seed)
+    edge = np.vstack([np.asarray(b.exterior.coords) for b in w.buffered])
+    pts = edge[rng.integers(0, len(edge), 1500)] + rng.normal(0.0, 0.5, (1500, 2))
+    for reach in (0.2, 0.35, 0.9):
+        want = [w.snap_to_free(p, reach) is not None for p in pts]
+        assert np.array_equal(w.snappable(pts, reach), want)
+        assert 0 < sum(want) < len(pts)
+
+
 def test_nearest_obstacle_points_match_shapely():
     w = random_world(3)
     from shapely.ops import nearest_points
@@ -214,6 +228,42 @@ def test_deterministic_for_a_seed(paper_world):
     c = plan_rrt(paper_world, PAPER.start_xy, PAPER.final_target, dataclasses.replace(s, seed=12))
     assert np.array_equal(a.path, b.path) and a.iterations == b.iterations
     assert not np.array_equal(a.path, c.path)
+
+
+# ------------------------------------------------------------------ anytime refinement
+@pytest.mark.parametrize("seed", range(6))
+def test_anytime_refinement_stops_only_within_the_ratio_of_the_bound(paper_world, seed):
+    """With the visibility-graph optimum as the bound, a leg either stops at its first solution
+    (its length within refine_stop_ratio of the bound) or refines for refine_iterations as it
+    does without one; off (ratio 0) or without a bound it is the plain search."""
+    opt = VisibilityGraph(paper_world).shortest_path(PAPER.start_xy, PAPER.final_target).length_m
+    base = RrtSettings.for_variant("improved", seed=seed, refine_iterations=40)
+    plain = plan_rrt(paper_world, PAPER.start_xy, PAPER.final_target, base)
+    off = plan_rrt(paper_world, PAPER.start_xy, PAPER.final_target, dataclasses.replace(base, refine_stop_ratio=0.0),
+                   lower_bound_m=opt)
+    assert np.array_equal(off.path, plain.path) and off.iterations == plain.iterations
+    for ratio in (1.02, 1.2):
+        r = plan_rrt(paper_world, PAPER.start_xy, PAPER.final_target,
+                     dataclasses.replace(base, refine_stop_ratio=ratio), lower_bound_m=opt)
+        assert r.success and r.iterations_to_first_solution == plain.iterations_to_first_solution
+        assert r.length_m >= opt - 1e-3                        # a bound: nothing beats the optimum
+        if r.iterations == r.iterations_to_first_solution:      # stopped at the first solution
+            assert r.length_m <= ratio * opt + 1e-9
+        else:                                                   # refined exactly as without the bound
+            assert np.array_equal(r.path, plain.path) and r.iterations == plain.iterations
+    loose = plan_rrt(paper_world, PAPER.start_xy, PAPER.final_target,
+                     dataclasses.replace(base, refine_stop_ratio=2.0), lower_bound_m=opt)
+    assert loose.iterations == loose.iterations_to_first_solution < plain.iterations
+
+
+def test_anytime_refinement_never_stops_on_a_bound_out_of_reach(paper_world):
+    # a bound no path attains (half the optimum): the search refines as without it
+    opt = VisibilityGraph(paper_world).shortest_path(PAPER.start_xy, PAPER.final_target).length_m
+    base = RrtSettings.for_variant("improved", seed=3, refine_iterations=25)
+    plain = plan_rrt(paper_world, PAPER.start_xy, PAPER.final_target, base)
+    r = plan_rrt(paper_world, PAPER.start_xy, PAPER.final_target, base, lower_bound_m=0.5 * opt)
+    assert np.array_equal(r.path, plain.path) and r.iterations == plain.iterations
+    assert r.iterations == r.iterations_to_first_solution + 25
 
 
 # ------------------------------------------------------------------ band (eq. 2, Table 1)
@@ -336,7 +386,8 @@ def test_corner_cuts_keep_key_nodes_and_never_lengthen(paper_world):
 
 @pytest.mark.parametrize("field,value", [("step_size_m", 0.0), ("goal_bias", 1.5), ("max_iterations", 0),
                                          ("delta_s_m", -1.0), ("rho0_m", math.nan), ("band_growth", 1.0),
-                                         ("corner_cut_passes", -1), ("corridor_steps", 0)])
+                                         ("corner_cut_passes", -1), ("corridor_steps", 0),
+                                         ("refine_stop_ratio", 0.5), ("refine_stop_ratio", math.inf)])
 def test_settings_reject_bad_values_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         RrtSettings(**{field: value})

@@ -27,9 +27,10 @@
    passes (key nodes, Figure 4) count as collected there. A target whose leg finds no path is
    skipped with the RRT*'s reason; the mission goes on from the same point. Leg k of a plan uses
    the RRT seed ``leg_seed(rrt.seed, k)`` and samples in the corridor round the visibility
-   graph's path (``plan_leg``). The legs of a plan share ``rrt.plan_iterations`` RRT iterations;
-   the legs after them follow the visibility graph's path (the boat gets there only after the
-   plan has been made again).
+   graph's path (``plan_leg``). The legs of a plan share ``rrt.plan_iterations`` RRT iterations and
+   only its first ``rrt.plan_rrt_legs`` legs are the RRT's; the legs after them follow the
+   visibility graph's path (the boat gets there only after the plan has been made again: a
+   collected target makes a new plan).
 4. The final leg ends at the final target; when it fails the mission fails (with the reason).
    The concatenated path is checked again with exact geometry. Never a path through a reef.
 5. Sprint (``sprint_speed_mps``): a plan that skips a target is made once more with intercepts
@@ -394,11 +395,14 @@ def _connected(vis, a, b) -> bool:
 
 def plan_leg(world: CollisionWorld, a, b, rrt: RrtSettings, cleaning=None, vis=None) -> RrtResult:
     """One leg by RRT*, its band widened to hold the visibility graph's shortest path (the guide
-    of plan_rrt); should the RRT find nothing within its budget (a goal in a sliver of free water
+    of plan_rrt) and its length the lower bound of the anytime refinement (refine_stop_ratio);
+    should the RRT find nothing within its budget (a goal in a sliver of free water
     the samples hardly hit), that path, when it passes the exact collision check, stands in for it
     (reported with failure_reason "rrt failed: ...")."""
     sp = vis.shortest_path(a, b) if vis is not None else None
-    leg = plan_rrt(world, a, b, rrt, cleaning, guide=sp.path if sp is not None and sp.connected else None)
+    known = sp is not None and sp.connected
+    leg = plan_rrt(world, a, b, rrt, cleaning, guide=sp.path if known else None,
+                   lower_bound_m=sp.length_m if known else None)
     if leg.success or sp is None or not sp.connected or len(sp.path) < 2:
         return leg
     graph = leg_from_path(world, sp.path, rrt, cleaning, time.perf_counter(),
@@ -456,6 +460,7 @@ class _Mission:
         self.done: list[PlannedTarget] = []
         self.skipped: list[PlannedTarget] = []
         self.legs: list[RrtResult] = []
+        self.joined = 0                        # legs in the path so far
         self.cur = start.xy
         self.t = req.t0_s + start.moves_s
 
@@ -466,18 +471,32 @@ class _Mission:
         repeat = self.n_path > 0 and np.array_equal(self.pieces[-1][-1], path[0])
         p = path[1:] if repeat else path
         self.pieces.append(p)
+        self.joined += 1
         self.n_path += len(p)
         return self.n_path - 1
 
+    def graph_reason(self, left: int) -> str:
+        """Why the next leg follows the visibility graph's path ('' when the RRT plans it): the
+        plan's RRT legs (rrt.plan_rrt_legs) are done, or its iterations (rrt.plan_iterations) spent."""
+        rrt = self.req.rrt
+        if self.req.vis is None:
+            return ""
+        if 0 < rrt.plan_rrt_legs <= self.joined:
+            return f"leg {self.joined + 1} after the plan's {rrt.plan_rrt_legs} RRT legs: visibility-graph path"
+        if rrt.plan_iterations and left <= 0:
+            return f"the plan's {rrt.plan_iterations} RRT iterations are spent: visibility-graph path"
+        return ""
+
     def plan_leg(self, goal, cleaning) -> RrtResult:
         """The next leg, by RRT* with the leg's seed within what is left of the plan's iteration
-        budget (rrt.plan_iterations); once that is spent, along the visibility graph's path."""
+        budget (rrt.plan_iterations), for the plan's first rrt.plan_rrt_legs legs; else along the
+        visibility graph's path (graph_reason)."""
         req = self.req
         rrt = dataclasses.replace(req.rrt, seed=leg_seed(req.rrt.seed, len(self.legs)))
         left = self.budget - sum(lg.iterations for lg in self.legs)
-        if rrt.plan_iterations and req.vis is not None and left <= 0:
-            leg = graph_leg(req.world, self.cur, goal, rrt, cleaning, req.vis,
-                            f"the plan's {rrt.plan_iterations} RRT iterations are spent: visibility-graph path")
+        why = self.graph_reason(left)
+        if why:
+            leg = graph_leg(req.world, self.cur, goal, rrt, cleaning, req.vis, why)
         else:
             if rrt.plan_iterations and req.vis is not None:
                 rrt = dataclasses.replace(rrt, max_iterations=min(rrt.max_iterations, left))

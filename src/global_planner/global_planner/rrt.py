@@ -1,13 +1,15 @@
 """Traditional and improved RRT* (paper section 3), pure numpy + shapely.
 
-``plan_rrt(world, start, goal, settings, cleaning=None, guide=None) -> RrtResult``
+``plan_rrt(world, start, goal, settings, cleaning=None, guide=None, lower_bound_m=None) -> RrtResult``
 
 RRT*: sample (from the free space with ``sample_free``), nearest node, steer by ``step_size_m``,
 choose the cheapest collision-free parent among the nodes within the rewire radius
 r(n) = min(gamma (log n / n)^(1/2), rewire_radius_max_m), then rewire those neighbours through the
 new node when that is cheaper (costs propagate to the subtree). A node within ``goal_tolerance_m``
 of the goal with a free segment to it is a solution; after the first one the search goes on for
-``refine_iterations`` (or until ``max_iterations``) and returns the cheapest. Budgets are
+``refine_iterations`` (or until ``max_iterations``) and returns the cheapest; given a lower bound
+on the length (``lower_bound_m``, the visibility graph's optimum in missions) the refinement is
+skipped when the first solution's finished leg is within ``refine_stop_ratio`` of it (anytime). Budgets are
 iterations, so a result depends on the inputs and the seed only; ``time_budget_s`` (off by
 default) is the one exception. The loop is ``_Search.extend``: ``_Sampler.draw``, nearest,
 ``steer``, ``choose_parent``, add, ``rewire``, ``try_goal``; segment checks use the clearance
@@ -101,6 +103,14 @@ class RrtSettings:
         "mission plans (plan_mission): the iterations all legs of one plan may use together; the legs after it "
         "follow the visibility graph's shortest path (the plan is made again before the boat gets there); "
         "0 = no budget", 0, 10_000_000))
+    plan_rrt_legs: int = field(default=2, metadata=_spec(
+        "mission plans (plan_mission, with a visibility graph): the first this many legs of a plan are planned "
+        "by RRT*, the later ones follow the visibility graph's shortest path (the plan is made again when a "
+        "target is collected, before the boat gets to them); 0 = every leg", 0, 1000))
+    refine_stop_ratio: float = field(default=1.02, metadata=_spec(
+        "anytime refinement: given a lower bound on the leg's length (missions pass the visibility-graph "
+        "optimum), the refinement is skipped when the first solution's finished leg (key nodes spliced, "
+        "shortcut) is within this factor of it; 0 = always refine_iterations", 0.0, 100.0))
     corner_cut_passes: int = field(default=3, metadata=_spec(
         "with use_shortcut: passes of partial shortcuts over the shortcut path's corners (cut_corners); "
         "0 = the greedy shortcut only", 0, 50))
@@ -117,6 +127,9 @@ class RrtSettings:
         check(self.max_iterations >= 1, "max_iterations", f"must be >= 1, got {self.max_iterations}")
         check(self.refine_iterations >= 0, "refine_iterations", f"must be >= 0, got {self.refine_iterations}")
         check(self.band_extra_steps >= 0, "band_extra_steps", "must be >= 0")
+        check(self.refine_stop_ratio == 0.0 or (math.isfinite(self.refine_stop_ratio) and self.refine_stop_ratio >= 1.0),
+              "refine_stop_ratio", f"must be 0 (off) or >= 1, got {self.refine_stop_ratio}")
+        check(self.plan_rrt_legs >= 0, "plan_rrt_legs", f"must be >= 0, got {self.plan_rrt_legs}")
         check(self.corner_cut_passes >= 0, "corner_cut_passes", f"must be >= 0, got {self.corner_cut_passes}")
         check(self.band_patience_iterations >= 1, "band_patience_iterations", "must be >= 1")
         check(self.corridor_steps >= 1, "corridor_steps", f"must be >= 1, got {self.corridor_steps}")
@@ -682,27 +695,33 @@ class _Search:
             self.first_it = self.iterations
             self.first_len = float(tree.cost[self.goal_nodes[0]] + self.goal_dists[0])
 
-    def run(self, t_start: float) -> None:
-        """Iterate until refine_iterations after the first solution, max_iterations, or the
-        optional wall-time budget."""
-        st = self.st
+    def begin(self) -> bool:
+        """The start itself: at the goal, or (use_shortcut) the goal in sight; True when that is
+        the answer (no search)."""
         direct = float(np.hypot(*(self.tree.X[0] - self.goal)))
         if direct == 0.0:
             self.goal_nodes.append(0)
             self.goal_dists.append(0.0)
-        elif st.use_shortcut and self.world.segment_free(self.tree.X[0], self.goal):
+        elif self.st.use_shortcut and self.world.segment_free(self.tree.X[0], self.goal):
             # in sight: the shortcut of any path to it is the straight one
             self.goal_nodes.append(0)
             self.goal_dists.append(direct)
             self.first_it, self.first_len = 0, direct
-            return
+            return True
         else:
             self.try_goal(0)
         if self.goal_nodes:
             self.first_it = 0
             self.first_len = float(self.tree.cost[0] + self.goal_dists[0])
-        while self.iterations < st.max_iterations:
-            if self.first_it >= 0 and self.iterations - self.first_it >= st.refine_iterations:
+        return False
+
+    def run(self, t_start: float, until_first: bool = False) -> None:
+        """Iterate until refine_iterations after the first solution (until_first: until the first
+        solution), max_iterations, or the optional wall-time budget. Called again, it goes on
+        from where it stopped."""
+        st = self.st
+        while self.iterations < st.max_iterations and not self.timed_out:
+            if self.first_it >= 0 and (until_first or self.iterations - self.first_it >= st.refine_iterations):
                 break
             if (st.time_budget_s > 0.0 and (self.iterations & 31) == 0
                     and time.perf_counter() - t_start > st.time_budget_s):
@@ -730,9 +749,11 @@ def _fail(reason: str, t_start: float, search: _Search | None = None) -> RrtResu
 
 
 def _finish(world: CollisionWorld, search: _Search, st: RrtSettings, cleaning: CleaningPoints | None,
-            t_start: float) -> RrtResult:
-    """The best solution with the key nodes spliced in and shortcut, checked with exact geometry."""
-    res = leg_from_path(world, search.best_path(), st, cleaning, t_start)
+            t_start: float, res: RrtResult | None = None) -> RrtResult:
+    """The best solution with the key nodes spliced in and shortcut, checked with exact geometry
+    (res: that leg when the caller has made it already)."""
+    if res is None:
+        res = leg_from_path(world, search.best_path(), st, cleaning, t_start)
     if not res.success:
         return _fail(res.failure_reason, t_start, search)
     return dataclasses.replace(res, iterations=search.iterations, iterations_to_first_solution=search.first_it,
@@ -769,11 +790,46 @@ def leg_from_path(world: CollisionWorld, path: np.ndarray, st: RrtSettings, clea
                      None, 0, length)
 
 
+def close_enough(leg: RrtResult, lower_bound_m: float | None, stop_ratio: float) -> bool:
+    """The anytime rule: a successful leg within stop_ratio of a lower bound on its length
+    (refinement could win at most that factor); never without a bound or with stop_ratio 0."""
+    if not (leg.success and stop_ratio > 0.0 and lower_bound_m is not None and math.isfinite(lower_bound_m)):
+        return False
+    return leg.length_m <= stop_ratio * lower_bound_m + 1e-9
+
+
+def _refined(world: CollisionWorld, search: _Search, st: RrtSettings, cleaning: CleaningPoints | None,
+             t_start: float, lower_bound_m: float | None) -> RrtResult | None:
+    """The search up to its first solution; with a lower bound and refine_stop_ratio, the leg
+    made from it when that is close enough (the refinement skipped), else the refinement.
+    None when nothing was found."""
+    anytime = _anytime(st, lower_bound_m)
+    search.run(t_start, until_first=anytime)
+    if not search.goal_nodes:
+        return None
+    if anytime:
+        early = leg_from_path(world, search.best_path(), st, cleaning, t_start)
+        if close_enough(early, lower_bound_m, st.refine_stop_ratio):
+            return _finish(world, search, st, cleaning, t_start, early)
+        search.run(t_start)
+    return _finish(world, search, st, cleaning, t_start)
+
+
+def _anytime(st: RrtSettings, lower_bound_m: float | None) -> bool:
+    """The anytime rule applies: a bound, a stop ratio, something to refine."""
+    return (st.refine_stop_ratio > 0.0 and st.refine_iterations > 0 and lower_bound_m is not None
+            and math.isfinite(lower_bound_m))
+
+
 def plan_rrt(world: CollisionWorld, start, goal, settings: RrtSettings = RrtSettings(),
-             cleaning: CleaningPoints | None = None, guide: np.ndarray | None = None) -> RrtResult:
+             cleaning: CleaningPoints | None = None, guide: np.ndarray | None = None,
+             lower_bound_m: float | None = None) -> RrtResult:
     """Plan start -> goal. Never returns a colliding path: errors come back as success=False with
     failure_reason (start/goal in an obstacle, no solution within the budget). guide: a known
-    path the band is widened to hold (compute_band); only the band uses it."""
+    path the band is widened to hold (compute_band); only the band uses it. lower_bound_m: a
+    lower bound on the length of any collision-free path start -> goal (the visibility graph's
+    optimum); with refine_stop_ratio the refinement is skipped when the first solution's leg is
+    already within that factor of it (anytime, decided by lengths only: deterministic)."""
     t_start = time.perf_counter()
     start = np.asarray(start, dtype=float).reshape(2)
     goal = np.asarray(goal, dtype=float).reshape(2)
@@ -784,10 +840,12 @@ def plan_rrt(world: CollisionWorld, start, goal, settings: RrtSettings = RrtSett
         if why:
             return _fail(f"{what} {why}", t_start)
     search = _Search(world, start, goal, settings, guide)
-    search.run(t_start)
-    if not search.goal_nodes:
+    if search.begin():
+        return _finish(world, search, settings, cleaning, t_start)
+    res = _refined(world, search, settings, cleaning, t_start, lower_bound_m)
+    if res is None:
         if search.timed_out:
             return _fail(f"no path within the time budget {settings.time_budget_s:.3f} s "
                          f"({search.iterations} iterations)", t_start, search)
         return _fail(f"no path within {settings.max_iterations} iterations", t_start, search)
-    return _finish(world, search, settings, cleaning, t_start)
+    return res
