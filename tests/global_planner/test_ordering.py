@@ -11,7 +11,8 @@ from shapely.geometry import MultiPoint, Point, box
 
 from drift_predictor.query import PredictionQuery, TrackPrediction
 from global_planner.collision import CollisionSettings, CollisionWorld
-from global_planner.ordering import OrderSettings, RouteTimer, _exact, _heuristic, brute_force_order, order_targets
+from global_planner.ordering import (OrderSettings, RouteTimer, _exact, _exact_scored, _heuristic, brute_force_order,
+                                     order_targets)
 from global_planner.visibility import VisibilityGraph
 
 SPEED = 0.8
@@ -317,3 +318,28 @@ def test_blockwise_wait_scan_finds_the_first_step_of_the_full_scan(open_world, s
     want = np.where(good.any(axis=1), np.argmax(good, axis=1) + 1, 0)
     assert np.array_equal(got, want)
     assert 0 < (want > 0).sum() < m                 # some meet, some never do within their steps
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_bounded_dp_keeps_every_order_that_finishes_in_time(seed, open_world):
+    """Branch and bound on the finish: with finish_by_s at or after the unbounded optimum (first
+    target fixed, as the hysteresis asks) the same order, size and time; before it, nothing
+    that collects as many and finishes by then (brute force over the permutations)."""
+    from itertools import permutations
+    rng = np.random.default_rng(20 + seed)
+    n = 4 + seed % 2
+    targets = {i + 1: tuple(rng.uniform(3, 27, 2)) for i in range(n)}
+    q = drifting(targets, {i: tuple(rng.normal(0, 0.06, 2)) for i in targets}, horizon=120.0)
+    timer = RouteTimer(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), world=open_world, vis=VisibilityGraph(open_world))
+    first = seed % n
+    free = _exact_scored(timer, first)
+    assert free.size >= 3
+    for slack in (0.0, 3.0, 1e6):
+        got = _exact_scored(timer, first, free.final_time_s + slack)
+        assert (got.order, got.size, got.final_time_s) == (free.order, free.size, free.final_time_s)
+    early = free.final_time_s - 2.0
+    got = _exact_scored(timer, first, early)
+    assert got.size < free.size or got.final_time_s > early
+    rest = sorted(set(range(n)) - {first})
+    full = [timer.route([first, *p]).final_time_s for p in permutations(rest, free.size - 1)]
+    assert min(full) == pytest.approx(free.final_time_s, abs=1e-9) and min(full) > early

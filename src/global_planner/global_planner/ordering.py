@@ -455,9 +455,13 @@ def _exact(timer: RouteTimer, first: int | None = None) -> list[int]:
     return list(_exact_scored(timer, first).order)
 
 
-def _exact_scored(timer: RouteTimer, first: int | None = None) -> ScoredOrder:
+def _exact_scored(timer: RouteTimer, first: int | None = None, finish_by_s: float = math.inf) -> ScoredOrder:
     """_exact with the best order's size and final arrival time. Layer by layer (the states
-    with one target more), every next target's legs from all states of a layer in one go."""
+    with one target more), every next target's legs from all states of a layer in one go.
+    finish_by_s (branch and bound): only orders that reach the final target by then are
+    wanted; states that cannot are dropped (_hopeless). The best order is then the same as
+    without the bound when it finishes by then; otherwise whatever is returned finishes later
+    or collects fewer, as the unbounded one does."""
     n = len(timer.ids)
     if n == 0:
         return ScoredOrder((), 0, math.inf)
@@ -473,10 +477,26 @@ def _exact_scored(timer: RouteTimer, first: int | None = None) -> ScoredOrder:
     size = np.array([bin(m).count("1") for m in range(full)])
     for layer in range(1, n):
         masks = np.flatnonzero(size == layer)
+        if math.isfinite(finish_by_s):
+            _drop_hopeless(timer, masks, t_at, xy_at, finish_by_s)
         rows, sj = np.nonzero(np.isfinite(t_at[masks]))
         if len(rows):
             _extend_layer(timer, masks[rows], sj, t_at, xy_at, prev)
     return _best_final(timer, t_at, xy_at, prev)
+
+
+def _drop_hopeless(timer: RouteTimer, masks: np.ndarray, t_at: np.ndarray, xy_at: np.ndarray,
+                   finish_by_s: float) -> None:
+    """The bound of _exact_scored: a state (mask, j) whose time plus the straight run to the
+    final target at full speed is after finish_by_s reaches it later on any way on (every leg
+    takes at least its straight distance at the speed, and the triangle inequality), and so do
+    all states after it: dropped (t_at set to inf). Arrival times are the same for the states kept."""
+    t = t_at[masks]                                                          # (S, n)
+    run = np.hypot(xy_at[masks, :, 0] - timer.final_xy[0], xy_at[masks, :, 1] - timer.final_xy[1]) / timer.speed
+    late = np.isfinite(t) & (t + run > finish_by_s + 1e-6)
+    if late.any():
+        t[late] = math.inf
+        t_at[masks] = t
 
 
 def _extend_layer(timer: RouteTimer, sm: np.ndarray, sj: np.ndarray, t_at: np.ndarray, xy_at: np.ndarray,
@@ -608,7 +628,7 @@ def order_with(timer: RouteTimer, settings: OrderSettings = OrderSettings(),
         best = _exact_scored(timer)
         order, method = list(best.order), "exact"
         if prefer_first is not None and prefer_first in timer.ids and order and timer.ids[order[0]] != prefer_first:
-            kept = _exact_scored(timer, timer.ids.index(prefer_first))
+            kept = _exact_scored(timer, timer.ids.index(prefer_first), best.final_time_s + settings.switch_gain_s)
             if kept.order and kept.size >= best.size and kept.final_time_s <= best.final_time_s + settings.switch_gain_s:
                 order, method = list(kept.order), "exact, current target kept"
     else:
