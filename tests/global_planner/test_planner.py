@@ -469,6 +469,28 @@ def test_the_plans_rrt_iterations_stay_within_its_budget_the_rest_follows_the_gr
         assert lg.length_m >= opt - slack and (lg.key_points or lg.length_m <= opt + 1e-6)
 
 
+@pytest.mark.parametrize("rrt_legs", [0, 1, 2])
+def test_only_the_plans_first_legs_are_the_rrts_the_later_follow_the_graph(world, vis, rrt_legs):
+    q = drifting_floaters()
+    rrt = dataclasses.replace(RRT, plan_iterations=0, plan_rrt_legs=rrt_legs)
+    plan = plan_mission(PlanRequest(world, PAPER.start_xy, 0.0, PAPER.final_target, q, rrt, SPEED, vis=vis,
+                                    reach_tolerance_m=0.35))
+    assert plan.success and plan.planned_count >= 4
+    assert_path_clear(world, plan.path, PAPER.start_xy, PAPER.final_target)
+    after = ["RRT legs: visibility-graph path" in lg.failure_reason for lg in plan.legs]
+    if rrt_legs == 0:
+        assert not any(after)
+        return
+    # the legs in the path: a leg planned once more (re-timed) replaces the one before it
+    first_graph = after.index(True)
+    assert not any(after[:first_graph]) and all(after[first_graph:])
+    assert sum(1 for lg in plan.legs[:first_graph] if lg.iterations > 0 or "visibility" not in lg.failure_reason) >= 1
+    assert len(plan.key_node_indices) > rrt_legs
+    for lg in plan.legs[first_graph:]:
+        opt = vis.shortest_path(lg.path[0], lg.path[-1]).length_m
+        assert lg.key_points or lg.length_m <= opt + 1e-6
+
+
 def test_a_graph_leg_collects_the_cleaning_points_it_passes(world, vis):
     # a floater 0.3 m beside the way round reef_a, drifting with the boat: spliced in as a key node
     from global_planner.planner import graph_leg
