@@ -11,8 +11,8 @@ from shapely.geometry import MultiPoint, Point, box
 
 from drift_predictor.query import PredictionQuery, TrackPrediction
 from global_planner.collision import CollisionSettings, CollisionWorld
-from global_planner.ordering import (OrderSettings, RouteTimer, _exact, _exact_scored, _finish_bound, _heuristic,
-                                     brute_force_order, order_targets)
+from global_planner.ordering import (OrderSettings, RouteTimer, _exact, _exact_scored, _heuristic, brute_force_order,
+                                     order_targets)
 from global_planner.visibility import VisibilityGraph
 
 SPEED = 0.8
@@ -343,22 +343,3 @@ def test_bounded_dp_keeps_every_order_that_finishes_in_time(seed, open_world):
     rest = sorted(set(range(n)) - {first})
     full = [timer.route([first, *p]).final_time_s for p in permutations(rest, free.size - 1)]
     assert min(full) == pytest.approx(free.final_time_s, abs=1e-9) and min(full) > early
-
-
-@pytest.mark.parametrize("seed", range(8))
-def test_greedy_bound_leaves_the_best_order_as_it_is(seed, open_world):
-    # the greedy order's finish, when it collects every target, bounds the best order's: the
-    # bounded DP gives the unbounded one's order (and brute force's size and time)
-    rng = np.random.default_rng(40 + seed)
-    n = 3 + seed % 3
-    targets = {i + 1: tuple(rng.uniform(3, 27, 2)) for i in range(n)}
-    q = drifting(targets, {i: tuple(rng.normal(0, 0.06, 2)) for i in targets}, horizon=120.0)
-    timer = RouteTimer(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), world=open_world, vis=VisibilityGraph(open_world))
-    bound = _finish_bound(timer)
-    free, got = _exact_scored(timer), _exact_scored(timer, finish_by_s=bound)
-    assert (got.order, got.size, got.final_time_s) == (free.order, free.size, free.final_time_s)
-    best = brute_force_order(timer)
-    # (the waits are narrowed to wait_step_s / 16**5: the DP's and the route's timing agree to that)
-    assert got.size == best.size and got.final_time_s == pytest.approx(best.final_time_s, abs=1e-6)
-    if math.isfinite(bound):
-        assert got.size == n and got.final_time_s <= bound + 1e-9

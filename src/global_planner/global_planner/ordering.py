@@ -548,8 +548,7 @@ def _best_final(timer: RouteTimer, t_at: np.ndarray, xy_at: np.ndarray, prev: np
     return ScoredOrder(tuple(order[::-1]), best[0], best[1])
 
 
-def _greedy(timer: RouteTimer) -> tuple[list[int], set[int]]:
-    """The earliest intercept next, again and again: the order and the targets it left out."""
+def _heuristic(timer: RouteTimer, passes: int) -> list[int]:
     n = len(timer.ids)
     remaining = set(range(n))
     order: list[int] = []
@@ -566,20 +565,6 @@ def _greedy(timer: RouteTimer) -> tuple[list[int], set[int]]:
         order.append(k)
         remaining.discard(k)
         site, xy, t = k + 1, np.asarray(ic.xy, dtype=float), float(ic.t_s)
-    return order, remaining
-
-
-def _finish_bound(timer: RouteTimer) -> float:
-    """An upper bound on the best order's final arrival for _exact_scored's branch and bound:
-    the greedy order's when it collects every target (then the best collects all too and
-    finishes no later); inf otherwise (the best may collect fewer, at any time)."""
-    order, left = _greedy(timer)
-    return timer.route(order).final_time_s if not left else math.inf
-
-
-def _heuristic(timer: RouteTimer, passes: int) -> list[int]:
-    order, remaining = _greedy(timer)
-    n = len(timer.ids)
     for k in sorted(remaining):                   # left out by the greedy pass: cheapest insertion
         best_c, best_o = math.inf, None
         for i in range(len(order) + 1):
@@ -640,7 +625,7 @@ def order_with(timer: RouteTimer, settings: OrderSettings = OrderSettings(),
     if n == 0:
         return OrderResult((), tuple(timer.skipped), timer.retime([]).final_time_s, "none")
     if n <= settings.exact_max_targets:
-        best = _exact_scored(timer, finish_by_s=_finish_bound(timer))
+        best = _exact_scored(timer)
         order, method = list(best.order), "exact"
         if prefer_first is not None and prefer_first in timer.ids and order and timer.ids[order[0]] != prefer_first:
             kept = _exact_scored(timer, timer.ids.index(prefer_first), best.final_time_s + settings.switch_gain_s)
