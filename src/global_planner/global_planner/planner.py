@@ -406,7 +406,7 @@ def plan_leg(world: CollisionWorld, a, b, rrt: RrtSettings, cleaning=None, vis=N
     if leg.success or sp is None or not sp.connected or len(sp.path) < 2:
         return leg
     graph = leg_from_path(world, sp.path, rrt, cleaning, time.perf_counter(),
-                          f"rrt failed ({leg.failure_reason}): visibility-graph path")
+                          f"rrt failed ({leg.failure_reason}): visibility-graph path", shortest=True)
     if not graph.success:
         return leg
     return dataclasses.replace(graph, iterations=leg.iterations, iterations_to_first_solution=-1,
@@ -422,7 +422,7 @@ def graph_leg(world: CollisionWorld, a, b, rrt: RrtSettings, cleaning, vis, reas
     if not sp.connected or len(sp.path) < 2:
         return RrtResult(False, np.zeros((0, 2)), math.nan, 0, -1, 0, time.perf_counter() - t,
                          "not connected (visibility graph)")
-    return leg_from_path(world, sp.path, rrt, cleaning, t, reason)
+    return leg_from_path(world, sp.path, rrt, cleaning, t, reason, shortest=True)
 
 
 @dataclass(frozen=True)

@@ -763,17 +763,18 @@ def _finish(world: CollisionWorld, search: _Search, st: RrtSettings, cleaning: C
 
 
 def leg_from_path(world: CollisionWorld, path: np.ndarray, st: RrtSettings, cleaning: CleaningPoints | None,
-                  t_start: float, reason: str = "") -> RrtResult:
+                  t_start: float, reason: str = "", shortest: bool = False) -> RrtResult:
     """A leg along a collision-free path start ... goal (the tree's best branch, or a path from
     elsewhere: the visibility graph's): the cleaning points spliced in (use_key_nodes), shortcut
     and its corners cut (use_shortcut), checked with exact geometry; reason goes into
-    failure_reason of a success (where the path came from)."""
+    failure_reason of a success (where the path came from). shortest: the path is the shortest
+    one already (the visibility graph's): not shortcut unless key nodes were spliced in."""
     keys_c: tuple[int, ...] = ()
     keys_p: tuple[int, ...] = ()
     if st.use_key_nodes and cleaning is not None and len(cleaning.xy):
         sp = splice_key_nodes(world, path, cleaning, st.key_node_radius_m, 0.5 * st.step_size_m)
         path, keys_c, keys_p = sp.path, sp.key_points, sp.key_node_indices
-    if st.use_shortcut:
+    if st.use_shortcut and not (shortest and not keys_p):
         sc = shortcut_path(world, path, keys_p)
         if st.corner_cut_passes:
             sc = cut_corners(world, sc.path, sc.keep, st.corner_cut_passes)
