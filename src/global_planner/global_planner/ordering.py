@@ -165,6 +165,7 @@ class RouteTimer:
         self.last_reason: dict[int, str] = {}
         self._legs: dict[tuple, tuple] = {}      # leg() memo: (site, k, t, x, y) -> (intercept, reason)
         self._intercepts: dict[tuple, object] = {}   # intercept() memo: (tid, t, x, y, ratio) -> intercept
+        self._ratio_memo: dict[tuple, float] = {}    # detour_ratio() memo: (ax, ay, bx, by) -> ratio
 
     # ------------------------------------------------------------------ detour ratios
     def _ratios(self, pts: np.ndarray) -> np.ndarray:
@@ -183,8 +184,15 @@ class RouteTimer:
         return np.maximum(r, 1.0)
 
     def detour_ratio(self, a, b) -> float:
-        a = np.asarray(a, dtype=float)
-        b = np.asarray(b, dtype=float)
+        """Shortest free distance / straight distance a -> b (>= 1; inf when not connected);
+        memoised (the order's re-timing and the legs ask about the same points)."""
+        key = (float(a[0]), float(a[1]), float(b[0]), float(b[1]))
+        hit = self._ratio_memo.get(key)
+        if hit is None:
+            hit = self._ratio_memo[key] = self._detour_ratio(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+        return hit
+
+    def _detour_ratio(self, a: np.ndarray, b: np.ndarray) -> float:
         eu = float(np.hypot(*(b - a)))
         if self.vis is None or eu < 1e-9:
             return 1.0
