@@ -234,10 +234,12 @@ def test_track_table_positions_are_the_query_positions(tid):
         assert np.array_equal(xy, q.position(tid, float(t))[0]), t
 
 
-@pytest.mark.parametrize("seed", range(3))
-def test_track_table_intercepts_are_the_query_intercepts(seed):
+@pytest.mark.parametrize("seed,t0_range", [(0, (-20.0, 260.0)), (1, (-20.0, 260.0)), (2, (-20.0, 260.0)),
+                                          (3, (40.0, 90.0)), (4, (60.0, 300.0))])
+def test_track_table_intercepts_are_the_query_intercepts(seed, t0_range):
     # departures before the prediction starts, inside it, beyond the horizon and the limit, at
-    # zero speed, on the target; static and moving tracks with uneven steps
+    # zero speed, on the target; static and moving tracks with uneven steps; all departures late
+    # (the pieces before them left out)
     from global_planner.tracks import TrackTable
     rng = np.random.default_rng(seed)
     preds = [TrackPrediction(9, np.array([5.0]), np.array([[4.0, 4.0]]), np.zeros((1, 2, 2)))]
@@ -250,7 +252,7 @@ def test_track_table_intercepts_are_the_query_intercepts(seed):
     for tid in q.track_ids():
         b = rng.uniform(-5.0, 20.0, (150, 2))
         s = rng.uniform(0.0, 1.5, 150)
-        t0 = rng.uniform(-20.0, 260.0, 150)
+        t0 = rng.uniform(*t0_range, 150)
         s[:5] = 0.0
         b[5] = q.position(tid, float(t0[5]))[0]
         got = table.earliest_intercepts(tid, b, s, t0)

@@ -80,13 +80,15 @@ class TrackTable:
         # the pieces of the prediction, (M, P); a departure before it starts first waits at its first
         # point (a static target: there for ever)
         static = len(tr.t_s) == 1
-        first = t0 if static else np.where(t0 < pc.ta[0], t0, np.nan)          # (M, 1) that piece's start
+        k0 = np.maximum(0, np.searchsorted(pc.t_knots, t0[:, 0], side="right") - 1)
+        if len(pc.ta) and k0.min() > 0:
+            pc = pc.since(int(k0.min()))            # pieces that end before every departure: none of them
+        first = t0 if static else np.where(t0 < tr.t_s[0], t0, np.nan)          # (M, 1) that piece's start
         ta = np.concatenate([first, np.broadcast_to(pc.ta, (m, len(pc.ta)))], axis=1)
-        tb = np.concatenate([np.full((m, 1), np.inf if static else pc.ta[0]),
+        tb = np.concatenate([np.full((m, 1), np.inf if static else tr.t_s[0]),
                              np.broadcast_to(pc.tb, (m, len(pc.tb)))], axis=1)
         pa = np.concatenate([np.broadcast_to(tr.xy[:1], (m, 1, 2)), np.broadcast_to(pc.pa, (m, *pc.pa.shape))], axis=1)
         v = np.concatenate([np.zeros((m, 1, 2)), np.broadcast_to(pc.v, (m, *pc.v.shape))], axis=1)
-        k0 = np.maximum(0, np.searchsorted(pc.t_knots, t0[:, 0], side="right") - 1)
         valid = np.concatenate([np.isfinite(first), (pc.index[None, :] >= k0[:, None]) & pc.usable[None, :]], axis=1)
         lo = np.maximum(ta, t0)
         hi = np.minimum(tb, tr.limit_s)
@@ -128,6 +130,10 @@ class _Pieces:
     v: np.ndarray             # (P, 2) velocity [m/s]
     index: np.ndarray         # (P,) piece number (k of query._segments)
     usable: np.ndarray        # (P,) the piece exists (the one beyond the horizon only up to a later limit)
+
+    def since(self, k: int) -> "_Pieces":
+        """The pieces from number k on (the knots stay)."""
+        return _Pieces(self.t_knots, self.ta[k:], self.tb[k:], self.pa[k:], self.v[k:], self.index[k:], self.usable[k:])
 
 
 def _first_roots(a, b, c, lo, hi, w, v, s):
