@@ -103,10 +103,10 @@ class RrtSettings:
         "mission plans (plan_mission): the iterations all legs of one plan may use together; the legs after it "
         "follow the visibility graph's shortest path (the plan is made again before the boat gets there); "
         "0 = no budget", 0, 10_000_000))
-    plan_rrt_legs: int = field(default=2, metadata=_spec(
+    plan_rrt_legs: int = field(default=1, metadata=_spec(
         "mission plans (plan_mission, with a visibility graph): the first this many legs of a plan are planned "
-        "by RRT*, the later ones follow the visibility graph's shortest path (the plan is made again when a "
-        "target is collected, before the boat gets to them); 0 = every leg", 0, 1000))
+        "by RRT*, the later ones follow the visibility graph's shortest path (the node plans again when a "
+        "target is collected, so the boat drives the first leg of each plan); 0 = every leg", 0, 1000))
     refine_stop_ratio: float = field(default=1.02, metadata=_spec(
         "anytime refinement: given a lower bound on the leg's length (missions pass the visibility-graph "
         "optimum), the refinement is skipped when the first solution's finished leg (key nodes spliced, "
