@@ -32,9 +32,10 @@ Medians over the runs that solved.
 Section ``missions``: ``plan_mission`` exactly as the global planner node calls it (its settings:
 the dataclass defaults with the overrides of bringup/config/global_planner.yaml, variant improved,
 the orchestrator's boat values from the scenario, the RRT seed advancing with the plan number),
-on the 8 paper scenarios (bringup/scenarios/*.yaml without the bench_* maps) and on ``harbour``,
-a 20 m x 12 m harbour defined here (two piers from the banks, a breakwater, a rock; 7 floaters;
-a slow eastward current with a tidal swing). --plans plans per map, each a different moment of a
+on the 8 paper scenarios (bringup/scenarios/*.yaml without the bench_* and harbour* maps), on
+``harbour``, a 20 m x 12 m harbour defined here (two piers from the banks, a breakwater, a rock; 7
+floaters; a slow eastward current with a tidal swing), and on the harbour scenarios of
+bringup/scenarios (harbour*.yaml: maps the planner was not tuned on). --plans plans per map, each a different moment of a
 mission: the floaters drifted with the scenario's true current for 8 s per plan (those that left
 the water dropped, and some collected: up to half of them by the last plan), their predictions
 integrated with the same current over 120 s at 1 s (RK4, covariance growing with time, as the
@@ -200,7 +201,8 @@ def run_ompl(world, start, goal, step: float, planner: str, budget_s: float, run
 
 # ------------------------------------------------------------------ whole-mission plans
 SCENARIO_DIR = REPO / "bringup" / "scenarios"
-PAPER_SCENARIOS = tuple(sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml") if not p.stem.startswith("bench_")))
+PAPER_SCENARIOS = tuple(sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml") if not p.stem.startswith(("bench_", "harbour"))))
+HARBOUR_SCENARIOS = tuple(sorted(p.stem for p in SCENARIO_DIR.glob("harbour*.yaml")))   # maps not tuned on
 HARBOUR = {
     "name": "harbour",
     "description": "bench: 20 m x 12 m harbour, two piers from the banks, a breakwater, a rock; 7 floaters; "
@@ -220,7 +222,7 @@ HARBOUR = {
     "flow": [{"type": "uniform", "velocity_mps": [0.05, 0.0]},
              {"type": "periodic", "amplitude_mps": [0.0, 0.03], "period_s": 90.0}],
 }
-MISSION_MAPS = (*PAPER_SCENARIOS, "harbour")
+MISSION_MAPS = (*PAPER_SCENARIOS, "harbour", *HARBOUR_SCENARIOS)
 MOMENT_STEP_S = 8.0          # plan k is made at t = k * 8 s of drift
 PREDICTION_HORIZON_S = 120.0
 PREDICTION_STEP_S = 1.0
@@ -422,7 +424,7 @@ def print_missions(results: dict) -> None:
               f"{fmt(r['leg_ratio_median'], 3):>12s} {fmt(r['leg_ratio_max'], 3):>12s} "
               f"{fmt(r.get('searched_leg_ratio_median'), 3):>8s}/{fmt(r.get('searched_leg_ratio_p95'), 3):<8s} "
               f"{r.get('legs', 0):>6d} ({r.get('graph_legs', 0)})")
-    paper = [x["cpu_ms"] for n, r in results.items() if n != "harbour" for x in r["rows"]]
+    paper = [x["cpu_ms"] for n, r in results.items() if n in PAPER_SCENARIOS for x in r["rows"]]
     if paper:
         print(f"{'paper maps':14s} {len(paper):>6d} {'':>4s} {'':>9s} {fmt(median(paper), 0):>8s} "
               f"{fmt(pct(paper, 95.0), 0):>8s} {fmt(max(paper), 0):>8s}")

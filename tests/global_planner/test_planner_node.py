@@ -137,7 +137,8 @@ def test_node_plans_collision_free_path_through_predicted_intercepts(ros):
         assert np.hypot(*(floater - ix)) <= 0.35 + 0.2 + 0.05
         # and the plan's ETA reaches it no earlier than a straight run at full speed could
         assert to_sec(t.eta) >= stamp_s + np.hypot(*(ix - SC.start_xy)) / SC.max_speed_mps - 1e-6
-    assert plan.iterations > 0 and plan.node_count > 0 and plan.planning_time_s > 0.0
+    # (the first leg may be straight and the later ones the visibility graph's: no RRT iterations)
+    assert plan.node_count > 0 and plan.planning_time_s > 0.0
     assert to_sec(plan.eta_final) > to_sec(planned[-1].eta)
     # the separate Path topic carries the same polyline in frame map
     path = w.paths[-1]
