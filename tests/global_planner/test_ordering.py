@@ -11,7 +11,8 @@ from shapely.geometry import MultiPoint, Point, box
 
 from drift_predictor.query import PredictionQuery, TrackPrediction
 from global_planner.collision import CollisionSettings, CollisionWorld
-from global_planner.ordering import OrderSettings, RouteTimer, _exact, _heuristic, brute_force_order, order_targets
+from global_planner.ordering import (OrderSettings, RouteTimer, _exact, _exact_scored, _heuristic, brute_force_order,
+                                     order_targets)
 from global_planner.visibility import VisibilityGraph
 
 SPEED = 0.8
@@ -233,10 +234,12 @@ def test_track_table_positions_are_the_query_positions(tid):
         assert np.array_equal(xy, q.position(tid, float(t))[0]), t
 
 
-@pytest.mark.parametrize("seed", range(3))
-def test_track_table_intercepts_are_the_query_intercepts(seed):
+@pytest.mark.parametrize("seed,t0_range", [(0, (-20.0, 260.0)), (1, (-20.0, 260.0)), (2, (-20.0, 260.0)),
+                                          (3, (40.0, 90.0)), (4, (60.0, 300.0))])
+def test_track_table_intercepts_are_the_query_intercepts(seed, t0_range):
     # departures before the prediction starts, inside it, beyond the horizon and the limit, at
-    # zero speed, on the target; static and moving tracks with uneven steps
+    # zero speed, on the target; static and moving tracks with uneven steps; all departures late
+    # (the pieces before them left out)
     from global_planner.tracks import TrackTable
     rng = np.random.default_rng(seed)
     preds = [TrackPrediction(9, np.array([5.0]), np.array([[4.0, 4.0]]), np.zeros((1, 2, 2)))]
@@ -249,7 +252,7 @@ def test_track_table_intercepts_are_the_query_intercepts(seed):
     for tid in q.track_ids():
         b = rng.uniform(-5.0, 20.0, (150, 2))
         s = rng.uniform(0.0, 1.5, 150)
-        t0 = rng.uniform(-20.0, 260.0, 150)
+        t0 = rng.uniform(*t0_range, 150)
         s[:5] = 0.0
         b[5] = q.position(tid, float(t0[5]))[0]
         got = table.earliest_intercepts(tid, b, s, t0)
@@ -295,3 +298,50 @@ def test_memoised_timer_answers_like_a_fresh_one(open_world):
             assert got.final_time_s == fresh.final_time_s
             assert [(i.track_id, i.t_s, tuple(i.xy)) for i in got.intercepts] == \
                    [(i.track_id, i.t_s, tuple(i.xy)) for i in fresh.intercepts]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_blockwise_wait_scan_finds_the_first_step_of_the_full_scan(open_world, seed):
+    """_first_step scans in growing blocks and drops the settled meetings; ground truth: every
+    step of the full scan at once, the first one that can meet."""
+    rng = np.random.default_rng(seed)
+    q = drifting({1: (14.5, 8.0)}, {1: (rng.uniform(-0.05, 0.05), 0.06)}, horizon=120.0)
+    timer = RouteTimer(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), world=open_world, reach_tolerance_m=0.35,
+                       max_wait_s=120.0)
+    m = 60
+    t = rng.uniform(0.0, 100.0, m)
+    steps = rng.integers(0, 240, m)
+    from_xy = rng.uniform(1.0, 29.0, (m, 2))
+    t_s, speed = t - rng.uniform(0.0, 30.0, m), np.full(m, SPEED)
+    got = timer._first_step(1, t, steps, from_xy, t_s, speed)
+    k = np.arange(1, steps.max() + 1)
+    good = (k[None, :] <= steps[:, None]) & timer._can_meet(1, t[:, None] + timer.wait_step_s * k[None, :], from_xy,
+                                                             t_s, speed)
+    want = np.where(good.any(axis=1), np.argmax(good, axis=1) + 1, 0)
+    assert np.array_equal(got, want)
+    assert 0 < (want > 0).sum() < m                 # some meet, some never do within their steps
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_bounded_dp_keeps_every_order_that_finishes_in_time(seed, open_world):
+    """Branch and bound on the finish: with finish_by_s at or after the unbounded optimum (first
+    target fixed, as the hysteresis asks) the same order, size and time; before it, nothing
+    that collects as many and finishes by then (brute force over the permutations)."""
+    from itertools import permutations
+    rng = np.random.default_rng(20 + seed)
+    n = 4 + seed % 2
+    targets = {i + 1: tuple(rng.uniform(3, 27, 2)) for i in range(n)}
+    q = drifting(targets, {i: tuple(rng.normal(0, 0.06, 2)) for i in targets}, horizon=120.0)
+    timer = RouteTimer(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), world=open_world, vis=VisibilityGraph(open_world))
+    first = seed % n
+    free = _exact_scored(timer, first)
+    assert free.size >= 3
+    for slack in (0.0, 3.0, 1e6):
+        got = _exact_scored(timer, first, free.final_time_s + slack)
+        assert (got.order, got.size, got.final_time_s) == (free.order, free.size, free.final_time_s)
+    early = free.final_time_s - 2.0
+    got = _exact_scored(timer, first, early)
+    assert got.size < free.size or got.final_time_s > early
+    rest = sorted(set(range(n)) - {first})
+    full = [timer.route([first, *p]).final_time_s for p in permutations(rest, free.size - 1)]
+    assert min(full) == pytest.approx(free.final_time_s, abs=1e-9) and min(full) > early

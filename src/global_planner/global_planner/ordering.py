@@ -165,6 +165,7 @@ class RouteTimer:
         self.last_reason: dict[int, str] = {}
         self._legs: dict[tuple, tuple] = {}      # leg() memo: (site, k, t, x, y) -> (intercept, reason)
         self._intercepts: dict[tuple, object] = {}   # intercept() memo: (tid, t, x, y, ratio) -> intercept
+        self._ratio_memo: dict[tuple, float] = {}    # detour_ratio() memo: (ax, ay, bx, by) -> ratio
 
     # ------------------------------------------------------------------ detour ratios
     def _ratios(self, pts: np.ndarray) -> np.ndarray:
@@ -183,8 +184,15 @@ class RouteTimer:
         return np.maximum(r, 1.0)
 
     def detour_ratio(self, a, b) -> float:
-        a = np.asarray(a, dtype=float)
-        b = np.asarray(b, dtype=float)
+        """Shortest free distance / straight distance a -> b (>= 1; inf when not connected);
+        memoised (the order's re-timing and the legs ask about the same points)."""
+        key = (float(a[0]), float(a[1]), float(b[0]), float(b[1]))
+        hit = self._ratio_memo.get(key)
+        if hit is None:
+            hit = self._ratio_memo[key] = self._detour_ratio(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+        return hit
+
+    def _detour_ratio(self, a: np.ndarray, b: np.ndarray) -> float:
         eu = float(np.hypot(*(b - a)))
         if self.vis is None or eu < 1e-9:
             return 1.0
@@ -239,17 +247,14 @@ class RouteTimer:
         where one is found; (M,) found."""
         steps = np.floor((np.minimum(self.query.limit_s(tid), t + self.max_wait_s) - t) / self.wait_step_s)
         steps = np.where(np.isfinite(steps), np.maximum(steps, 0.0), 0.0).astype(int)
-        found = np.zeros(len(t), dtype=bool)
-        if steps.max(initial=0) == 0:
-            return found
-        k = np.arange(1, steps.max() + 1)
-        ts = t[:, None] + self.wait_step_s * k[None, :]                        # (M, K) the scan
-        good = (k[None, :] <= steps[:, None]) & self._can_meet(tid, ts, from_xy, t_s, speed)
-        found = good.any(axis=1)
+        first = self._first_step(tid, t, steps, from_xy, t_s, speed)
+        found = first > 0
         rows = np.flatnonzero(found)
-        first = np.argmax(good[rows], axis=1)
-        lo = np.where(first > 0, ts[rows, np.maximum(first - 1, 0)], t[rows])
-        hi = ts[rows, first]
+        if not len(rows):
+            return found
+        first = first[rows]
+        lo = np.where(first > 1, t[rows] + self.wait_step_s * (first - 1), t[rows])
+        hi = t[rows] + self.wait_step_s * first
         frac = np.arange(1, 16) / 16.0
         for _ in range(5):                                                       # wait_step_s / 16**5
             mid = lo[:, None] + (hi - lo)[:, None] * frac[None, :]                # (R, 15) inside the bracket
@@ -261,6 +266,24 @@ class RouteTimer:
         t[rows] = hi
         xy[rows] = self.tracks.positions(tid, hi)
         return found
+
+    def _first_step(self, tid: int, t: np.ndarray, steps: np.ndarray, from_xy: np.ndarray, t_s: np.ndarray,
+                    speed: np.ndarray) -> np.ndarray:
+        """(M,) the first scan step k (1 <= k <= steps[i]) at which the meeting t[i] + k wait_step_s
+        can be made (_can_meet), 0 where none: scanned in blocks of doubling length, each only for
+        the meetings no block before has settled (most are settled by the first few steps)."""
+        first = np.zeros(len(t), dtype=int)
+        left = np.flatnonzero(steps > 0)
+        k0, size = 1, 8
+        while len(left):
+            k = np.arange(k0, min(k0 + size, int(steps[left].max()) + 1))
+            ts = t[left, None] + self.wait_step_s * k[None, :]                 # (L, K) this block of the scan
+            good = (k[None, :] <= steps[left, None]) & self._can_meet(tid, ts, from_xy[left], t_s[left], speed[left])
+            hit = good.any(axis=1)
+            first[left[hit]] = k[np.argmax(good[hit], axis=1)]
+            left = left[~hit & (steps[left] > k[-1])]
+            k0, size = k0 + size, 2 * size
+        return first
 
     def _can_meet(self, tid: int, ts: np.ndarray, from_xy: np.ndarray, t_s: np.ndarray, speed: np.ndarray) -> np.ndarray:
         """(M, K): at ts[i, j] the floater is at a usable point the boat (from from_xy[i] at t_s[i]
@@ -440,9 +463,13 @@ def _exact(timer: RouteTimer, first: int | None = None) -> list[int]:
     return list(_exact_scored(timer, first).order)
 
 
-def _exact_scored(timer: RouteTimer, first: int | None = None) -> ScoredOrder:
+def _exact_scored(timer: RouteTimer, first: int | None = None, finish_by_s: float = math.inf) -> ScoredOrder:
     """_exact with the best order's size and final arrival time. Layer by layer (the states
-    with one target more), every next target's legs from all states of a layer in one go."""
+    with one target more), every next target's legs from all states of a layer in one go.
+    finish_by_s (branch and bound): only orders that reach the final target by then are
+    wanted; states that cannot are dropped (_hopeless). The best order is then the same as
+    without the bound when it finishes by then; otherwise whatever is returned finishes later
+    or collects fewer, as the unbounded one does."""
     n = len(timer.ids)
     if n == 0:
         return ScoredOrder((), 0, math.inf)
@@ -458,10 +485,26 @@ def _exact_scored(timer: RouteTimer, first: int | None = None) -> ScoredOrder:
     size = np.array([bin(m).count("1") for m in range(full)])
     for layer in range(1, n):
         masks = np.flatnonzero(size == layer)
+        if math.isfinite(finish_by_s):
+            _drop_hopeless(timer, masks, t_at, xy_at, finish_by_s)
         rows, sj = np.nonzero(np.isfinite(t_at[masks]))
         if len(rows):
             _extend_layer(timer, masks[rows], sj, t_at, xy_at, prev)
     return _best_final(timer, t_at, xy_at, prev)
+
+
+def _drop_hopeless(timer: RouteTimer, masks: np.ndarray, t_at: np.ndarray, xy_at: np.ndarray,
+                   finish_by_s: float) -> None:
+    """The bound of _exact_scored: a state (mask, j) whose time plus the straight run to the
+    final target at full speed is after finish_by_s reaches it later on any way on (every leg
+    takes at least its straight distance at the speed, and the triangle inequality), and so do
+    all states after it: dropped (t_at set to inf). Arrival times are the same for the states kept."""
+    t = t_at[masks]                                                          # (S, n)
+    run = np.hypot(xy_at[masks, :, 0] - timer.final_xy[0], xy_at[masks, :, 1] - timer.final_xy[1]) / timer.speed
+    late = np.isfinite(t) & (t + run > finish_by_s + 1e-6)
+    if late.any():
+        t[late] = math.inf
+        t_at[masks] = t
 
 
 def _extend_layer(timer: RouteTimer, sm: np.ndarray, sj: np.ndarray, t_at: np.ndarray, xy_at: np.ndarray,
@@ -593,7 +636,7 @@ def order_with(timer: RouteTimer, settings: OrderSettings = OrderSettings(),
         best = _exact_scored(timer)
         order, method = list(best.order), "exact"
         if prefer_first is not None and prefer_first in timer.ids and order and timer.ids[order[0]] != prefer_first:
-            kept = _exact_scored(timer, timer.ids.index(prefer_first))
+            kept = _exact_scored(timer, timer.ids.index(prefer_first), best.final_time_s + settings.switch_gain_s)
             if kept.order and kept.size >= best.size and kept.final_time_s <= best.final_time_s + settings.switch_gain_s:
                 order, method = list(kept.order), "exact, current target kept"
     else:
