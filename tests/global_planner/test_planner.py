@@ -529,3 +529,25 @@ def test_a_non_finite_prediction_refuses_the_plan_naming_the_track(world, vis, w
     assert "track 2: non-finite prediction" in plan.failure_reason and "not planning" in plan.failure_reason
     if np.isnan(bad):
         assert run(0.0).success
+
+
+def test_a_leg_never_ends_longer_than_the_refine_bound(world, vis):
+    """The traditional RRT* without refinement finds long legs; plan_leg replaces each leg without
+    key nodes longer than refine_stop_ratio x the visibility-graph optimum by the graph's path
+    (collision-free), and with the bound off (0) the RRT's leg stands, however long."""
+    a, b = np.asarray(PAPER.start_xy, dtype=float), np.asarray(PAPER.final_target, dtype=float)
+    opt = vis.shortest_path(a, b).length_m
+    replaced = 0
+    for seed in range(6):
+        rough = RrtSettings.for_variant("rrt_star", refine_iterations=0, seed=seed)
+        leg = plan_leg(world, a, b, rough, None, vis)
+        raw = plan_leg(world, a, b, dataclasses.replace(rough, refine_stop_ratio=0.0), None, vis)
+        assert leg.success and raw.success and "visibility-graph" not in raw.failure_reason
+        assert leg.length_m <= rough.refine_stop_ratio * opt + 1e-9
+        assert world.path_is_free(leg.path).ok
+        if raw.length_m > rough.refine_stop_ratio * opt:
+            replaced += 1
+            assert "x: visibility-graph path" in leg.failure_reason
+        else:
+            assert leg.length_m == raw.length_m
+    assert replaced >= 1            # the bound did replace some

@@ -398,15 +398,26 @@ def plan_leg(world: CollisionWorld, a, b, rrt: RrtSettings, cleaning=None, vis=N
     of plan_rrt) and its length the lower bound of the anytime refinement (refine_stop_ratio);
     should the RRT find nothing within its budget (a goal in a sliver of free water
     the samples hardly hit), that path, when it passes the exact collision check, stands in for it
-    (reported with failure_reason "rrt failed: ...")."""
+    (reported with failure_reason "rrt failed: ..."); so it does for a leg without key nodes that
+    is still longer than refine_stop_ratio x that path after the refinement ("rrt leg ...x")."""
     sp = vis.shortest_path(a, b) if vis is not None else None
     known = sp is not None and sp.connected
     leg = plan_rrt(world, a, b, rrt, cleaning, guide=sp.path if known else None,
                    lower_bound_m=sp.length_m if known else None)
-    if leg.success or sp is None or not sp.connected or len(sp.path) < 2:
+    if not known or len(sp.path) < 2:
         return leg
-    graph = leg_from_path(world, sp.path, rrt, cleaning, time.perf_counter(),
-                          f"rrt failed ({leg.failure_reason}): visibility-graph path", shortest=True)
+    if not leg.success:
+        return _graph_stand_in(world, sp.path, rrt, cleaning, leg, f"rrt failed ({leg.failure_reason})")
+    if not leg.key_points and rrt.refine_stop_ratio > 0.0 and leg.length_m > rrt.refine_stop_ratio * sp.length_m:
+        return _graph_stand_in(world, sp.path, rrt, cleaning, leg, f"rrt leg {leg.length_m / sp.length_m:.3f}x")
+    return leg
+
+
+def _graph_stand_in(world: CollisionWorld, path, rrt: RrtSettings, cleaning, leg: RrtResult, why: str) -> RrtResult:
+    """The visibility graph's path in place of the RRT's leg (its search figures kept), when it
+    passes the exact collision check; else the RRT's leg."""
+    graph = leg_from_path(world, path, rrt, cleaning, time.perf_counter(), f"{why}: visibility-graph path",
+                          shortest=True)
     if not graph.success:
         return leg
     return dataclasses.replace(graph, iterations=leg.iterations, iterations_to_first_solution=-1,

@@ -110,7 +110,9 @@ class RrtSettings:
     refine_stop_ratio: float = field(default=1.02, metadata=_spec(
         "anytime refinement: given a lower bound on the leg's length (missions pass the visibility-graph "
         "optimum), the refinement is skipped when the first solution's finished leg (key nodes spliced, "
-        "shortcut) is within this factor of it; 0 = always refine_iterations", 0.0, 100.0))
+        "shortcut) is within this factor of it; a mission leg without key nodes still longer than this "
+        "factor after the refinement is replaced by the visibility graph's path (planner.plan_leg); "
+        "0 = always refine_iterations, never replaced", 0.0, 100.0))
     corner_cut_passes: int = field(default=3, metadata=_spec(
         "with use_shortcut: passes of partial shortcuts over the shortcut path's corners (cut_corners); "
         "0 = the greedy shortcut only", 0, 50))
