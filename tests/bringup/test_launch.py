@@ -16,6 +16,8 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
+from asv_bringup import orchestrator as orch
+
 REPO = Path(__file__).resolve().parents[2]
 SHARED_LAUNCH = REPO.parent / "shared" / "ros-launch"
 LAUNCH_FILE = REPO / "bringup" / "launch" / "cleanup.launch.py"
@@ -77,7 +79,8 @@ def test_cleanup_launch_runs_the_mission_and_shuts_down_cleanly(mode, namespace,
     assert int(ended.group(2)) >= 1, ended.group(0)                       # a floater collected
     started = re.findall(r"process started with pid \[(\d+)\]", log)
     finished = re.findall(r"process has finished cleanly \[pid (\d+)\]", log)
-    assert len(started) == 10 and sorted(finished) == sorted(started), log[-4000:]   # 9 nodes + the monitor
+    # the stack's nodes, the recorder and the monitor
+    assert len(started) == len(orch.STACK) + 2 and sorted(finished) == sorted(started), log[-4000:]
     assert "process has died" not in log and "failed to terminate" not in log, log[-4000:]
 
     prefix = "" if namespace == "/" else namespace

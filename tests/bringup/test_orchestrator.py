@@ -782,7 +782,9 @@ def test_sim_node_death_ends_the_run_as_failed_with_its_collisions_kept(ros, orc
 
     ros.node.create_timer(0.1, send)
     _wait_graph(ros, {"sim_node", "mavlink_bridge"}, run)
-    ros.wait_for(lambda: bool(seen) and seen[-1].collisions >= 1, 90, "the boat against reef_a")
+    # ten statuses with the contact (0.5 s wall at 20 per s): the orchestrator's own subscription
+    # has had one of them too before the kill (it takes them in its own process, on a loaded machine later)
+    ros.wait_for(lambda: sum(1 for m in seen if m.collisions >= 1) >= 10, 90, "the boat against reef_a")
     sim = run.child("asv_sim.sim_node")
     sim.kill()
     killed_at = time.monotonic()
