@@ -188,8 +188,9 @@ def test_replay_cli_timing_clock_latched(ros, tmp_path):
     b = write_bag(tmp_path / "bag")
     rx = Received(ros.node)
     log = tmp_path / "replay.log"
-    # --delay: time for discovery to match the replay's publishers with our subscriptions
-    proc = start_replay(ros.domain_id, log, str(b), "--rate", "2", "--start-offset", "0.5", "--delay", "2.0")
+    # --delay (as ros2 bag play's): time for discovery to match the replay's publishers with our
+    # subscriptions; 2 s was too short once on a loaded machine (no message arrived)
+    proc = start_replay(ros.domain_id, log, str(b), "--rate", "2", "--start-offset", "0.5", "--delay", "5.0")
     assert _wait_exit(ros, proc, 30.0, log) == 0, log.read_text()
     ros.wait_for(lambda: len(rx.chatter) >= 7, 5.0, "chatter messages")
     out = log.read_text()
