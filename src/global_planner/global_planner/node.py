@@ -86,6 +86,7 @@ class GlobalPlannerNode(LockstepNode):
         self._policy = ReplanPolicy(s)
         self._worker: threading.Thread | None = None
         self._worker_result: tuple = ()
+        self._worker_done = threading.Event()     # set once _worker_result holds the worker's plan
         self._boat_motion: tuple | None = None   # (yaw [rad], ground velocity map (2,) [m/s], yaw rate [rad/s])
         self._plan_latency_s = 0.0                # sim time the last plan took, start to publication
         qos_latched = qos.LATCHED
@@ -267,7 +268,7 @@ class GlobalPlannerNode(LockstepNode):
         does not depend on the machine."""
         if self._worker is None:
             return True
-        if self._worker.is_alive():
+        if not self._worker_done.is_set():      # not is_alive(): the worker wakes the barrier before it exits
             return False
         self._worker = None
         self._plan_latency_s = max(0.0, now_sec(self) - self._worker_result[1])
@@ -299,8 +300,10 @@ class GlobalPlannerNode(LockstepNode):
             except Exception as exc:  # noqa: BLE001 - reported and retried by the timer, never lost
                 plan = exc
             self._worker_result = (plan, now, list(ids), reason)
+            done.set()
             self.lockstep_wake()
 
+        done = self._worker_done = threading.Event()
         self._worker = threading.Thread(target=work, name="planner", daemon=True)
         self._worker.start()
         if self.lockstep:
