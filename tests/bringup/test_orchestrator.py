@@ -328,8 +328,7 @@ def test_stop_children_escalates_and_leaves_no_orphans(tmp_path):
     escapee = int(re.findall(r"^(\d+)$", stubborn.log_path.read_text(), re.M)[0])
     said = []
     try:
-        # 5 s: a Python child handling Ctrl-C took over 1 s on a loaded machine (it got SIGTERM)
-        killed = orch.stop_children(kids, said.append, sigint_timeout_s=5.0, sigterm_timeout_s=2.0)
+        killed = orch.stop_children(kids, said.append, sigint_timeout_s=1.0, sigterm_timeout_s=2.0)
     finally:
         for pid in [escapee, polite.proc.pid, stubborn.proc.pid]:
             if psutil.pid_exists(pid):

@@ -221,7 +221,7 @@ def test_replay_cli_loop_no_clock_topics_and_ctrl_c(ros, tmp_path):
         ros.wait_for(lambda: len(rx.chatter) >= N_CHATTER + 3, 30.0, "a second loop")
     finally:
         proc.send_signal(signal.SIGINT)
-    assert _wait_exit(ros, proc, 45.0, log) == 0, log.read_text()     # Ctrl-C: 15 s was too short once under load
+    assert _wait_exit(ros, proc, 15.0, log) == 0, log.read_text()
     assert "interrupted" in log.read_text()
     # in order across the loop restart (the very first ones may go before discovery matched)
     idx = [int(d.split()[1]) for _, d in rx.chatter]
