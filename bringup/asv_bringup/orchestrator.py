@@ -972,7 +972,7 @@ class Run:
         return json.dumps(summary_mod.jsonable(meta), sort_keys=True)
 
     def _supervise(self, starting: Iterable[Child] = ()) -> str | None:
-        """Restart children that exited (not the one being started). Returns a failure or None.
+        """Restart children that exited (not those being started). Returns a failure or None.
         sim_node after the mission's start is not restarted: a new plant would start the world
         and its clock from zero and forget the collisions before it."""
         for c in self.children:
