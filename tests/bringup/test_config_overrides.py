@@ -83,10 +83,12 @@ def restated(node: str, config_dir: Path = CONFIG_DIR) -> tuple[list[tuple[str, 
 def test_the_bindings_are_found_as_the_nodes_declare_them():
     from dwa_controller.critics import ApfSettings
     from dwa_controller.dwa import DwaSettings
+    from dwa_controller.give_way import GiveWaySettings
     from dwa_controller.progress import ProgressSettings
     b = node_bindings("dwa_controller.node")
     assert ("", DwaSettings) in b and ("progress.", ProgressSettings) in b and ("critics.apf.", ApfSettings) in b
-    assert len(b) == 4 + 8                     # node, dwa, segments, progress + one per critic
+    assert ("give_way.", GiveWaySettings) in b
+    assert len(b) == 5 + 8                     # node, dwa, segments, progress, give_way + one per critic
     from global_planner.rrt import RrtSettings
     assert ("", RrtSettings) in node_bindings("global_planner.node")
 

@@ -14,6 +14,7 @@ from dwa_controller.controller import (MODE_DWA, ControllerConfig, ControllerInp
                                        OdomSample, Stamped)
 from dwa_controller.critics import CRITIC_TYPES, ObstacleSet
 from dwa_controller.dwa import DwaSettings
+from dwa_controller.give_way import GiveWaySettings
 from dwa_controller.segments import PlanInput, SegmentSettings
 
 
@@ -36,11 +37,13 @@ class LoopResult:
     t_reached_s: float
     min_obstacle_gap_m: float         # smallest centre distance minus (hull + obstacle radius)
     blocked_cycles: int
+    give_way_cycles: int = 0          # cycles the controller gave way to a moving obstacle
     heading: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 def run_closed_loop(path_xy, *, start_yaw: float = 0.0, settings: DwaSettings = DwaSettings(),
                     critics=None, seg_settings: SegmentSettings = SegmentSettings(),
+                    give_way: GiveWaySettings = GiveWaySettings(),
                     distance_field=None, obstacles: list[MovingDisc] = (),
                     current: Callable[[np.ndarray], np.ndarray] | np.ndarray | None = None,
                     true_current: Callable[[np.ndarray], np.ndarray] | np.ndarray | None = "same",
@@ -57,7 +60,8 @@ def run_closed_loop(path_xy, *, start_yaw: float = 0.0, settings: DwaSettings = 
     node = NodeSettings(odom_timeout_s=odom_timeout_s, require_map=distance_field is not None)
     crit = {} if critics is None else {c.name: c.settings for c in critics}
     assert set(crit) <= set(CRITIC_TYPES), crit
-    ctl = LocalController(ControllerConfig(node=node, dwa=settings, segments=seg_settings, critics=crit))
+    ctl = LocalController(ControllerConfig(node=node, dwa=settings, segments=seg_settings, give_way=give_way,
+                                           critics=crit))
     plan = Stamped(0.0, PlanInput.from_path(1, path_xy))
     vessel = Vessel(VesselParams(max_speed_mps=settings.max_speed_mps, max_accel_mps2=settings.max_accel_mps2,
                                  max_yaw_rate_radps=settings.max_yaw_rate_radps,
@@ -67,7 +71,7 @@ def run_closed_loop(path_xy, *, start_yaw: float = 0.0, settings: DwaSettings = 
     n_sub = max(1, int(round(control_dt_s / sim_dt_s)))
     xs, ts, cmds, hs = [], [], [], []
     min_gap = math.inf
-    blocked = 0
+    blocked = gave_way = 0
     reached, t_reached = False, math.nan
     odom = None
     t = 0.0
@@ -87,6 +91,7 @@ def run_closed_loop(path_xy, *, start_yaw: float = 0.0, settings: DwaSettings = 
         if out.status is not None and out.status.finished and not reached:
             reached, t_reached = True, t
         blocked += int(out.mode == MODE_DWA and out.dwa.blocked)
+        gave_way += int(out.give_way is not None)
         cmd = (out.v_mps, out.w_radps)
         xs.append((s.x, s.y))
         ts.append(t)
@@ -103,4 +108,4 @@ def run_closed_loop(path_xy, *, start_yaw: float = 0.0, settings: DwaSettings = 
         if reached and odom_cutoff_s is None and t - t_reached > 2.0:
             break
     return LoopResult(np.array(xs), np.array(ts), np.array(cmds), reached, t_reached, min_gap, blocked,
-                      np.array(hs))
+                      gave_way, np.array(hs))

@@ -12,6 +12,8 @@ One :meth:`LocalController.step` is one control cycle. The node, the closed-loop
       -> final target reached: hold (zero command) unless a moving obstacle is predicted closer
          than ``hold_evade_margin_m`` to the holding boat (then the DWA moves it)
       -> a recovery manoeuvre running (progress.py): its command
+      -> give way (give_way.py): a moving obstacle about to cross the straight way to the local goal,
+         with waiting safe, caps the DWA's top speed so that the boat lets it pass
       -> the DWA (dwa.py) from the boat's surge through the water (surge.py); blocked, stuck or
          oscillating ask for a replan, at most every ``replan_min_interval_s`` per reason; stuck
          and oscillating start a recovery
@@ -37,6 +39,7 @@ from asv_common.validate import age_fault
 from .costmap import DistanceField
 from .critics import CRITIC_TYPES, ObstacleSet, default_critics
 from .dwa import BoatState, Current, DwaPlanner, DwaResult, DwaSettings, LocalProblem, as_current_fn, hold_threatened
+from .give_way import Conflict, GiveWaySettings, GiveWayTimer, give_way
 from .progress import OscillationChecker, ProgressChecker, ProgressSettings, Recovery, stale_reason
 from .segments import CollectedEvent, PlanInput, SegmentManager, SegmentSettings, SegmentStatus, TrackInfo
 from .surge import SurgeEstimator
@@ -104,7 +107,7 @@ class NodeSettings:
 # the node's parameter groups: (ControllerConfig field or "critics.<name>", parameter prefix, settings)
 PARAMETER_GROUPS: tuple[tuple[str, str, type], ...] = (
     ("node", "", NodeSettings), ("dwa", "", DwaSettings), ("segments", "", SegmentSettings),
-    ("progress", "progress.", ProgressSettings),
+    ("progress", "progress.", ProgressSettings), ("give_way", "give_way.", GiveWaySettings),
     *((f"critics.{name}", f"critics.{name}.", scls) for name, (_cls, scls) in CRITIC_TYPES.items()))
 
 
@@ -115,6 +118,7 @@ class ControllerConfig:
     dwa: DwaSettings = field(default_factory=DwaSettings)
     segments: SegmentSettings = field(default_factory=SegmentSettings)
     progress: ProgressSettings = field(default_factory=ProgressSettings)
+    give_way: GiveWaySettings = field(default_factory=GiveWaySettings)
     critics: Mapping[str, object] = field(default_factory=dict)    # critic name -> its settings (missing: defaults)
 
     def __post_init__(self) -> None:
@@ -132,7 +136,8 @@ class ControllerConfig:
 
     def groups(self) -> dict[str, object]:
         """The settings of every parameter group, keyed like PARAMETER_GROUPS."""
-        out = {"node": self.node, "dwa": self.dwa, "segments": self.segments, "progress": self.progress}
+        out = {"node": self.node, "dwa": self.dwa, "segments": self.segments, "progress": self.progress,
+               "give_way": self.give_way}
         out.update({f"critics.{name}": self.critics.get(name) or scls()
                     for name, (_cls, scls) in CRITIC_TYPES.items()})
         return out
@@ -232,10 +237,11 @@ class ControllerOutput:
     state: BoatState | None = None           # what the dynamic window started from (MODE_DWA)
     new_plan: bool = False                   # the plan changed this cycle (segments restarted)
     recovery_started: str | None = None      # Recovery.ROTATE (stuck) / Recovery.STOP (oscillating)
+    give_way: Conflict | None = None         # the moving obstacle the boat gives way to (MODE_DWA)
 
 
 # event kinds throttled like the node's log calls used to be [s of input time]
-_THROTTLE_S = {"stop_warning": 5.0, "stop_info": 10.0, "hold_evade": 5.0, "blocked": 5.0}
+_THROTTLE_S = {"stop_warning": 5.0, "stop_info": 10.0, "hold_evade": 5.0, "blocked": 5.0, "give_way": 5.0}
 
 
 class LocalController:
@@ -248,6 +254,7 @@ class LocalController:
         self._progress = ProgressChecker(config.progress)
         self._oscillation = OscillationChecker(config.progress)
         self._recovery = Recovery(config.progress)
+        self._give_way = GiveWayTimer()
         self.planner = DwaPlanner(config.dwa, default_critics(dict(config.critics)))
         self._surge = SurgeEstimator(config.dwa.max_accel_mps2, config.node.surge_model_tolerance_mps)
         self._collected: deque[CollectedEvent] = deque(maxlen=COLLECTED_BUFFER)
@@ -293,16 +300,19 @@ class LocalController:
             return self._output(now, v, w, MODE_RECOVERY, status=status, new_plan=new_plan)
         current = self._fresh(inp.current, now, self.config.node.flow_timeout_s)
         state = self._boat_state(odom, current, now)
+        cap = None if status.finished else status.speed_cap_mps
+        conflict = None if status.finished else self._conflict(now, xy, status.goal_xy, obstacles, current)
+        if conflict is not None:
+            cap = min(self.config.give_way.speed_cap_mps, math.inf if cap is None else cap)
         problem = LocalProblem(goal_xy=tuple(status.goal_xy), path_xy=status.path_xy,
                                distance_field=inp.distance_field, obstacles=obstacles, current=current,
-                               speed_cap_mps=None if status.finished else status.speed_cap_mps,
-                               goal_velocity_mps=status.goal_velocity_mps, homing=status.homing)
+                               speed_cap_mps=cap, goal_velocity_mps=status.goal_velocity_mps, homing=status.homing)
         res = self.planner.plan(state, problem)
         if res.fault is not None:
             return self._stop(now, f"DWA input rejected: {res.fault}", warn=True, status=status, new_plan=new_plan)
         started = self._judge(now, xy, res, status)
         return self._output(now, res.v_mps, res.w_radps, MODE_DWA, status=status, dwa=res, state=state,
-                            new_plan=new_plan, recovery_started=started)
+                            new_plan=new_plan, recovery_started=started, give_way=conflict)
 
     def _unusable(self, inp: ControllerInputs) -> tuple[str | None, bool]:
         """Why the inputs allow no control (None: they do), and whether that is worth a warning."""
@@ -335,6 +345,7 @@ class LocalController:
         self._progress.reset()
         self._oscillation.reset()
         self._recovery.cancel()
+        self._give_way.reset()
         self._hold_logged = False
 
     def _update_segments(self, inp: ControllerInputs, now: float, xy) -> SegmentStatus:
@@ -362,6 +373,20 @@ class LocalController:
         self._event("warning", "holding at the final target: a moving obstacle is coming, moving out of its way",
                     kind="hold_evade", now=now)
         return True
+
+    def _conflict(self, now: float, xy, goal_xy, obstacles: ObstacleSet | None, current: Current) -> Conflict | None:
+        """The moving obstacle to give way to this cycle (give_way.py), or None. Waiting for it is
+        not a lack of progress: the progress baseline restarts while the boat gives way."""
+        gs = self.config.give_way
+        fn = as_current_fn(current)
+        drift = None if fn is None else np.asarray(fn(np.array([xy[0], xy[1]])), dtype=float).reshape(2)
+        found = give_way(gs, xy, goal_xy, obstacles, self.config.dwa.hull_radius_m, drift)
+        if not self._give_way.allow(gs, now, found is not None):
+            return None
+        self._progress.reset()
+        self._event("info", f"giving way to moving obstacle {found.index}: the straight way to the local goal "
+                            f"passes {found.gap_m:.2f} m from it in {found.t_s:.1f} s", kind="give_way", now=now)
+        return found
 
     def _judge(self, now: float, xy, res: DwaResult, status: SegmentStatus) -> str | None:
         """Blocked, stuck and oscillating: replan requests and recoveries. -> the recovery started."""
