@@ -11,6 +11,7 @@ from gp_testmaps import assert_path_clear
 from asv_world.scenario import load_scenario
 from drift_predictor.query import PredictionQuery, TrackPrediction
 from global_planner.collision import CollisionWorld
+from global_planner.ordering import OrderSettings, order_targets
 from global_planner.planner import (STATUS_PLANNED, STATUS_SKIPPED, BoatMotion, PlanRequest, catch_reach_m,
                                    escape_point, lead_start, leg_seed, onward_distance, plan_leg, plan_mission)
 from global_planner.rrt import RrtSettings
@@ -329,6 +330,34 @@ def test_a_floater_leaving_the_area_is_planned_at_sprint_speed_when_cruise_speed
                                             np.tile(np.eye(2) * 0.01, (len(t), 1, 1)))])
     one = plan_mission(PlanRequest(world, start, 0.0, final, near, RRT, 0.45, vis=vis, reach_tolerance_m=0.35, sprint_speed_mps=0.8))
     assert one.success and not one.sprinted and one.planned_count == 1
+
+
+def test_with_no_order_leaving_the_full_time_to_spare_the_planner_asks_less_before_it_sprints(world, vis):
+    # floater 1 drifts north at 0.15 m/s towards the edge; floater 2 lies still. No order at the
+    # cruise speed meets 1 with 15 s to spare; with 5 s an order meets 1 first, at 5.7 s. The
+    # sprint without time to spare would take 2 first and meet 1 only at 10.1 s.
+    t = np.arange(0.0, 121.0, 0.5)
+    cov = np.tile(np.eye(2) * 0.01, (len(t), 1, 1))
+    q = PredictionQuery([TrackPrediction(1, t, np.array([3.3, 7.2]) + np.outer(t, (0.0, 0.15)), cov),
+                         TrackPrediction(2, t, np.tile([2.3, 3.3], (len(t), 1)), cov)])
+    start, final = (3.6, 5.5), (4.7, 8.5)
+    kw = dict(world=world, vis=vis, reach_tolerance_m=0.35)
+    order = OrderSettings(spare_time_s=15.0, spare_time_min_s=5.0)
+    assert [v.track_id for v in order_targets(q, start, 0.0, 0.45, final, settings=order, **kw).visits] == [2]
+    rushed = order_targets(q, start, 0.0, 0.8, final, settings=OrderSettings(spare_time_s=0.0), **kw)
+    assert [v.track_id for v in rushed.visits] == [2, 1]
+    req = PlanRequest(world, start, 0.0, final, q, RRT, 0.45, vis=vis, reach_tolerance_m=0.35, sprint_speed_mps=0.8,
+                      order=order)
+    plan = plan_mission(req)
+    assert plan.success and not plan.sprinted and plan.planned_count == 2
+    assert [tg.track_id for tg in plan.targets] == [1, 2]
+    assert world.point_usable(q.position(1, plan.targets[0].eta_s + 5.0)[0], 0.35)     # 5 s to spare
+    assert req.relaxed().order.spare_time_s == 5.0
+    # without the relaxed order (spare_time_min_s = spare_time_s) the sprint is taken, as before
+    same = dataclasses.replace(req, order=OrderSettings(spare_time_s=15.0, spare_time_min_s=15.0))
+    assert same.relaxed() is None
+    fast = plan_mission(same)
+    assert fast.sprinted and [tg.track_id for tg in fast.targets] == [2, 1]
 
 
 @pytest.mark.parametrize("capture, margin, catch, reach", [

@@ -21,6 +21,17 @@ intercept lies inside an obstacle or outside the area, when ``spare_time_s`` aft
 is out of reach (about to leave the area or strand: an order that meets it that late leaves the boat
 no slack, so orders that catch it earlier win), or when no order reaches it.
 
+Why 15 s to spare: the order times straight legs at the cruise speed (0.6 m/s on the paper's
+boat), but the boat averages about 0.4 m/s over ground between pick-ups (turns, homing, moving
+obstacles), so a floater met late in the order was reached after it had left. On the lockstep
+mission bench (field/improved, uniform_0p10, uniform_0p15 and accelerating, seeds 0-9) 5 s gave
+19 of 30 successes, 15 s 25 of 30 and 25 s 21 of 28; growing the time to spare with the lead
+(5 s + 0.3 s per second ahead) gave 23 of 30. Where no order can leave 15 s for every floater
+(a vortex keeps some circling near a reef), the planner orders them again with
+``spare_time_min_s`` (5 s) rather than sprinting without any at once (plan_mission): sprinting
+straight away served the nearest floater first and lost the vortex's seeds 0 and 1 in the
+closed-loop harness.
+
 Hysteresis (``prefer_first``, exact orders only): re-planning while the boat is on its way, the
 target it is heading for stays first unless another order collects more targets or reaches the
 final target more than ``switch_gain_s`` earlier. Without it consecutive plans flip between
@@ -53,10 +64,15 @@ class OrderSettings:
                        "later than the earliest one (a floater drifting through a gap: the boat waits at the "
                        "gap's end instead of turning round the reef for the other end); 0 = off [m]",
         "lo": 0.0, "hi": 1000.0})
-    spare_time_s: float = field(default=5.0, metadata={
+    spare_time_s: float = field(default=15.0, metadata={
         "description": "an intercept counts only when the floater is still collectable this long after it "
-                       "(the boat may arrive late): one about to leave the area or strand on a reef is "
-                       "caught earlier in the order, or skipped; 0 = off [s]", "lo": 0.0, "hi": 3600.0})
+                       "(the boat arrives late: the timing is straight legs at the cruise speed, the boat "
+                       "turns, slows for pick-ups and obstacles): one about to leave the area or strand on a "
+                       "reef is caught earlier in the order, or skipped; 0 = off [s]", "lo": 0.0, "hi": 3600.0})
+    spare_time_min_s: float = field(default=5.0, metadata={
+        "description": "when no order meets every target with spare_time_s to spare, the planner orders them "
+                       "again with this much (global_planner.planner.plan_mission) before it sprints [s]",
+        "lo": 0.0, "hi": 3600.0})
 
     def __post_init__(self) -> None:
         check(0 <= self.exact_max_targets <= 12, "exact_max_targets", "must be in [0, 12] (2^n states)")
@@ -67,6 +83,8 @@ class OrderSettings:
               f"must be finite and >= 0, got {self.keep_radius_m}")
         check(math.isfinite(self.spare_time_s) and self.spare_time_s >= 0.0, "spare_time_s",
               f"must be finite and >= 0, got {self.spare_time_s}")
+        check(math.isfinite(self.spare_time_min_s) and self.spare_time_min_s >= 0.0, "spare_time_min_s",
+              f"must be finite and >= 0, got {self.spare_time_min_s} (at or above spare_time_s it is not used)")
 
 
 @dataclass(frozen=True)

@@ -33,10 +33,12 @@
    collected target makes a new plan).
 4. The final leg ends at the final target; when it fails the mission fails (with the reason).
    The concatenated path is checked again with exact geometry. Never a path through a reef.
-5. Sprint (``sprint_speed_mps``): a plan that skips a target is made once more with intercepts
-   timed at the boat's top speed instead of the cruise speed and without the order's
-   ``spare_time_s``, and taken when it collects more (the last resort for a floater about to
-   leave). Legs are planned only where they can change that choice (see plan_mission).
+5. Time to spare, then sprint: a plan that skips a target is ordered again with the order's
+   ``spare_time_min_s`` instead of its ``spare_time_s``, and when that still skips one, with
+   intercepts timed at the boat's top speed (``sprint_speed_mps``) instead of the cruise speed
+   and no time to spare; the one that collects the most is taken, the most careful of those that
+   collect as many (the sprint is the last resort for a floater about to leave). Legs are
+   planned only where they can change that choice (see plan_mission).
 
 The same request gives the same plan (the RRT is seeded, no decision depends on the clock);
 ``planning_time_s`` only reports the wall time.
@@ -197,6 +199,14 @@ class PlanRequest:
     @property
     def sprints(self) -> bool:
         return self.sprint_speed_mps is not None and self.sprint_speed_mps > self.speed_mps
+
+    def relaxed(self) -> "PlanRequest | None":
+        """The request with the order's spare_time_min_s as its time to spare (None when that is
+        no less than spare_time_s)."""
+        o = self.order
+        if o.spare_time_min_s >= o.spare_time_s:
+            return None
+        return dataclasses.replace(self, order=dataclasses.replace(o, spare_time_s=o.spare_time_min_s))
 
     def sprinting(self) -> "PlanRequest":
         """The sprint request: intercepts timed at the top speed, no time to spare asked for."""
@@ -717,40 +727,46 @@ class _Prepared:
 
 
 def plan_mission(req: PlanRequest) -> MissionPlan:
-    """See the module docstring. With a sprint speed (> speed_mps, the boat's top speed): when the
-    plan at speed_mps skips a target, the mission is planned once more with intercepts timed at
-    the sprint speed, and that plan is taken when it collects more targets (``sprinted``). The
-    cruise speed keeps a margin on the timing; a floater about to drift out of the area (or
-    onto a bank) may be catchable only at full speed.
+    """See the module docstring. When the order with the time to spare skips a target, the targets
+    are ordered again with spare_time_min_s, and when that still skips one, at the sprint speed
+    (> speed_mps, the boat's top speed) without time to spare (_levels). The plan that collects
+    the most targets is taken, the most careful one of those that collect as many (``sprinted``
+    when it is the sprint). The cruise speed and the time to spare keep a margin on the timing;
+    a floater about to drift out of the area (or onto a bank) may be catchable only at full speed.
 
     No plan collects more targets than its order visits, so legs are planned only where they can
-    change the choice: when the cruise order skips a target and the sprint order visits more, the
-    sprint plan comes first and is taken at once when it collects more than the cruise order
-    visits; the sprint plan is not made when its order visits no more than the cruise plan
-    collects. The cruise and the sprint plan share the RRT iteration budget (rrt.plan_iterations)."""
+    change the choice: the orders are tried from the one that visits the most (the most careful
+    first among equals), and an order that visits no more than the best plan so far collects is
+    not planned. The plans share the RRT iteration budget (rrt.plan_iterations)."""
     t0 = time.perf_counter()
-    budget = req.rrt.plan_iterations
     why = prediction_fault(req.query, req.track_ids, req.t0_s)
     if why is not None:
         return _fail(f"{why}: not planning", t0, req.final_xy)
+    levels = _levels(req)
+    ranked = sorted(range(len(levels)), key=lambda i: (-levels[i][0].visit_count, i))
+    best, used = None, 0
+    for i in ranked:
+        prep, sprint = levels[i]
+        if best is not None and best.success and (prep.failed is not None or prep.visit_count <= best.planned_count):
+            continue
+        plan = prep.plan(req.rrt.plan_iterations - used)
+        used += plan.iterations
+        if best is None or (plan.success and (not best.success or plan.planned_count > best.planned_count)):
+            best = dataclasses.replace(plan, sprinted=sprint)
+    return dataclasses.replace(best, planning_time_s=time.perf_counter() - t0)
 
-    def left() -> int:                     # the plan's RRT iterations not used by a plan made already
-        return budget - (fast_plan.iterations if fast_plan is not None else 0)
 
-    cruise = _Prepared(req)
-    fast = _Prepared(req.sprinting()) if req.sprints and cruise.skips else None
-    fast_plan = None
-    if fast is not None and fast.failed is None and fast.visit_count > cruise.visit_count:
-        fast_plan = fast.plan(budget)
-        if fast_plan.success and fast_plan.planned_count > cruise.visit_count:
-            return dataclasses.replace(fast_plan, planning_time_s=time.perf_counter() - t0, sprinted=True)
-    plan = cruise.plan(left())
-    if not req.sprints or not plan.success or plan.planned_count == len(plan.targets):
-        return dataclasses.replace(plan, planning_time_s=time.perf_counter() - t0)
-    if fast is None:
-        fast = _Prepared(req.sprinting())
-    if fast_plan is None and fast.failed is None and fast.visit_count > plan.planned_count:
-        fast_plan = fast.plan(budget - plan.iterations)
-    if fast_plan is not None and fast_plan.success and fast_plan.planned_count > plan.planned_count:
-        return dataclasses.replace(fast_plan, planning_time_s=time.perf_counter() - t0, sprinted=True)
-    return dataclasses.replace(plan, planning_time_s=time.perf_counter() - t0)
+def _levels(req: PlanRequest) -> list[tuple[_Prepared, bool]]:
+    """The orders plan_mission chooses from, most careful first, each made only when the one before
+    skips a target: with the time to spare, with spare_time_min_s, at the sprint speed without
+    time to spare. -> (order, is the sprint)."""
+    levels = [(_Prepared(req), False)]
+    later = [(r, False) for r in (req.relaxed(),) if r is not None]
+    if req.sprints:
+        later.append((req.sprinting(), True))
+    for r, sprint in later:
+        last = levels[-1][0]
+        if last.failed is not None or not last.skips:
+            break
+        levels.append((_Prepared(r), sprint))
+    return levels
