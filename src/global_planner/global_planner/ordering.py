@@ -27,10 +27,11 @@ obstacles), so a floater met late in the order was reached after it had left. On
 mission bench (field/improved, uniform_0p10, uniform_0p15 and accelerating, seeds 0-9) 5 s gave
 19 of 30 successes, 15 s 25 of 30 and 25 s 21 of 28; growing the time to spare with the lead
 (5 s + 0.3 s per second ahead) gave 23 of 30. Where no order can leave 15 s for every floater
-(a vortex keeps some circling near a reef), the planner orders them again with
+(in the vortex one strands on reef_d at about 50 s), the planner orders them again with
 ``spare_time_min_s`` (5 s) rather than sprinting without any at once (plan_mission): sprinting
 straight away served the nearest floater first and lost the vortex's seeds 0 and 1 in the
-closed-loop harness.
+closed-loop harness. On the eight paper scenarios (seeds 0-10, 87 runs) the whole change is even with
+the 5 s order: 70 successes against 69 on the same runs, no contact.
 
 Hysteresis (``prefer_first``, exact orders only): re-planning while the boat is on its way, the
 target it is heading for stays first unless another order collects more targets or reaches the
