@@ -103,3 +103,16 @@ def test_default_scenario_route_around_the_reefs():
     clearance = field.lookup(r.xy[r.t_s <= r.t_reached_s]) - sc.hull_radius_m
     assert clearance.min() > 0.1, clearance.min()
     assert r.blocked_cycles == 0
+
+
+def test_gives_way_to_an_obstacle_crossing_ahead_and_crosses_astern():
+    # heading north across an eastbound lane at y = 1.6; the obstacle reaches x = 0 as the boat does
+    from dwa_controller.give_way import GiveWaySettings
+    obstacle = MovingDisc(xy=(-1.2, 1.6), vel=(0.2, 0.0), radius_m=0.3)
+    r = run_closed_loop([[0.0, 0.0], [0.0, 5.0]], start_yaw=math.pi / 2, obstacles=[obstacle], duration_s=60.0,
+                        give_way=GiveWaySettings(enabled=True))
+    assert r.reached and r.give_way_cycles > 0
+    assert r.min_obstacle_gap_m > 0.0, r.min_obstacle_gap_m
+    # ground truth from the tracks: when the boat's hull reaches the lane, the obstacle has passed its bow
+    k = int(np.argmax(r.xy[:, 1] + S.hull_radius_m >= 1.6 - obstacle.radius_m))
+    assert obstacle.at(r.t_s[k])[0] - obstacle.radius_m > r.xy[k, 0] + S.hull_radius_m

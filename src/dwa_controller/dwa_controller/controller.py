@@ -299,9 +299,10 @@ class LocalController:
             v, w = self._recovery.command(now, xy, odom.yaw, status.goal_xy)
             return self._output(now, v, w, MODE_RECOVERY, status=status, new_plan=new_plan)
         current = self._fresh(inp.current, now, self.config.node.flow_timeout_s)
-        state = self._boat_state(odom, current, now)
+        current_here = self._current_at(current, xy)
+        state = self._boat_state(odom, current_here, now)
         cap = None if status.finished else status.speed_cap_mps
-        conflict = None if status.finished else self._conflict(now, xy, status.goal_xy, obstacles, current)
+        conflict = None if status.finished else self._conflict(now, xy, status.goal_xy, obstacles, current_here)
         if conflict is not None:
             cap = min(self.config.give_way.speed_cap_mps, math.inf if cap is None else cap)
         problem = LocalProblem(goal_xy=tuple(status.goal_xy), path_xy=status.path_xy,
@@ -374,12 +375,15 @@ class LocalController:
                     kind="hold_evade", now=now)
         return True
 
-    def _conflict(self, now: float, xy, goal_xy, obstacles: ObstacleSet | None, current: Current) -> Conflict | None:
-        """The moving obstacle to give way to this cycle (give_way.py), or None. Waiting for it is
-        not a lack of progress: the progress baseline restarts while the boat gives way."""
+    def _conflict(self, now: float, xy, goal_xy, obstacles: ObstacleSet | None,
+                  drift: np.ndarray | None) -> Conflict | None:
+        """The moving obstacle to give way to this cycle (give_way.py), or None; drift: the current
+        at the boat. Waiting for it is not a lack of progress: the progress baseline restarts while
+        the boat gives way."""
         gs = self.config.give_way
-        fn = as_current_fn(current)
-        drift = None if fn is None else np.asarray(fn(np.array([xy[0], xy[1]])), dtype=float).reshape(2)
+        if not gs.enabled:
+            self._give_way.reset()
+            return None
         found = give_way(gs, xy, goal_xy, obstacles, self.config.dwa.hull_radius_m, drift)
         if not self._give_way.allow(gs, now, found is not None):
             return None
@@ -431,16 +435,21 @@ class LocalController:
             return None
         return ObstacleSet(ob.xy, ob.vel, ob.radius_m, age_s=max(0.0, now - item.t_s))
 
-    def _boat_state(self, odom: OdomSample, current: Current, now: float) -> BoatState:
-        """Surge through the water: the ground velocity minus the current, along the bow, or the
-        modelled response to the last command while the two agree (surge.py)."""
+    @staticmethod
+    def _current_at(current: Current, xy) -> np.ndarray | None:
+        """The current estimate at xy, (2,) [m/s], or None without one."""
+        fn = as_current_fn(current)
+        return None if fn is None else np.asarray(fn(np.array([xy[0], xy[1]])), dtype=float).reshape(2)
+
+    def _boat_state(self, odom: OdomSample, current_here: np.ndarray | None, now: float) -> BoatState:
+        """Surge through the water: the ground velocity minus the current at the boat
+        (current_here), along the bow, or the modelled response to the last command while the two
+        agree (surge.py)."""
         c, s = math.cos(odom.yaw), math.sin(odom.yaw)
         gx = c * odom.vx_body - s * odom.vy_body
         gy = s * odom.vx_body + c * odom.vy_body
-        fn = as_current_fn(current)
-        if fn is not None:
-            cu = np.asarray(fn(np.array([odom.x, odom.y])), dtype=float).reshape(2)
-            gx, gy = gx - float(cu[0]), gy - float(cu[1])
+        if current_here is not None:
+            gx, gy = gx - float(current_here[0]), gy - float(current_here[1])
         return BoatState(odom.x, odom.y, odom.yaw, self._surge.estimate(now, c * gx + s * gy), odom.wz)
 
     def _request(self, now: float, reason: int, detail: str, force: bool = False) -> None:
