@@ -44,7 +44,7 @@ def _typed(old, text: str):
 
 def build_settings(assignments: list[str], planner: str) -> LoopSettings:
     """--set group.name=value: group is node, dwa, segments, progress or critics.<critic> (the
-    controller's), planner, rrt or order (the planner's), or prediction."""
+    controller's), planner, rrt, order or traffic (the planner's), or prediction."""
     s = LoopSettings.from_config().with_variant(planner)
     groups = s.controller.groups()
     for a in assignments:
@@ -55,12 +55,12 @@ def build_settings(assignments: list[str], planner: str) -> LoopSettings:
         if group in groups:
             base = groups[group]
             groups[group] = dataclasses.replace(base, **{attr: _typed(getattr(base, attr), value)})
-        elif group in ("planner", "rrt", "order", "prediction"):
+        elif group in ("planner", "rrt", "order", "traffic", "prediction"):
             base = getattr(s, group)
             s = dataclasses.replace(s, **{group: dataclasses.replace(base, **{attr: _typed(getattr(base, attr), value)})})
         else:
             raise SystemExit(f"--set {a!r}: unknown group (node, dwa, segments, progress, critics.<name>, "
-                             f"planner, rrt, order, prediction)")
+                             f"planner, rrt, order, traffic, prediction)")
     return dataclasses.replace(s, controller=ControllerConfig.from_groups(groups))
 
 

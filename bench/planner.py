@@ -306,7 +306,7 @@ def free_point(world: CollisionWorld, rng) -> np.ndarray:
 def mission_cases(sc, world: CollisionWorld, node: PlannerNodeSettings, plans: int, map_index: int):
     """(k, t [s], boat xy, BoatMotion, floaters {id: xy}, final target) for each plan."""
     finals = [np.asarray(s.final_target, dtype=float) for s in sc.segments]
-    cruise = node.boat_speed_mps * node.cruise_speed_fraction
+    cruise = node.cruise_speed_mps
     for k in range(plans):
         rng = np.random.default_rng([map_index, k])
         t = MOMENT_STEP_S * k
@@ -329,18 +329,17 @@ def mission_cases(sc, world: CollisionWorld, node: PlannerNodeSettings, plans: i
 
 def node_plan(world, vis, node: PlannerNodeSettings, rrt_base: RrtSettings, order: OrderSettings,
               boat, t_s: float, final, query, ids: list[int], previous, motion: BoatMotion, plan_id: int):
-    """GlobalPlannerNode._make_plan's call of plan_mission."""
+    """GlobalPlannerNode._make_plan's call of plan_mission (the bench has no moving obstacles: no traffic)."""
     rrt = rrt_base if node.variant == "custom" else RrtSettings.for_variant(node.variant, base=rrt_base)
     rrt = dataclasses.replace(rrt, seed=(rrt_base.seed + plan_id) % (2**31))
-    speed = node.boat_speed_mps * node.cruise_speed_fraction
     heading = heading_target(previous, ids)
-    return plan_mission(PlanRequest(world, np.array(boat), t_s, final, query if ids else None, rrt, speed,
+    return plan_mission(PlanRequest(world, np.array(boat), t_s, final, query if ids else None, rrt, node.cruise_speed_mps,
                                     vis=vis, track_ids=list(ids), order=order,
                                     allow_start_escape=node.allow_start_escape,
                                     reach_tolerance_m=node.reach_tolerance_m,
                                     prefer_first=heading.track_id if heading is not None else None,
                                     prefer_first_xy=heading.xy if heading is not None else None,
-                                    sprint_speed_mps=node.boat_speed_mps if node.sprint else None, motion=motion))
+                                    sprint_speed_mps=node.sprint_speed_mps, motion=motion))
 
 
 def leg_ratios(vis: VisibilityGraph, plan, searched: bool = False) -> list[float]:

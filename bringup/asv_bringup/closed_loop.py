@@ -46,6 +46,7 @@ from global_planner.ordering import OrderSettings
 from global_planner.planner import STATUS_PLANNED, BoatMotion, PlanRequest, heading_target, plan_mission
 from global_planner.replan import PlannerNodeSettings, ReplanInputs, ReplanPolicy, leg_settings
 from global_planner.rrt import RrtSettings
+from global_planner.traffic import ObstacleTrack, Traffic, TrafficSettings
 from global_planner.visibility import VisibilityGraph
 
 from .config import CONFIG_DIR, node_parameters, settings_from
@@ -59,12 +60,13 @@ class LoopSettings:
     planner: PlannerNodeSettings = field(default_factory=PlannerNodeSettings)
     rrt: RrtSettings = field(default_factory=RrtSettings)
     order: OrderSettings = field(default_factory=OrderSettings)
+    traffic: TrafficSettings = field(default_factory=TrafficSettings)
     prediction: PredictionSettings = field(default_factory=PredictionSettings)
     prediction_period_s: float = 0.5       # the predictor node's node.publish_period_s (PredictorNodeSettings)
 
     def planner_groups(self) -> dict[str, object]:
         """The planner's settings keyed like global_planner.replan.PARAMETER_GROUPS."""
-        return {"node": self.planner, "rrt": self.rrt, "order": self.order}
+        return {"node": self.planner, "rrt": self.rrt, "order": self.order, "traffic": self.traffic}
 
     @classmethod
     def from_config(cls, config_dir: Path = CONFIG_DIR, **overrides) -> "LoopSettings":
@@ -78,7 +80,7 @@ class LoopSettings:
         base = dict(
             controller=ControllerConfig.from_groups(
                 {key: settings_from(scls, dwa, prefix) for key, prefix, scls in ctl.PARAMETER_GROUPS}),
-            planner=planner["node"], rrt=planner["rrt"], order=planner["order"],
+            planner=planner["node"], rrt=planner["rrt"], order=planner["order"], traffic=planner["traffic"],
             prediction=settings_from(PredictionSettings, pred, ""),
             prediction_period_s=float(pred.get("node.publish_period_s", cls.prediction_period_s)))
         base.update(overrides)
@@ -98,7 +100,7 @@ class LoopSettings:
             {key: settings_from(scls, dwa, prefix, base=groups[key]) for key, prefix, scls in ctl.PARAMETER_GROUPS})
         planner = {key: settings_from(scls, gp, prefix, base=pgroups[key]) for key, prefix, scls in rp.PARAMETER_GROUPS}
         return dataclasses.replace(self, controller=controller, planner=planner["node"], rrt=planner["rrt"],
-                                   order=planner["order"])
+                                   order=planner["order"], traffic=planner["traffic"])
 
 
 def scenario_parameters(scenario: Scenario, seed: int, variant: str) -> dict[str, dict]:
@@ -207,12 +209,21 @@ class ClosedLoop:
         motion = BoatMotion(b.yaw, tuple(float(v) for v in self.world.boat_ground_velocity()), b.r,
                             turn_rate_radps=s.turn_rate_radps)
         return plan_mission(PlanRequest(self.cworld, np.array([b.x, b.y]), t, d.final_xy, query if ids else None, rrt,
-                                        s.boat_speed_mps * s.cruise_speed_fraction, vis=self.vis, track_ids=ids,
+                                        s.cruise_speed_mps, vis=self.vis, track_ids=ids,
                                         order=self.s.order, allow_start_escape=s.allow_start_escape,
                                         reach_tolerance_m=s.reach_tolerance_m,
                                         prefer_first=heading.track_id if heading is not None else None,
                                         prefer_first_xy=heading.xy if heading is not None else None,
-                                        sprint_speed_mps=s.boat_speed_mps if s.sprint else None, motion=motion))
+                                        sprint_speed_mps=s.sprint_speed_mps, motion=motion,
+                                        traffic=self._traffic(t)))
+
+    def _traffic(self, t: float) -> Traffic | None:
+        """Every moving obstacle as it is now (perfect perception); None when the check is off."""
+        if not self.s.traffic.enabled:
+            return None
+        w = self.world
+        return Traffic([ObstacleTrack(i, tuple(w.obstacle_xy[i]), tuple(w.obstacle_velocity[i]), float(w.obstacle_radius[i]), t)
+                        for i in range(len(w.obstacle_radius))], t, self.s.traffic)
 
     # -------------------------------------------------------------------------------- controller
     def _inputs(self, t: float) -> ControllerInputs:

@@ -90,7 +90,9 @@ def test_the_bindings_are_found_as_the_nodes_declare_them():
     assert ("give_way.", GiveWaySettings) in b
     assert len(b) == 5 + 8                     # node, dwa, segments, progress, give_way + one per critic
     from global_planner.rrt import RrtSettings
-    assert ("", RrtSettings) in node_bindings("global_planner.node")
+    from global_planner.traffic import TrafficSettings
+    gp = node_bindings("global_planner.node")
+    assert ("", RrtSettings) in gp and ("traffic.", TrafficSettings) in gp
 
 
 def test_a_restated_default_and_an_unknown_key_are_caught(tmp_path):

@@ -15,8 +15,8 @@ from shapely.geometry import LineString
 from asv_common import qos
 from asv_common.timeutil import from_sec, to_sec
 from asv_world.scenario import load_scenario
-from asv_uav_msgs.msg import (CleaningPlan, CleaningTarget, DriftPrediction, DriftPredictionArray,
-                              PredictedPoint, ReplanRequest, WaterMap)
+from asv_uav_msgs.msg import (CleaningPlan, CleaningTarget, DriftPrediction, DriftPredictionArray, DynamicObstacle,
+                              DynamicObstacleArray, PredictedPoint, ReplanRequest, WaterMap)
 from global_planner.collision import CollisionSettings, CollisionWorld
 from rostest_helpers import REPO
 
@@ -42,17 +42,20 @@ def water_map(stamp) -> WaterMap:
 class World:
     """Sim time, the boat at the scenario start, floaters drifting north."""
 
-    def __init__(self, ros, boat_xy=SC.start_xy, with_predictions: bool = True) -> None:
+    def __init__(self, ros, boat_xy=SC.start_xy, with_predictions: bool = True, obstacle=None) -> None:
         n = ros.node
         self.t = 0.0
         self.boat_xy = boat_xy
         self.with_predictions = with_predictions
+        self.obstacle = obstacle                   # (x, y, vx, vy, radius): reported on /asv/obstacles
+        self.bad_obstacle = False                  # each good obstacle list follows a malformed one
         self.plans: list[CleaningPlan] = []
         self.paths: list[Path] = []
         self.clock = n.create_publisher(Clock, "/clock", qos.CLOCK)
         self.odom = n.create_publisher(Odometry, "/asv/odom", qos.STATE)
         self.pred = n.create_publisher(DriftPredictionArray, "/predictor/predictions", qos.STATE)
         self.req = n.create_publisher(ReplanRequest, "/dwa/replan_request", qos.COMMAND)
+        self.lidar = n.create_publisher(DynamicObstacleArray, "/asv/obstacles", qos.SENSOR)
         self.map = n.create_publisher(WaterMap, "/uav/water_map", qos.LATCHED)
         n.create_subscription(CleaningPlan, "/planner/plan", self.plans.append, qos.LATCHED)
         n.create_subscription(Path, "/planner/path", self.paths.append, qos.LATCHED)
@@ -75,6 +78,22 @@ class World:
         self.odom.publish(o)
         if self.with_predictions and int(round(self.t / 0.05)) % 10 == 0:
             self.pred.publish(self.predictions(stamp))
+        if self.obstacle is not None and int(round(self.t / 0.05)) % 2 == 0:
+            if self.bad_obstacle:
+                self.lidar.publish(self.obstacles(stamp, bad=True))
+            self.lidar.publish(self.obstacles(stamp))
+
+    def obstacles(self, stamp, bad: bool = False) -> DynamicObstacleArray:
+        x0, y0, vx, vy, r = self.obstacle
+        msg = DynamicObstacleArray()
+        msg.header.frame_id, msg.header.stamp = "map", stamp
+        o = DynamicObstacle(id=4, radius_m=r)
+        o.position.x, o.position.y = x0, y0
+        o.velocity.x, o.velocity.y = vx, vy
+        if bad:
+            o.velocity.x = math.nan
+        msg.obstacles.append(o)
+        return msg
 
     def predictions(self, stamp) -> DriftPredictionArray:
         msg = DriftPredictionArray()
@@ -201,3 +220,59 @@ def test_node_settings_reject_a_zero_turn_rate():
     assert PlannerNodeSettings(start_lead_max_s=0.0).start_lead_max_s == 0.0     # 0 = no lead
     with pytest.raises(ValueError, match="turn_rate_radps"):
         PlannerNodeSettings(turn_rate_radps=0.0)
+
+
+@pytest.mark.parametrize("cruise, sprint, fraction, want", [(0.75, True, 1.0, (0.6, 0.8)), (0.55, True, 0.75, (0.44, 0.6)),
+                                                          (0.55, False, 1.0, (0.44, None))])
+def test_node_settings_time_plans_at_the_cruise_and_sprint_speeds(cruise, sprint, fraction, want):
+    from global_planner.node import PlannerNodeSettings
+    s = PlannerNodeSettings(boat_speed_mps=0.8, cruise_speed_fraction=cruise, sprint=sprint, sprint_speed_fraction=fraction)
+    assert s.cruise_speed_mps == pytest.approx(want[0])
+    assert (s.sprint_speed_mps is None) if want[1] is None else s.sprint_speed_mps == pytest.approx(want[1])
+    with pytest.raises(ValueError, match="sprint_speed_fraction"):
+        PlannerNodeSettings(sprint_speed_fraction=0.0)
+
+
+def test_node_plans_round_a_moving_obstacle_it_would_meet(ros):
+    """No floaters; the way west below reef_c has an eastbound obstacle (/asv/obstacles) coming
+    along it (reported where it is at every report, so the plan sees the same whenever it is made).
+    The plan's path, timed at the cruise speed, never comes within the radii plus the margin of the
+    obstacle (ground truth: its constant-velocity track from the plan's time), where the path the
+    planner makes without it would. A malformed obstacle list is rejected, not fatal."""
+    from global_planner.planner import PlanRequest, plan_mission
+    from global_planner.rrt import RrtSettings
+    from global_planner.traffic import ObstacleTrack, Traffic
+    from global_planner.visibility import VisibilityGraph
+
+    boat, final, obstacle = (6.75, 4.4), (2.0, 4.2), (4.0, 4.2, 0.2, 0.0, 0.3)
+    w = World(ros, boat_xy=boat, with_predictions=False, obstacle=obstacle)
+    w.bad_obstacle = True
+    proc = ros.start("global_planner.node", name="global_planner", params_file=CONFIG,
+                     params={"use_sim_time": True, "variant": "improved", "seed": 3,
+                             "final_targets_xy": [*final], "hull_radius_m": SC.hull_radius_m,
+                             "boat_speed_mps": SC.max_speed_mps, "first_plan_wait_s": 3.0})
+    ros.wait_for(lambda: bool(w.plans), 60.0, "a plan to the final target")
+    plan = w.plans[0]
+    pts = np.array([[ps.pose.position.x, ps.pose.position.y] for ps in plan.path.poses])
+    t0, speed = to_sec(plan.header.stamp), SC.max_speed_mps * 0.75      # the cruise speed (cruise_speed_fraction)
+    assert np.allclose(pts[-1], final)
+    ros.wait_for(lambda: "plan 1 " in proc.log(), 10.0, "the first plan's log line")
+    assert "1 leg(s) round moving obstacles" in proc.log()
+    assert "rejected input from /asv/obstacles: obstacle 4: non-finite" in proc.log()
+
+    def closest(path: np.ndarray) -> float:
+        seg = np.hypot(*np.diff(path, axis=0).T)
+        s = np.concatenate([[0.0], np.cumsum(seg)])
+        d = np.linspace(0.0, s[-1], 2000)
+        xy = np.column_stack([np.interp(d, s, path[:, 0]), np.interp(d, s, path[:, 1])])
+        t = t0 + d / speed
+        ob = np.column_stack([obstacle[0] + obstacle[2] * (t - t0), obstacle[1] + obstacle[3] * (t - t0)])
+        return float(np.hypot(*(xy - ob).T).min())
+
+    assert closest(pts) >= obstacle[4] + SC.hull_radius_m + 0.1 - 0.03     # (the report is up to 0.1 s older)
+    world = CollisionWorld.from_scenario(SC, CollisionSettings(hull_radius_m=SC.hull_radius_m, safety_margin_m=0.5))
+    blind = plan_mission(PlanRequest(world, pts[0], t0, final, None, RrtSettings.for_variant("improved", seed=3),
+                                     speed, vis=VisibilityGraph(world)))
+    assert closest(blind.path) < obstacle[4] + SC.hull_radius_m + 0.1
+    assert all(r.distance(LineString(pts)) >= 0.75 - 1e-6 for r in (rf.shape for rf in SC.reefs))
+    assert proc.alive()

@@ -64,6 +64,18 @@ def check_stamp(stamp, now_s: float, *, max_age_s: float | None = None,
     return None
 
 
+def check_dynamic_obstacles(msg, now_s: float, *, max_age_s: float | None = None) -> str | None:
+    """None when an asv_uav_msgs/DynamicObstacleArray is usable (header in map, every obstacle's
+    position, velocity and radius finite, radius >= 0), else the reason naming the obstacle."""
+    reason = check_header(msg.header, now_s, max_age_s=max_age_s)
+    if reason is not None:
+        return reason
+    for o in msg.obstacles:
+        if not finite(o.position.x, o.position.y, o.velocity.x, o.velocity.y, o.radius_m) or o.radius_m < 0.0:
+            return f"obstacle {o.id}: non-finite value or negative radius"
+    return None
+
+
 class RejectCounter:
     """Counts rejected inputs by (source, reason) and logs each at most once per period."""
 

@@ -45,7 +45,7 @@ from asv_common.lockstep import LockstepNode
 from asv_common.node_main import run_node
 from asv_common.params import SettingsBinding
 from asv_common.timeutil import from_sec, now_sec, to_sec
-from asv_common.validate import RejectCounter, check_header, finite
+from asv_common.validate import RejectCounter, check_dynamic_obstacles, check_header, finite
 from asv_uav_msgs.msg import (CleaningPlan, CleaningTarget, DwaEvaluation, DwaSample,
                               DynamicObstacleArray, FloaterCollected, FloaterTrackArray, FlowField,
                               ReplanRequest, WaterMap)
@@ -203,13 +203,7 @@ class DwaControllerNode(LockstepNode):
         self._map_msg, self._map_dirty = msg, True
 
     def _on_obstacles(self, msg: DynamicObstacleArray) -> None:
-        reason = check_header(msg.header, now_sec(self))
-        if reason is None:
-            for o in msg.obstacles:
-                if not finite(o.position.x, o.position.y, o.velocity.x, o.velocity.y, o.radius_m) \
-                        or o.radius_m < 0.0:
-                    reason = f"obstacle {o.id}: non-finite value or negative radius"
-                    break
+        reason = check_dynamic_obstacles(msg, now_sec(self))
         if reason is not None:
             self._rejects.reject("/asv/obstacles", reason)
             return

@@ -183,6 +183,10 @@ class CollisionWorld:
         self._boundaries = np.array([shp.boundary for shp in self._shapes])
         self._usable_regions: dict[float, BaseGeometry] = {}
 
+    def with_obstacles(self, polygons, names: Sequence[str]) -> "CollisionWorld":
+        """This world with more obstacles (polygons, map ENU [m]) under the given names."""
+        return CollisionWorld(self.boundary, [*self.reefs, *polygons], self.settings, names=[*self.names, *names])
+
     @property
     def clearance_grid(self) -> ClearanceGrid:
         """Distances to ``blocked`` on a grid over the area (built on first use)."""

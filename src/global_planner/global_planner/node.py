@@ -2,6 +2,8 @@
 
 Subscribes ``/uav/water_map`` (LATCHED), ``/predictor/predictions`` (STATE), ``/tracker/tracks``
 (STATE), ``/asv/odom`` (STATE), ``/asv/collected`` (STATE), ``/dwa/replan_request`` (COMMAND),
+``/asv/obstacles`` (SENSOR: the lidar's moving obstacles; legs are planned clear of their predicted
+tracks, global_planner.traffic; an obstacle not reported for ``traffic.memory_s`` is forgotten),
 ``/uav/survey_status`` (LATCHED), ``/sim/mission_status`` (STATE; only its segment_index, so that
 a planner restarted mid-mission resumes at the mission's segment); publishes ``/planner/plan`` (asv_uav_msgs/CleaningPlan,
 LATCHED) and ``/planner/path`` (nav_msgs/Path, LATCHED, frame ``map``). Uses sim time.
@@ -42,11 +44,11 @@ from asv_common.frames import body_to_world, yaw_from_quaternion
 from asv_common.lockstep import LockstepNode
 from asv_common.node_main import run_node
 from asv_common.params import SettingsBinding
-from asv_common.timeutil import from_sec, now_sec
-from asv_common.validate import RejectCounter, check_header, finite
+from asv_common.timeutil import from_sec, now_sec, to_sec
+from asv_common.validate import RejectCounter, check_dynamic_obstacles, check_header, finite
 from drift_predictor.conversions import from_msg as predictions_from_msg
 from drift_predictor.query import PredictionQuery
-from asv_uav_msgs.msg import (CleaningPlan, CleaningTarget, DriftPredictionArray, FloaterCollected,
+from asv_uav_msgs.msg import (CleaningPlan, CleaningTarget, DriftPredictionArray, DynamicObstacleArray, FloaterCollected,
                               FloaterTrack, FloaterTrackArray, MissionStatus, ReplanRequest, SurveyRequest,
                               WaterMap)
 
@@ -54,6 +56,7 @@ from .collision import CollisionSettings, CollisionWorld
 from .planner import STATUS_PLANNED, BoatMotion, MissionPlan, PlanRequest, heading_target, plan_mission
 from .replan import (PARAMETER_GROUPS, PARAMETERS_CHANGED, PlannerNodeSettings, ReplanInputs, ReplanPolicy,
                      collected_reason, controller_reason, leg_settings, survey_done_reason)
+from .traffic import ObstacleTrack, Traffic
 from .visibility import VisibilityGraph
 
 __all__ = ["GlobalPlannerNode", "PlannerNodeSettings", "main"]
@@ -70,6 +73,7 @@ class GlobalPlannerNode(LockstepNode):
         b = {key: SettingsBinding(self, scls, prefix=prefix, on_change=self._params_changed)
              for key, prefix, scls in PARAMETER_GROUPS}
         self._node_binding, self._rrt_binding, self._order_binding = b["node"], b["rrt"], b["order"]
+        self._traffic_binding = b["traffic"]
         s = self._node_binding.settings
         # cached inputs
         self._map_msg: WaterMap | None = None
@@ -78,6 +82,7 @@ class GlobalPlannerNode(LockstepNode):
         self._vis: VisibilityGraph | None = None
         self._boat_xy: np.ndarray | None = None
         self._query: PredictionQuery | None = None
+        self._obstacles: dict[int, ObstacleTrack] = {}   # moving obstacles by id, as last seen
         self._track_status: dict[int, int] | None = None
         self._events: list[str] = []             # reasons noted by the callbacks since the last cycle
         self._survey_idle: str | None = None
@@ -100,6 +105,7 @@ class GlobalPlannerNode(LockstepNode):
         self.create_subscription(ReplanRequest, "dwa/replan_request", self._on_replan_request, qos.COMMAND)
         self.create_subscription(String, "uav/survey_status", self._on_survey_status, qos.LATCHED)
         self.create_subscription(MissionStatus, "sim/mission_status", self._on_mission_status, qos.STATE)
+        self.create_subscription(DynamicObstacleArray, "asv/obstacles", self._on_obstacles, qos.SENSOR)
         self._survey_pub = self.create_publisher(SurveyRequest, "uav/survey_request", qos.COMMAND)
         self._timer = self.create_timer(1.0 / s.rate_hz, self._tick)
         self.get_logger().info(f"global_planner: variant {s.variant}, {len(s.final_targets)} final target(s), "
@@ -184,6 +190,24 @@ class GlobalPlannerNode(LockstepNode):
         names = {ReplanRequest.REASON_STUCK: "stuck", ReplanRequest.REASON_OSCILLATING: "oscillating",
                  ReplanRequest.REASON_BLOCKED: "blocked", ReplanRequest.REASON_SEGMENT_DONE: "segment done"}
         self._events.append(controller_reason(names.get(msg.reason, str(msg.reason)), msg.detail))
+
+    def _on_obstacles(self, msg: DynamicObstacleArray) -> None:
+        reason = check_dynamic_obstacles(msg, now_sec(self))
+        if reason is not None:
+            self._rejects.reject("/asv/obstacles", reason)
+            return
+        t = to_sec(msg.header.stamp)
+        for o in msg.obstacles:
+            self._obstacles[int(o.id)] = ObstacleTrack(int(o.id), (o.position.x, o.position.y),
+                                                       (o.velocity.x, o.velocity.y), float(o.radius_m), t)
+
+    def _traffic(self, now: float) -> Traffic | None:
+        """The moving obstacles seen within traffic.memory_s (None when the traffic check is off)."""
+        s = self._traffic_binding.settings
+        if not s.enabled:
+            return None
+        self._obstacles = {k: o for k, o in self._obstacles.items() if now - o.stamp_s <= s.memory_s}
+        return Traffic(self._obstacles.values(), now, s)
 
     def _on_mission_status(self, msg: MissionStatus) -> None:
         reason = check_header(msg.header, now_sec(self), max_age_s=30.0)
@@ -285,14 +309,14 @@ class GlobalPlannerNode(LockstepNode):
         rrt = leg_settings(s, self._rrt_binding.settings, self._policy.plan_id)
         if self.lockstep and rrt.time_budget_s > 0.0:
             rrt = dataclasses.replace(rrt, time_budget_s=0.0)   # a wall-clock budget would make plans machine-dependent
-        speed = s.boat_speed_mps * s.cruise_speed_fraction
-        args = (self._world, np.array(self._boat_xy), now, final, self._query if ids else None, rrt, speed)
+        args = (self._world, np.array(self._boat_xy), now, final, self._query if ids else None, rrt, s.cruise_speed_mps)
         heading = heading_target(self._policy.plan, ids)     # keeps its place first in the order, and its meeting place
         kwargs = dict(vis=self._vis, track_ids=list(ids), order=self._order_binding.settings,
                       allow_start_escape=s.allow_start_escape, reach_tolerance_m=s.reach_tolerance_m,
                       prefer_first=heading.track_id if heading is not None else None,
                       prefer_first_xy=heading.xy if heading is not None else None,
-                      sprint_speed_mps=s.boat_speed_mps if s.sprint else None, motion=self._motion())
+                      sprint_speed_mps=s.sprint_speed_mps, motion=self._motion(),
+                      traffic=self._traffic(now))
 
         def work() -> None:
             try:
@@ -327,6 +351,8 @@ class GlobalPlannerNode(LockstepNode):
             f"{plan.iterations} iterations, {plan.node_count} nodes, planned in {plan.planning_time_s:.3f} s"
             + (" (intercepts timed at full speed: the cruise-speed plan skipped more)" if plan.sprinted else "")
             + (f"; starts {plan.lead_time_s:.1f} s ahead on the boat's track" if plan.lead_time_s > 0.0 else "")
+            + (f"; {plan.traffic_repairs} leg(s) round moving obstacles" if plan.traffic_repairs else "")
+            + (f"; {plan.traffic_conflicts} leg(s) meet a moving obstacle (no way round)" if plan.traffic_conflicts else "")
             + "".join(f"; skipped track {t.track_id}: {t.reason}" for t in plan.targets if t.status != STATUS_PLANNED))
 
     def _publish(self, plan: MissionPlan, now: float, reason: str, variant: str) -> None:

@@ -31,6 +31,11 @@
    only its first ``rrt.plan_rrt_legs`` legs are the RRT's; the legs after them follow the
    visibility graph's path (the boat gets there only after the plan has been made again: a
    collected target makes a new plan).
+   With ``traffic`` (the moving obstacles, global_planner.traffic) each leg, timed at the speed
+   from the boat's arrival at the previous point, is checked against the obstacles' predicted
+   tracks; one that would meet an obstacle is planned again round that stretch of its track
+   (``_Mission.clear_of_traffic``), and kept when no way round meets none within
+   ``traffic.max_detour_s``.
 4. The final leg ends at the final target; when it fails the mission fails (with the reason).
    The concatenated path is checked again with exact geometry. Never a path through a reef.
 5. Time to spare, then sprint: a plan that skips a target is ordered again with the order's
@@ -57,6 +62,8 @@ from shapely.geometry import LineString, Point
 from .collision import CollisionWorld, polyline_length
 from .ordering import OrderResult, OrderSettings, RouteTimer, Visit, order_with
 from .rrt import CleaningPoints, RrtResult, RrtSettings, leg_from_path, plan_rrt
+from .traffic import Traffic, conflict_region
+from .visibility import VisibilityGraph
 
 STATUS_PLANNED = 0
 STATUS_SKIPPED = 1
@@ -89,6 +96,8 @@ class MissionPlan:
     legs: tuple[RrtResult, ...] = ()
     sprinted: bool = False           # intercepts timed at the sprint speed (plan_mission)
     lead_time_s: float = 0.0         # the planned path starts where the boat is this much later [s]
+    traffic_repairs: int = 0         # legs made again round moving obstacles they would meet (traffic module)
+    traffic_conflicts: int = 0       # legs that still meet one (no way round within traffic.max_detour_s)
 
     @property
     def length_m(self) -> float:
@@ -164,6 +173,7 @@ class PlanRequest:
     sprint_speed_mps: float | None = None    # top speed for the sprint plan (None or <= speed_mps: none)
     motion: BoatMotion | None = None
     prefer_first_xy: np.ndarray | None = None  # its previous meeting place [m]
+    traffic: Traffic | None = None       # moving obstacles: legs are planned clear of them (traffic module)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "start_xy", _finite_xy("start_xy", self.start_xy))
@@ -482,6 +492,8 @@ class _Mission:
         self.skipped: list[PlannedTarget] = []
         self.legs: list[RrtResult] = []
         self.joined = 0                        # legs in the path so far
+        self.repairs = 0                       # legs taken round moving obstacles (clear_of_traffic)
+        self.conflicts = 0                     # legs that still meet one
         self.cur = start.xy
         self.t = req.t0_s + start.moves_s
 
@@ -508,22 +520,61 @@ class _Mission:
             return f"the plan's {rrt.plan_iterations} RRT iterations are spent: visibility-graph path"
         return ""
 
-    def plan_leg(self, goal, cleaning) -> RrtResult:
+    def plan_leg(self, goal, cleaning, world: CollisionWorld | None = None, vis=None) -> RrtResult:
         """The next leg, by RRT* with the leg's seed within what is left of the plan's iteration
         budget (rrt.plan_iterations), for the plan's first rrt.plan_rrt_legs legs; else along the
-        visibility graph's path (graph_reason)."""
+        visibility graph's path (graph_reason). In the request's world, or in world (with vis)."""
         req = self.req
+        world, vis = (req.world, req.vis) if world is None else (world, vis)
         rrt = dataclasses.replace(req.rrt, seed=leg_seed(req.rrt.seed, len(self.legs)))
         left = self.budget - sum(lg.iterations for lg in self.legs)
         why = self.graph_reason(left)
         if why:
-            leg = graph_leg(req.world, self.cur, goal, rrt, cleaning, req.vis, why)
+            leg = graph_leg(world, self.cur, goal, rrt, cleaning, vis, why)
         else:
-            if rrt.plan_iterations and req.vis is not None:
+            if rrt.plan_iterations and vis is not None:
                 rrt = dataclasses.replace(rrt, max_iterations=min(rrt.max_iterations, left))
-            leg = plan_leg(req.world, self.cur, goal, rrt, cleaning, req.vis)
+            leg = plan_leg(world, self.cur, goal, rrt, cleaning, vis)
         self.legs.append(leg)
         return leg
+
+    def clear_of_traffic(self, goal, cleaning, leg: RrtResult) -> RrtResult:
+        """The leg, or, when it would meet a moving obstacle, the leg made again round the stretch of
+        the obstacle's track where they would meet (and round each one the new leg meets, up to
+        traffic.max_repairs): the first that meets none and is at most traffic.max_detour_s longer
+        (traffic module)."""
+        req, traffic = self.req, self.req.traffic
+        if traffic is None or not leg.success or req.vis is None:
+            return leg
+        hull = req.world.settings.hull_radius_m
+        conflict = traffic.first_conflict(leg.path, self.t, req.speed_mps, hull)
+        if conflict is None:
+            return leg
+        regions: list = []
+        while conflict is not None and len(regions) < traffic.settings.max_repairs:
+            regions.append(conflict_region(conflict, traffic.settings.sweep_s, traffic.reach_m(conflict, hull),
+                                           req.world.clearance_m))
+            alt = self.leg_round(regions, goal, cleaning)
+            if alt is None or alt.length_m > leg.length_m + traffic.settings.max_detour_s * req.speed_mps:
+                break
+            conflict = traffic.first_conflict(alt.path, self.t, req.speed_mps, hull)
+            if conflict is None:
+                self.repairs += 1
+                return alt
+        self.conflicts += 1
+        return leg
+
+    def leg_round(self, regions: list, goal, cleaning) -> RrtResult | None:
+        """The leg in the world with the regions (polygons) as more reefs (None: the boat or the goal
+        is in one's clearance, they are not connected, or no leg)."""
+        world = self.req.world.with_obstacles(regions, [f"moving obstacle (meeting {i + 1})" for i in range(len(regions))])
+        if world.where_blocked(self.cur) or world.where_blocked(goal):
+            return None
+        vis = VisibilityGraph(world)
+        if not vis.shortest_path(self.cur, goal).connected:
+            return None
+        leg = self.plan_leg(goal, cleaning, world, vis)
+        return leg if leg.success else None
 
     def meeting(self, tid: int, first: bool) -> Meeting | PlannedTarget:
         """The target's intercept from where and when the boat is (the kept meeting place for the
@@ -607,7 +658,9 @@ class _Mission:
         if not leg.success:
             self.skipped.append(_skipped(tid, f"no path: {leg.failure_reason}", m.intercept))
             return
-        self.collect(tid, self.retimed(tid, TargetLeg(m, leg), cleaning), remaining)
+        planned = self.retimed(tid, TargetLeg(m, leg), cleaning)
+        planned = TargetLeg(planned.meeting, self.clear_of_traffic(planned.meeting.goal, cleaning, planned.leg))
+        self.collect(tid, planned, remaining)
 
     # ------------------------------------------------------------------ results
     def targets(self) -> list[PlannedTarget]:
@@ -629,6 +682,7 @@ class _Mission:
         leg = self.plan_leg(req.final_xy, None)
         if not leg.success:
             return self.fail(f"no path to the final target: {leg.failure_reason}", t_start)
+        leg = self.clear_of_traffic(req.final_xy, None, leg)
         last = self.append_path(leg.path)
         path = np.vstack(self.pieces)
         check = req.world.path_is_free(path[len(start.prefix):])   # the lead and escape moves: against the hull
@@ -639,7 +693,8 @@ class _Mission:
         return MissionPlan(True, path, (*keys, last), tuple(self.targets()), req.final_xy,
                            float(self.t + leg.length_m / req.speed_mps), sum(lg.iterations for lg in self.legs),
                            sum(lg.node_count for lg in self.legs), time.perf_counter() - t_start, "",
-                           start.escaped, tuple(self.legs), lead_time_s=start.lead_s)
+                           start.escaped, tuple(self.legs), lead_time_s=start.lead_s, traffic_repairs=self.repairs,
+                           traffic_conflicts=self.conflicts)
 
 
 def _fail(reason: str, t_start: float, final_xy, targets=()) -> MissionPlan:

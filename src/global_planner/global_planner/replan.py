@@ -33,6 +33,7 @@ from .collision import check
 from .ordering import OrderSettings
 from .planner import STATUS_PLANNED, MissionPlan, catch_reach_m
 from .rrt import VARIANTS, RrtSettings
+from .traffic import TrafficSettings
 
 
 def _spec(description: str, lo=None, hi=None) -> dict:
@@ -55,8 +56,11 @@ class PlannerNodeSettings:
         "within capture_radius_m of it keeps this clearance [m]", 0.0, 50.0))
     cruise_speed_fraction: float = field(default=0.75, metadata=_spec("fraction of boat_speed_mps used to time intercepts", 0.05, 1.0))
     sprint: bool = field(default=True, metadata=_spec(
-        "a plan that skips a target is made again with intercepts timed at boat_speed_mps, taken when it "
-        "collects more (a floater about to leave the area may be catchable only at full speed)"))
+        "a plan that skips a target is made again with intercepts timed at sprint_speed_fraction x "
+        "boat_speed_mps, taken when it collects more (a floater about to leave the area may be catchable "
+        "only at full speed)"))
+    sprint_speed_fraction: float = field(default=1.0, metadata=_spec(
+        "fraction of boat_speed_mps the sprint plan is timed at", 0.05, 1.0))
     rate_hz: float = field(default=4.0, metadata=_spec("decision timer rate [1/sim s]", 0.1, 100.0))
     replan_intercept_shift_m: float = field(default=1.0, metadata=_spec("replan when a planned intercept moved more than this [m]", 0.0, 1000.0))
     replan_path_deviation_m: float = field(default=2.0, metadata=_spec(
@@ -85,13 +89,24 @@ class PlannerNodeSettings:
         check(self.variant in (*VARIANTS, "custom"), "variant", f"must be rrt_star, improved or custom, got {self.variant!r}")
         check(len(self.final_targets_xy) % 2 == 0, "final_targets_xy", "needs pairs [x0, y0, x1, y1, ...]")
         check(all(math.isfinite(v) for v in self.final_targets_xy), "final_targets_xy", "must be finite")
-        for name in ("arrive_radius_m", "hull_radius_m", "boat_speed_mps", "cruise_speed_fraction", "rate_hz",
+        for name in ("arrive_radius_m", "hull_radius_m", "boat_speed_mps", "cruise_speed_fraction",
+                     "sprint_speed_fraction", "rate_hz",
                      "odom_max_age_s", "predictions_max_age_s", "turn_rate_radps"):
             check(math.isfinite(getattr(self, name)) and getattr(self, name) > 0.0, name, "must be > 0")
         for name in ("safety_margin_m", "capture_radius_m", "catch_margin_m", "replan_intercept_shift_m",
                      "replan_path_deviation_m", "replan_min_interval_s", "start_lead_max_s", "retry_skipped_s",
                      "first_plan_wait_s", "planning_latency_s"):
             check(math.isfinite(getattr(self, name)) and getattr(self, name) >= 0.0, name, "must be >= 0")
+
+    @property
+    def cruise_speed_mps(self) -> float:
+        """The speed intercepts and legs are timed at [m/s]."""
+        return self.boat_speed_mps * self.cruise_speed_fraction
+
+    @property
+    def sprint_speed_mps(self) -> float | None:
+        """The sprint plan's speed (None: no sprint) [m/s]."""
+        return self.boat_speed_mps * self.sprint_speed_fraction if self.sprint else None
 
     @property
     def reach_tolerance_m(self) -> float:
@@ -105,7 +120,8 @@ class PlannerNodeSettings:
 
 # the node's parameter groups: (name, parameter prefix, settings)
 PARAMETER_GROUPS: tuple[tuple[str, str, type], ...] = (
-    ("node", "", PlannerNodeSettings), ("rrt", "", RrtSettings), ("order", "", OrderSettings))
+    ("node", "", PlannerNodeSettings), ("rrt", "", RrtSettings), ("order", "", OrderSettings),
+    ("traffic", "traffic.", TrafficSettings))
 
 
 def leg_settings(settings: PlannerNodeSettings, base: RrtSettings, plan_id: int) -> RrtSettings:

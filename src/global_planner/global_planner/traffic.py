@@ -1,0 +1,167 @@
+"""Moving obstacles for the planner (pure numpy): where they will be, and where a leg meets them.
+
+The boat's lidar (``/asv/obstacles``) reports each moving obstacle's centre, ground velocity and
+radius. The planner predicts each one forward at constant velocity for ``horizon_s`` after it
+was seen, and times a leg at the plan's speed from its departure: a leg *meets* an obstacle
+where the boat would come closer to its predicted centre than the two radii plus ``margin_m``,
+the margin growing by ``growth_mps`` per second ahead (the boat's timing and the obstacle's
+course are less certain the further ahead). Beyond the horizon nothing is predicted: a turn at the
+end of a lane, or a new obstacle, is the controller's to avoid.
+
+The planner (``planner._Mission.clear_of_traffic``) makes such a leg again round the stretch of
+the obstacle's track where they would meet (``sweep_s`` either side of the meeting, blocking the
+same reach: a space-time conflict turned into a temporary reef, as conflict-based search adds a
+constraint and plans again), up to ``max_repairs`` times, and takes the new leg when it meets no
+obstacle and is at most ``max_detour_s`` longer at the plan's speed. A leg through a passage the
+obstacle is coming along passes it on the side with room, or goes the other way round. Where
+there is no way round (the boat or the meeting inside that reach, a passage the obstacle fills)
+the leg is kept and the controller keeps clear of the obstacle; waiting for it to pass is not
+planned.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from shapely.geometry import LineString, Point, Polygon
+
+from .collision import check
+
+
+@dataclass(frozen=True)
+class TrafficSettings:
+    enabled: bool = field(default=True, metadata={
+        "description": "plan legs clear of the moving obstacles' predicted tracks (/asv/obstacles)"})
+    horizon_s: float = field(default=15.0, metadata={
+        "description": "an obstacle is predicted at constant velocity this long after it was seen [s]",
+        "lo": 0.0, "hi": 600.0})
+    margin_m: float = field(default=0.1, metadata={
+        "description": "a leg meets an obstacle closer than the hull and obstacle radii plus this [m]",
+        "lo": 0.0, "hi": 10.0})
+    growth_mps: float = field(default=0.05, metadata={
+        "description": "the margin grows by this per second ahead of now (timing uncertainty) [m/s]",
+        "lo": 0.0, "hi": 10.0})
+    step_s: float = field(default=0.25, metadata={
+        "description": "time step of the conflict check along a leg [s]", "lo": 0.01, "hi": 10.0})
+    max_repairs: int = field(default=3, metadata={
+        "description": "times a leg is made again round the obstacles it meets (0: only checked)",
+        "lo": 0, "hi": 10})
+    sweep_s: float = field(default=1.5, metadata={
+        "description": "the obstacle's disc a leg is planned round spans its track this long before and after "
+                       "the meeting [s]", "lo": 0.0, "hi": 60.0})
+    max_detour_s: float = field(default=10.0, metadata={
+        "description": "a leg made again round an obstacle is taken when it is at most this much longer "
+                       "at the plan's speed [s]", "lo": 0.0, "hi": 3600.0})
+    memory_s: float = field(default=3.0, metadata={
+        "description": "the planner node forgets an obstacle the lidar has not reported for this long [s]",
+        "lo": 0.0, "hi": 600.0})
+
+    def __post_init__(self) -> None:
+        for name in ("horizon_s", "margin_m", "growth_mps", "sweep_s", "max_detour_s", "memory_s"):
+            v = getattr(self, name)
+            check(math.isfinite(v) and v >= 0.0, name, f"must be finite and >= 0, got {v}")
+        check(math.isfinite(self.step_s) and self.step_s > 0.0, "step_s", f"must be finite and > 0, got {self.step_s}")
+        check(0 <= self.max_repairs <= 10, "max_repairs", f"must be in [0, 10], got {self.max_repairs}")
+
+
+@dataclass(frozen=True)
+class ObstacleTrack:
+    """One moving obstacle as last seen (map ENU)."""
+    id: int
+    xy: tuple[float, float]          # centre [m]
+    velocity_mps: tuple[float, float]
+    radius_m: float
+    stamp_s: float                   # when it was seen [s]
+
+    def __post_init__(self) -> None:
+        vals = (*self.xy, *self.velocity_mps, self.radius_m, self.stamp_s)
+        if len(self.xy) != 2 or len(self.velocity_mps) != 2 or not all(math.isfinite(v) for v in vals):
+            raise ValueError(f"obstacle {self.id}: non-finite or malformed position, velocity, radius or stamp")
+        if self.radius_m < 0.0:
+            raise ValueError(f"obstacle {self.id}: radius_m must be >= 0, got {self.radius_m}")
+
+
+@dataclass(frozen=True)
+class Conflict:
+    """Where and when a leg first meets an obstacle."""
+    obstacle_id: int
+    t_s: float                       # when [s]
+    boat_xy: np.ndarray              # (2,) the boat then [m]
+    obstacle_xy: np.ndarray          # (2,) the obstacle's predicted centre then [m]
+    radius_m: float                  # the obstacle's radius [m]
+    velocity_mps: tuple[float, float] = (0.0, 0.0)
+
+
+def timed_points(path, t_depart_s: float, speed_mps: float, step_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The boat along path from t_depart_s at speed_mps, every step_s and at the end:
+    (times (K,), points (K, 2))."""
+    p = np.asarray(path, dtype=float).reshape(-1, 2)
+    seg = np.hypot(*np.diff(p, axis=0).T) if len(p) > 1 else np.zeros(0)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    total = float(s[-1])
+    d = np.append(np.arange(0.0, total, speed_mps * step_s), total)
+    xy = np.column_stack([np.interp(d, s, p[:, 0]), np.interp(d, s, p[:, 1])])
+    return t_depart_s + d / speed_mps, xy
+
+
+class Traffic:
+    """The moving obstacles the planner knows of at ``now_s``, predicted forward."""
+
+    def __init__(self, tracks, now_s: float, settings: TrafficSettings = TrafficSettings()) -> None:
+        if not math.isfinite(now_s):
+            raise ValueError(f"Traffic.now_s: must be finite, got {now_s}")
+        self.settings = settings
+        self.now_s = float(now_s)
+        self.tracks = tuple(tracks)
+        self._xy = np.array([t.xy for t in self.tracks], dtype=float).reshape(-1, 2)
+        self._v = np.array([t.velocity_mps for t in self.tracks], dtype=float).reshape(-1, 2)
+        self._r = np.array([t.radius_m for t in self.tracks], dtype=float)
+        self._seen = np.array([t.stamp_s for t in self.tracks], dtype=float)
+
+    def __len__(self) -> int:
+        return len(self.tracks)
+
+    def positions(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted centres at times t_s (K,): ((K, M, 2) [m], (K, M) bool: within the horizon)."""
+        t = np.asarray(t_s, dtype=float).reshape(-1, 1)
+        dt = t - self._seen[None, :]
+        known = (dt >= -1e-9) & (dt <= self.settings.horizon_s)
+        return self._xy[None, :, :] + dt[:, :, None] * self._v[None, :, :], known
+
+    def reach_m(self, conflict: Conflict, hull_radius_m: float) -> float:
+        """How close to the obstacle's centre the boat may come at the meeting: the radii and the
+        margin, grown for the time ahead [m]."""
+        ahead = max(conflict.t_s - self.now_s, 0.0)
+        return conflict.radius_m + hull_radius_m + self.settings.margin_m + self.settings.growth_mps * ahead
+
+    def first_conflict(self, path, t_depart_s: float, speed_mps: float, hull_radius_m: float) -> Conflict | None:
+        """The first time the boat, timed along path at speed_mps from t_depart_s, meets an obstacle
+        (None: it meets none within the horizon)."""
+        if not self.tracks or not self.settings.enabled or len(np.asarray(path).reshape(-1, 2)) == 0:
+            return None
+        t, boat = timed_points(path, t_depart_s, speed_mps, self.settings.step_s)
+        obs, known = self.positions(t)
+        gap = np.hypot(*(boat[:, None, :] - obs).transpose(2, 0, 1))
+        ahead = np.maximum(t - self.now_s, 0.0)[:, None]
+        reach = self._r[None, :] + hull_radius_m + self.settings.margin_m + self.settings.growth_mps * ahead
+        hit = known & (gap < reach)
+        if not hit.any():
+            return None
+        k, m = np.argwhere(hit)[0]
+        return Conflict(self.tracks[m].id, float(t[k]), boat[k].copy(), obs[k, m].copy(), float(self._r[m]),
+                        self.tracks[m].velocity_mps)
+
+
+def conflict_region(conflict: Conflict, sweep_s: float, reach_m: float, clearance_m: float,
+                    quad_segs: int = 4) -> Polygon:
+    """Where the obstacle's centre is sweep_s before and after the meeting (along its velocity),
+    as a polygon (map ENU [m]) that, buffered by the world's clearance_m, blocks reach_m round
+    that stretch of its track (at least a sliver of 0.05 m): the temporary reef the leg is
+    planned round."""
+    c = np.asarray(conflict.obstacle_xy, dtype=float)
+    v = np.asarray(conflict.velocity_mps, dtype=float) * sweep_s
+    r = max(reach_m - clearance_m, 0.05)
+    if float(np.hypot(*v)) < 1e-9:
+        return Point(c).buffer(r, quad_segs=quad_segs)
+    return LineString([c - v, c + v]).buffer(r, quad_segs=quad_segs)

@@ -1,0 +1,197 @@
+"""Moving obstacles in the global planner: the space-time conflict check (traffic) and legs
+planned round the obstacles they would meet (planner._Mission.clear_of_traffic)."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from shapely.geometry import box
+
+from global_planner.collision import CollisionSettings, CollisionWorld
+from global_planner.planner import PlanRequest, plan_mission
+from global_planner.rrt import RrtSettings
+from global_planner.traffic import Conflict, ObstacleTrack, Traffic, TrafficSettings, conflict_region, timed_points
+from global_planner.visibility import VisibilityGraph
+
+HULL = 0.25
+SPEED = 0.6
+RRT = RrtSettings.for_variant("improved", refine_iterations=80, seed=3)
+
+
+def brute_gaps(path, t0, speed, track: ObstacleTrack, n: int = 4000):
+    """The boat along path at speed from t0 and the obstacle at constant velocity, sampled finely:
+    (times, boat-to-centre distances), written out independently of the module."""
+    p = np.asarray(path, dtype=float)
+    seg = [math.dist(a, b) for a, b in zip(p[:-1], p[1:])]
+    total = sum(seg)
+    out_t, out_d = [], []
+    for k in range(n + 1):
+        s = total * k / n
+        i, rest = 0, s
+        while i < len(seg) - 1 and rest > seg[i]:
+            rest -= seg[i]
+            i += 1
+        f = 0.0 if seg[i] == 0.0 else min(rest / seg[i], 1.0)
+        bx, by = p[i] + f * (p[i + 1] - p[i])
+        t = t0 + s / speed
+        ox = track.xy[0] + (t - track.stamp_s) * track.velocity_mps[0]
+        oy = track.xy[1] + (t - track.stamp_s) * track.velocity_mps[1]
+        out_t.append(t)
+        out_d.append(math.hypot(bx - ox, by - oy))
+    return np.array(out_t), np.array(out_d)
+
+
+# ---------------------------------------------------------------------------------- the check
+@pytest.mark.parametrize("speed", [0.3, 0.6, 1.0])
+def test_timed_points_run_along_the_path_at_the_speed(speed):
+    path = [(0.0, 0.0), (3.0, 0.0), (3.0, 4.0)]
+    t, xy = timed_points(path, 10.0, speed, 0.5)
+    assert t[0] == 10.0 and t[-1] == pytest.approx(10.0 + 7.0 / speed)
+    assert np.allclose(xy[-1], (3.0, 4.0))
+    assert np.all(np.diff(t) <= 0.5 + 1e-9)
+    d = np.where(xy[:, 1] > 0.0, 3.0 + xy[:, 1], xy[:, 0])          # distance along the path
+    assert np.allclose(d, (t - 10.0) * speed)
+
+
+@pytest.mark.parametrize("v_boat,v_obs,r", [(0.6, 0.2, 0.3), (0.8, 0.0, 0.5), (0.4, 0.4, 0.2)])
+def test_head_on_conflict_is_where_the_radii_touch(v_boat, v_obs, r):
+    s = TrafficSettings(margin_m=0.1, growth_mps=0.0, step_s=0.05)
+    tr = Traffic([ObstacleTrack(7, (10.0, 0.0), (-v_obs, 0.0), r, 0.0)], 0.0, s)
+    c = tr.first_conflict([(0.0, 0.0), (12.0, 0.0)], 0.0, v_boat, HULL)
+    t_touch = (10.0 - (r + HULL + 0.1)) / (v_boat + v_obs)
+    assert c is not None and c.obstacle_id == 7
+    assert t_touch <= c.t_s <= t_touch + 0.05 + 1e-9
+    assert c.boat_xy[0] == pytest.approx(v_boat * c.t_s)
+    assert c.obstacle_xy[0] == pytest.approx(10.0 - v_obs * c.t_s)
+
+
+def test_an_obstacle_that_crosses_after_the_boat_has_passed_is_no_conflict():
+    # the boat passes x = 5 at t = 8.3 s; the obstacle reaches y = 0 there at t = 15 s
+    tr = Traffic([ObstacleTrack(1, (5.0, 6.0), (0.0, -0.4), 0.3, 0.0)], 0.0, TrafficSettings(growth_mps=0.0))
+    assert tr.first_conflict([(0.0, 0.0), (10.0, 0.0)], 0.0, SPEED, HULL) is None
+    # leaving 6 s later, the boat meets it
+    c = tr.first_conflict([(0.0, 0.0), (10.0, 0.0)], 6.0, SPEED, HULL)
+    assert c is not None and 4.0 < c.boat_xy[0] < 6.0
+
+
+def test_nothing_is_predicted_beyond_the_horizon_nor_when_off():
+    track = ObstacleTrack(1, (10.0, 0.0), (0.0, 0.0), 0.3, 0.0)        # waiting at x = 10
+    path = [(0.0, 0.0), (12.0, 0.0)]                                  # the boat gets there at ~15 s
+    assert Traffic([track], 0.0, TrafficSettings(horizon_s=20.0)).first_conflict(path, 0.0, SPEED, HULL) is not None
+    assert Traffic([track], 0.0, TrafficSettings(horizon_s=10.0)).first_conflict(path, 0.0, SPEED, HULL) is None
+    assert Traffic([track], 0.0, TrafficSettings(enabled=False)).first_conflict(path, 0.0, SPEED, HULL) is None
+    assert Traffic([], 0.0).first_conflict(path, 0.0, SPEED, HULL) is None
+
+
+def test_the_margin_grows_with_the_time_ahead():
+    # passes 1.0 m from the path's end at ~17 s: clear with a fixed margin, a conflict once it grows
+    track = ObstacleTrack(1, (10.0, 1.0), (0.0, 0.0), 0.3, 0.0)
+    path = [(0.0, 0.0), (10.0, 0.0)]
+    fixed = TrafficSettings(margin_m=0.1, growth_mps=0.0, horizon_s=60.0)
+    assert Traffic([track], 0.0, fixed).first_conflict(path, 0.0, SPEED, HULL) is None
+    grows = dataclasses.replace(fixed, growth_mps=0.05)
+    c = Traffic([track], 0.0, grows).first_conflict(path, 0.0, SPEED, HULL)
+    # 0.3 + 0.25 + 0.1 + 0.05 t > 1.0 from t = 7 s on; the gap falls below that only near the end
+    assert c is not None and c.t_s > 7.0
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_conflicts_agree_with_a_brute_force_timing(seed):
+    rng = np.random.default_rng(seed)
+    path = np.cumsum(rng.uniform(-3.0, 3.0, (4, 2)), axis=0)
+    tracks = [ObstacleTrack(i, tuple(rng.uniform(-4.0, 4.0, 2)), tuple(rng.uniform(-0.3, 0.3, 2)),
+                            float(rng.uniform(0.1, 0.5)), float(rng.uniform(-2.0, 0.0))) for i in range(3)]
+    s = TrafficSettings(margin_m=0.1, growth_mps=0.0, step_s=0.02, horizon_s=1e3)
+    c = Traffic(tracks, 0.0, s).first_conflict(path, 0.0, SPEED, HULL)
+    strict, loose = math.inf, math.inf           # first time well inside the reach, and just inside it
+    for tr in tracks:
+        t, d = brute_gaps(path, 0.0, SPEED, tr)
+        reach = tr.radius_m + HULL + 0.1
+        for tol, which in ((-1e-3, "strict"), (1e-3, "loose")):
+            hit = d < reach + tol
+            if hit.any():
+                first = float(t[np.argmax(hit)])
+                strict, loose = (min(strict, first), loose) if which == "strict" else (strict, min(loose, first))
+    if math.isinf(loose):
+        assert c is None
+    if math.isfinite(strict):
+        assert c is not None and loose - 0.01 <= c.t_s <= strict + 0.05
+
+
+@pytest.mark.parametrize("kwargs,name", [({"horizon_s": -1.0}, "horizon_s"), ({"step_s": 0.0}, "step_s"),
+                                         ({"margin_m": math.nan}, "margin_m"), ({"max_repairs": 11}, "max_repairs")])
+def test_settings_are_checked(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        TrafficSettings(**kwargs)
+
+
+def test_bad_obstacles_and_times_are_refused():
+    with pytest.raises(ValueError, match="obstacle 3"):
+        ObstacleTrack(3, (math.nan, 0.0), (0.0, 0.0), 0.3, 0.0)
+    with pytest.raises(ValueError, match="radius"):
+        ObstacleTrack(3, (0.0, 0.0), (0.0, 0.0), -0.1, 0.0)
+    with pytest.raises(ValueError, match="now_s"):
+        Traffic([], math.inf)
+
+
+@pytest.mark.parametrize("reach, blocked_m", [(1.0, 1.0), (1.3, 1.3), (0.5, 0.8)])
+def test_the_region_round_a_meeting_blocks_the_reach_round_that_stretch_of_track(reach, blocked_m):
+    # as a reef of a world with 0.75 m of clearance: blocked within the reach (at least the 0.05 m
+    # sliver plus the clearance) of the obstacle's centre from 1.5 s before to 1.5 s after
+    c = Conflict(2, 5.0, np.array([10.0, 8.0]), np.array([10.0, 10.0]), 0.3, (0.2, 0.0))
+    region = conflict_region(c, 1.5, reach, 0.75)
+    w = CollisionWorld(box(0.0, 0.0, 20.0, 20.0), [region], CollisionSettings(HULL, 0.5))
+    for x, y in [(10.0, 10.0 + blocked_m - 0.05), (10.3 + blocked_m - 0.05, 10.0), (9.7 - blocked_m + 0.05, 10.0)]:
+        assert not w.point_free((x, y)), (x, y)
+    for x, y in [(10.0, 10.0 + blocked_m + 0.1), (10.3 + blocked_m + 0.1, 10.0), (9.7 - blocked_m - 0.1, 10.0)]:
+        assert w.point_free((x, y)), (x, y)
+
+
+# ---------------------------------------------------------------------------------- the planner
+@pytest.fixture(scope="module")
+def block_world():
+    """12 m x 8 m with a block in the middle: a south passage (the short way from (1, 2) to
+    (11, 2)) and a north one (about 5 m longer)."""
+    w = CollisionWorld(box(0.0, 0.0, 12.0, 8.0), [box(4.0, 2.5, 8.0, 5.5)], CollisionSettings(HULL, 0.5),
+                       names=["block"])
+    return w, VisibilityGraph(w)
+
+
+def _plan(block_world, tracks=(), settings=TrafficSettings()):
+    w, vis = block_world
+    traffic = Traffic(tracks, 0.0, settings) if tracks is not None else None
+    return plan_mission(PlanRequest(w, (1.0, 2.0), 0.0, (11.0, 2.0), None, RRT, SPEED, vis=vis, traffic=traffic))
+
+
+def test_a_leg_through_a_passage_an_obstacle_comes_along_goes_the_other_way(block_world):
+    oncoming = ObstacleTrack(0, (11.0, 1.2), (-0.25, 0.0), 0.3, 0.0)
+    blind = _plan(block_world, None)
+    assert blind.success and blind.path[:, 1].max() < 2.5                     # south, through the passage
+    assert Traffic([oncoming], 0.0).first_conflict(blind.path, 0.0, SPEED, HULL) is not None
+    plan = _plan(block_world, [oncoming])
+    assert plan.success and plan.traffic_repairs == 1 and plan.traffic_conflicts == 0
+    assert plan.path[:, 1].max() > 5.5                                         # north round the block
+    t, d = brute_gaps(plan.path, 0.0, SPEED, oncoming)
+    assert d.min() > 0.3 + HULL + 0.1                                          # never meets it
+    assert plan.length_m <= blind.length_m + TrafficSettings().max_detour_s * SPEED
+
+
+def test_an_obstacle_away_from_the_leg_changes_nothing(block_world):
+    far = ObstacleTrack(0, (11.0, 7.0), (-0.25, 0.0), 0.3, 0.0)               # along the north passage
+    plan, blind = _plan(block_world, [far]), _plan(block_world, None)
+    assert plan.traffic_repairs == 0 and plan.traffic_conflicts == 0 and np.array_equal(plan.path, blind.path)
+
+
+def test_the_leg_is_kept_when_the_way_round_is_too_long_or_the_goal_is_taken(block_world):
+    oncoming = ObstacleTrack(0, (11.0, 1.2), (-0.25, 0.0), 0.3, 0.0)
+    blind = _plan(block_world, None)
+    short = _plan(block_world, [oncoming], TrafficSettings(max_detour_s=2.0))
+    assert (short.traffic_repairs, short.traffic_conflicts) == (0, 1) and np.array_equal(short.path, blind.path)
+    parked = ObstacleTrack(0, (11.0, 2.3), (0.0, 0.0), 0.3, 0.0)              # waiting at the final target
+    at_goal = _plan(block_world, [parked], TrafficSettings(horizon_s=60.0))
+    assert at_goal.success and (at_goal.traffic_repairs, at_goal.traffic_conflicts) == (0, 1)
+    assert np.array_equal(at_goal.path, blind.path)
+    none = _plan(block_world, [oncoming], TrafficSettings(max_repairs=0))
+    assert (none.traffic_repairs, none.traffic_conflicts) == (0, 1) and np.array_equal(none.path, blind.path)
