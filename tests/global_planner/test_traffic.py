@@ -101,8 +101,12 @@ def test_the_margin_grows_with_the_time_ahead():
 def test_conflicts_agree_with_a_brute_force_timing(seed):
     rng = np.random.default_rng(seed)
     path = np.cumsum(rng.uniform(-3.0, 3.0, (4, 2)), axis=0)
-    tracks = [ObstacleTrack(i, tuple(rng.uniform(-4.0, 4.0, 2)), tuple(rng.uniform(-0.3, 0.3, 2)),
-                            float(rng.uniform(0.1, 0.5)), float(rng.uniform(-2.0, 0.0))) for i in range(3)]
+    tracks = []
+    for i in range(3):                  # each one passes near a point of the path some time in the first 10 s
+        v = rng.uniform(-0.3, 0.3, 2)
+        near = path[rng.integers(len(path))] + rng.uniform(-1.0, 1.0, 2)
+        tracks.append(ObstacleTrack(i, tuple(near - v * rng.uniform(0.0, 10.0)), tuple(v),
+                                    float(rng.uniform(0.1, 0.5)), float(rng.uniform(-2.0, 0.0))))
     s = TrafficSettings(margin_m=0.1, growth_mps=0.0, step_s=0.02, horizon_s=1e3)
     c = Traffic(tracks, 0.0, s).first_conflict(path, 0.0, SPEED, HULL)
     strict, loose = math.inf, math.inf           # first time well inside the reach, and just inside it
