@@ -222,8 +222,9 @@ class ClosedLoop:
         if not self.s.traffic.enabled:
             return None
         w = self.world
-        return Traffic([ObstacleTrack(i, tuple(w.obstacle_xy[i]), tuple(w.obstacle_velocity[i]), float(w.obstacle_radius[i]), t)
-                        for i in range(len(w.obstacle_radius))], t, self.s.traffic)
+        tracks = [ObstacleTrack(i, tuple(w.obstacle_xy[i]), tuple(w.obstacle_velocity[i]),
+                                float(w.obstacle_radius[i]), t) for i in range(len(w.obstacle_radius))]
+        return Traffic(tracks, t, self.s.traffic)
 
     # -------------------------------------------------------------------------------- controller
     def _inputs(self, t: float) -> ControllerInputs:

@@ -85,6 +85,16 @@ def test_nothing_is_predicted_beyond_the_horizon_nor_when_off():
     assert Traffic([], 0.0).first_conflict(path, 0.0, SPEED, HULL) is None
 
 
+def test_an_obstacle_not_reported_for_memory_s_is_forgotten():
+    seen = [ObstacleTrack(1, (5.0, 0.0), (0.0, 0.0), 0.3, 8.0), ObstacleTrack(2, (5.0, 0.0), (0.0, 0.0), 0.3, 6.5)]
+    tr = Traffic(seen, 10.0, TrafficSettings(memory_s=3.0))
+    assert [t.id for t in tr.tracks] == [1] and len(tr) == 1
+    assert Traffic(seen[1:], 10.0, TrafficSettings(memory_s=3.0)).first_conflict(
+        [(0.0, 0.0), (10.0, 0.0)], 10.0, SPEED, HULL) is None
+    assert Traffic(seen[1:], 10.0, TrafficSettings(memory_s=4.0)).first_conflict(
+        [(0.0, 0.0), (10.0, 0.0)], 10.0, SPEED, HULL) is not None
+
+
 def test_the_margin_grows_with_the_time_ahead():
     # passes 1.0 m from the path's end at ~17 s: clear with a fixed margin, a conflict once it grows
     track = ObstacleTrack(1, (10.0, 1.0), (0.0, 0.0), 0.3, 0.0)

@@ -206,8 +206,9 @@ class GlobalPlannerNode(LockstepNode):
         s = self._traffic_binding.settings
         if not s.enabled:
             return None
-        self._obstacles = {k: o for k, o in self._obstacles.items() if now - o.stamp_s <= s.memory_s}
-        return Traffic(self._obstacles.values(), now, s)
+        traffic = Traffic(self._obstacles.values(), now, s)
+        self._obstacles = {o.id: o for o in traffic.tracks}
+        return traffic
 
     def _on_mission_status(self, msg: MissionStatus) -> None:
         reason = check_header(msg.header, now_sec(self), max_age_s=30.0)

@@ -54,7 +54,7 @@ class TrafficSettings:
         "description": "a leg made again round an obstacle is taken when it is at most this much longer "
                        "at the plan's speed [s]", "lo": 0.0, "hi": 3600.0})
     memory_s: float = field(default=3.0, metadata={
-        "description": "the planner node forgets an obstacle the lidar has not reported for this long [s]",
+        "description": "an obstacle the lidar has not reported for this long is forgotten [s]",
         "lo": 0.0, "hi": 600.0})
 
     def __post_init__(self) -> None:
@@ -106,14 +106,15 @@ def timed_points(path, t_depart_s: float, speed_mps: float, step_s: float) -> tu
 
 
 class Traffic:
-    """The moving obstacles the planner knows of at ``now_s``, predicted forward."""
+    """The moving obstacles the planner knows of at ``now_s``, predicted forward: those of
+    ``tracks`` seen at most ``memory_s`` before it."""
 
     def __init__(self, tracks, now_s: float, settings: TrafficSettings = TrafficSettings()) -> None:
         if not math.isfinite(now_s):
             raise ValueError(f"Traffic.now_s: must be finite, got {now_s}")
         self.settings = settings
         self.now_s = float(now_s)
-        self.tracks = tuple(tracks)
+        self.tracks = tuple(t for t in tracks if self.now_s - t.stamp_s <= settings.memory_s)
         self._xy = np.array([t.xy for t in self.tracks], dtype=float).reshape(-1, 2)
         self._v = np.array([t.velocity_mps for t in self.tracks], dtype=float).reshape(-1, 2)
         self._r = np.array([t.radius_m for t in self.tracks], dtype=float)
