@@ -41,7 +41,8 @@ class LoopResult:
     heading: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
-def run_closed_loop(path_xy, *, start_yaw: float = 0.0, settings: DwaSettings = DwaSettings(),
+def run_closed_loop(path_xy, *, start_yaw: float = 0.0, start_speed_mps: float = 0.0,
+                    start_yaw_rate_radps: float = 0.0, settings: DwaSettings = DwaSettings(),
                     critics=None, seg_settings: SegmentSettings = SegmentSettings(),
                     give_way: GiveWaySettings = GiveWaySettings(),
                     distance_field=None, obstacles: list[MovingDisc] = (),
@@ -49,7 +50,8 @@ def run_closed_loop(path_xy, *, start_yaw: float = 0.0, settings: DwaSettings = 
                     true_current: Callable[[np.ndarray], np.ndarray] | np.ndarray | None = "same",
                     duration_s: float = 60.0, control_dt_s: float = 0.1, sim_dt_s: float = 0.05,
                     odom_cutoff_s: float | None = None, odom_timeout_s: float = 0.5) -> LoopResult:
-    """Drive from path_xy[0] along path_xy to its last point (one final segment). critics: a list
+    """Drive from path_xy[0] along path_xy to its last point (one final segment), starting with
+    the given heading, surge and yaw rate. critics: a list
     of critics (their settings are used) or None for the defaults; without a distance field the
     controller runs without a water map (require_map off)."""
     path_xy = np.asarray(path_xy, dtype=float)
@@ -67,7 +69,8 @@ def run_closed_loop(path_xy, *, start_yaw: float = 0.0, settings: DwaSettings = 
                                  max_yaw_rate_radps=settings.max_yaw_rate_radps,
                                  max_yaw_accel_radps2=settings.max_yaw_accel_radps2,
                                  hull_radius_m=settings.hull_radius_m),
-                    VesselState(x=float(path_xy[0, 0]), y=float(path_xy[0, 1]), yaw=start_yaw))
+                    VesselState(x=float(path_xy[0, 0]), y=float(path_xy[0, 1]), yaw=start_yaw, u=start_speed_mps,
+                                r=start_yaw_rate_radps))
     n_sub = max(1, int(round(control_dt_s / sim_dt_s)))
     xs, ts, cmds, hs = [], [], [], []
     min_gap = math.inf

@@ -116,3 +116,25 @@ def test_gives_way_to_an_obstacle_crossing_ahead_and_crosses_astern():
     # ground truth from the tracks: when the boat's hull reaches the lane, the obstacle has passed its bow
     k = int(np.argmax(r.xy[:, 1] + S.hull_radius_m >= 1.6 - obstacle.radius_m))
     assert obstacle.at(r.t_s[k])[0] - obstacle.radius_m > r.xy[k, 0] + S.hull_radius_m
+
+
+@pytest.mark.parametrize("yaw_rate", [-0.6, -0.35, 0.0])
+def test_turns_the_short_way_to_a_leg_that_leaves_to_the_side(yaw_rate):
+    # just past a pick-up: moving at 0.45 m/s, still turning right, the next leg leaves 87 degrees
+    # to the left past a reef. The boat turns left (never more than the yaw rate it had carries it
+    # right) instead of going round the long way, a 270-degree pirouette
+    field = build_distance_field([(-4.0, -4.0), (6.0, -4.0), (6.0, 6.0), (-4.0, 6.0)],
+                                 [[(0.65, 1.5), (2.15, 1.3), (2.45, 2.7), (0.95, 3.0)]])
+    path = [[0.0, 0.0], [-0.64, 2.11]]
+    yaw0 = math.radians(20.0)
+    runs = {commit: run_closed_loop(path, start_yaw=yaw0, start_speed_mps=0.45, start_yaw_rate_radps=yaw_rate,
+                                    settings=DwaSettings(turn_commit_rad=commit), distance_field=field,
+                                    duration_s=20.0)
+            for commit in (DwaSettings().turn_commit_rad, math.pi)}
+    r = runs[DwaSettings().turn_commit_rad]
+    assert r.reached
+    turned = np.unwrap(r.heading) - yaw0
+    # a yaw rate of -0.6 rad/s takes 0.3 s to stop at 2 rad/s^2: 0.09 rad
+    assert turned.min() > -(yaw_rate ** 2) / (2 * S.max_yaw_accel_radps2) - 0.05, math.degrees(turned.min())
+    assert r.t_reached_s <= runs[math.pi].t_reached_s + 1e-9
+    assert r.t_reached_s < 6.0, r.t_reached_s            # 2.2 m and an 87-degree turn

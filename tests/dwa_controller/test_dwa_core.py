@@ -11,7 +11,7 @@ from asv_world.flow import FlowModel, VortexFlow
 from dwa_controller.costmap import GridCurrent, build_distance_field
 from dwa_controller.critics import ObstacleSet, default_critics
 from dwa_controller.dwa import (BoatState, DwaPlanner, DwaSettings, LocalProblem, dynamic_window,
-                                hold_threatened, rollout, sample_window)
+                                hold_threatened, rollout, sample_window, turn_side)
 
 S = DwaSettings()
 
@@ -213,6 +213,47 @@ def test_planner_picks_valid_samples_only_around_an_obstacle():
     assert gap > 0.0
 
 
+@pytest.mark.parametrize("bearing_deg,yaw_rate,side", [
+    (30.0, 0.0, 0), (-60.0, 0.5, 0),            # within turn_commit_rad of the bow: free to choose
+    (80.0, -0.4, 1), (-80.0, 0.4, -1),          # off the bow: towards the goal, whatever it turns now
+    (160.0, -0.6, 1), (-160.0, 0.6, -1),
+    (178.0, -0.5, -1), (-178.0, 0.5, 1),        # near dead astern: on round the side it is turning
+    (178.0, 0.0, 1), (-178.0, 0.0, -1),         # ... or the goal's side when it is not turning
+])
+def test_turn_side_is_the_goals_side_off_the_bow(bearing_deg, yaw_rate, side):
+    b = math.radians(bearing_deg)
+    state = BoatState(1.0, 2.0, 0.3, v=0.4, w=yaw_rate)
+    goal = (1.0 + 2.0 * math.cos(0.3 + b), 2.0 + 2.0 * math.sin(0.3 + b))
+    assert turn_side(S, state, goal) == side
+    assert turn_side(DwaSettings(turn_commit_rad=math.pi), state, goal) == 0        # off
+    assert turn_side(S, state, (1.2, 2.1)) == 0                                    # goal within 0.5 m
+
+
+@pytest.mark.parametrize("w0", [-0.9, -0.6, -0.35, 0.0])
+def test_planner_turns_towards_a_goal_off_the_bow(w0):
+    # moving at speed, still turning right from the last leg, the goal 105 degrees to the left: no
+    # chosen command turns further right than the window forces (the boat does not go round the
+    # long way), and the goal's side is taken as soon as the window reaches it
+    p = DwaPlanner(DwaSettings(), default_critics())
+    state = BoatState(0.0, 0.0, 0.0, v=0.45, w=w0)
+    res = p.plan(state, LocalProblem(goal_xy=(-0.6, 2.2)))
+    assert not res.blocked
+    if res.window.w_max >= 0.0:
+        assert res.w_radps >= -1e-9
+    else:
+        assert res.w_radps == pytest.approx(res.window.w_max)       # the hardest turn back to the left
+
+
+def test_planner_turns_away_from_the_goal_side_when_that_side_is_blocked():
+    # the goal is to the left, but a reef fills the water ahead and to the left: every sample that
+    # holds straight or turns left meets it, so the commitment gives way and the boat turns right
+    field = build_distance_field([(-4, -4), (6, -4), (6, 6), (-4, 6)], [[(0.8, 0.0), (3.0, 0.0), (3.0, 3.0), (0.8, 3.0)]])
+    p = DwaPlanner(DwaSettings(), default_critics())
+    res = p.plan(BoatState(0.0, 0.0, 0.0, v=0.45, w=0.0), LocalProblem(goal_xy=(-0.6, 2.2), distance_field=field))
+    assert not (res.valid & (res.rollouts.w_cmd >= 0.0)).any() and res.valid.any()
+    assert not res.blocked and res.valid[res.best_index] and res.w_radps < 0.0
+
+
 @pytest.mark.parametrize("mode", ["none", "max", "minmax"])
 def test_normalisation_keeps_the_valid_ordering_bounded(mode):
     p = DwaPlanner(DwaSettings(normalization=mode), default_critics())
@@ -230,6 +271,7 @@ def test_normalisation_keeps_the_valid_ordering_bounded(mode):
     ({"horizon_s": math.nan}, "horizon_s"), ({"step_s": 5.0}, "step_s"),
     ({"velocity_response": "jump"}, "velocity_response"), ({"current_mode": "x"}, "current_mode"),
     ({"normalization": "sum"}, "normalization"), ({"hull_radius_m": -0.1}, "hull_radius_m"),
+    ({"turn_commit_rad": -0.1}, "turn_commit_rad"), ({"turn_commit_rad": math.nan}, "turn_commit_rad"),
 ])
 def test_settings_reject_bad_values(kw, name):
     with pytest.raises(ValueError, match=name):

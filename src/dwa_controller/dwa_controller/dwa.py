@@ -18,7 +18,11 @@ One control cycle (:meth:`DwaPlanner.plan`):
    two passes); this is the paper's eq. 6 with the water's drift added;
 4. every critic (critics.py) scores every rollout; colliding rollouts are invalid; the total is
    sum(weight * normalised cost) (eq. 7, with the normalisation across samples chosen by
-   ``normalization``); the valid sample with the lowest total wins. When every sample is invalid
+   ``normalization``); the valid sample with the lowest total wins. With the local goal more than
+   ``turn_commit_rad`` off the bow the boat turns to the goal's side (``turn_side``): samples that
+   turn it the other way are dropped while another is valid (the critics, looking 3 s ahead,
+   otherwise rate a 270-degree turn the long way about as well as the short one, and once the boat
+   is turning the window keeps it turning). When every sample is invalid
    the result is ``blocked``, and the boat does not hold still (on moving water the current would
    carry it into the reef; a moving obstacle would run into it): it takes the least-bad sample
    (``evading``): when only moving obstacles block, the reef-safe one with the largest clearance
@@ -84,6 +88,10 @@ class DwaSettings:
         "bow-to-goal angle at which the top speed is down to turn_speed_mps [rad]", 0.0, 3.2))
     turn_speed_mps: float = field(default=0.35, metadata=_spec(
         "top speed while the goal is far off the bow [m/s]", 0.0, 10.0))
+    turn_commit_rad: float = field(default=1.2, metadata=_spec(
+        "bow-to-goal angle above which the boat turns towards the goal's side: samples whose "
+        "yaw-rate command turns it away are dropped while any other is valid (near a half turn "
+        "the side it is turning to counts); >= pi = off [rad]", 0.0, 4.0))
     velocity_response: str = field(default="ramp", metadata=_spec(
         "rollout velocity model: ramp (acceleration-limited approach to the command) or instant"))
     current_mode: str = field(default="along_rollout", metadata=_spec(
@@ -118,6 +126,8 @@ class DwaSettings:
                  f"must be finite, got {self.turn_slowdown_full_rad}")
         _require(math.isfinite(self.turn_speed_mps) and self.turn_speed_mps >= 0.0, "turn_speed_mps",
                  f"must be finite and >= 0, got {self.turn_speed_mps}")
+        _require(math.isfinite(self.turn_commit_rad) and self.turn_commit_rad >= 0.0, "turn_commit_rad",
+                 f"must be finite and >= 0, got {self.turn_commit_rad}")
         _require(math.isfinite(self.evade_reverse_speed_mps) and self.evade_reverse_speed_mps >= 0.0,
                  "evade_reverse_speed_mps", f"must be finite and >= 0, got {self.evade_reverse_speed_mps}")
         _require(self.v_samples >= 1, "v_samples", f"must be >= 1, got {self.v_samples}")
@@ -197,6 +207,32 @@ def turn_speed_cap(s: DwaSettings, state: BoatState, goal_xy) -> float | None:
         return None
     top = max(s.turn_speed_mps, s.min_speed_mps)
     return s.max_speed_mps + f * (top - s.max_speed_mps)
+
+
+def turn_side(s: DwaSettings, state: BoatState, goal_xy) -> int:
+    """The side the boat must turn to (+1 left, -1 right), 0 when free to choose: the local goal
+    is within turn_commit_rad of the bow, or within half a metre. Near a half turn (the goal
+    within 0.3 rad of dead astern) the side it is already turning to."""
+    dx, dy = float(goal_xy[0]) - state.x, float(goal_xy[1]) - state.y
+    if s.turn_commit_rad >= math.pi or math.hypot(dx, dy) < 0.5:
+        return 0
+    err = wrap_angle(math.atan2(dy, dx) - state.yaw)
+    if abs(err) <= s.turn_commit_rad:
+        return 0
+    if abs(err) > math.pi - 0.3 and abs(state.w) > 0.05:
+        return 1 if state.w > 0.0 else -1
+    return 1 if err > 0.0 else -1
+
+
+def _committed(total: np.ndarray, w: np.ndarray, side: int) -> np.ndarray:
+    """The totals with the samples that turn away from side dropped (while the boat still turns
+    the other way, all but those of the window's edge on side: the hardest turn back), while any
+    other is valid."""
+    if side == 0 or w.size == 0:
+        return total
+    edge = min(0.0, side * float(w.max() if side > 0 else w.min()))
+    kept = np.where(side * w >= edge - 1e-9, total, np.inf)
+    return kept if bool(np.any(np.isfinite(kept))) else total
 
 
 def sample_window(s: DwaSettings, win: Window) -> tuple[np.ndarray, np.ndarray]:
@@ -511,7 +547,7 @@ class DwaPlanner:
             vc, wc = (0.0, 0.0) if best < 0 else (float(ev.v[best]), float(ev.w[best]))
             evading = best >= 0
         else:
-            best = int(np.argmin(total))
+            best = int(np.argmin(_committed(total, ev.w, turn_side(s, state, problem.goal_xy))))
             vc, wc = float(ev.v[best]), float(ev.w[best])
         return DwaResult(v_mps=vc, w_radps=wc, blocked=blocked, evading=evading, best_index=best, window=win,
                          critic_names=tuple(c.name for c in self.critics),
