@@ -134,8 +134,34 @@ def test_conflicts_agree_with_a_brute_force_timing(seed):
         assert c is not None and loose - 0.01 <= c.t_s <= strict + 0.05
 
 
+# ---------------------------------------------------------------------------------- meetings
+@pytest.mark.parametrize("meeting_s", [0.0, 1.0])
+def test_a_meeting_place_is_taken_while_an_obstacle_is_within_reach(meeting_s):
+    # eastbound at 0.2 m/s along y = 0 from x = 0 at t = 0: at the point (4, 0.5) the obstacle's
+    # centre is within 0.3 + 0.25 + 0.1 = 0.65 m while |x(t) - 4| < sqrt(0.65^2 - 0.5^2) = 0.415 m,
+    # i.e. for t in (17.92, 22.08) s; meeting_s widens that by as much either side
+    s = TrafficSettings(margin_m=0.1, growth_mps=0.0, horizon_s=60.0, meeting_s=meeting_s)
+    traffic = Traffic([ObstacleTrack(0, (0.0, 0.0), (0.2, 0.0), 0.3, 0.0)], 0.0, s)
+    half = math.sqrt(0.65 ** 2 - 0.5 ** 2) / 0.2
+    t = np.linspace(10.0, 30.0, 2001)
+    clear = traffic.clear_at(np.tile([4.0, 0.5], (len(t), 1)), t, HULL)
+    taken = np.abs(t - 20.0) < half + meeting_s
+    edge = np.abs(np.abs(t - 20.0) - (half + meeting_s)) < 0.02
+    assert np.array_equal(clear[~edge], ~taken[~edge])
+    assert traffic.clear_at([[4.0, 1.0]], [20.0], HULL).all()                        # 1 m off the lane
+    # a fast one crossing the point in 0.4 s, between the window's ends: taken all the same
+    fast = Traffic([ObstacleTrack(1, (0.0, 4.0), (3.0, 0.0), 0.3, 0.0)], 0.0, dataclasses.replace(s, meeting_s=1.0))
+    assert not fast.clear_at([[4.0, 4.3]], [4.0 / 3.0 + 0.5], HULL).any()
+    assert Traffic([], 0.0, s).clear_at([[0.0, 0.0]], [0.0], HULL).all()
+    off = dataclasses.replace(s, enabled=False)
+    assert Traffic(traffic.tracks, 0.0, off).clear_at([[4.0, 0.5]], [20.0], HULL).all()
+    short = dataclasses.replace(s, horizon_s=10.0)                                  # not predicted at 20 s
+    assert Traffic(traffic.tracks, 0.0, short).clear_at([[4.0, 0.5]], [20.0], HULL).all()
+
+
 @pytest.mark.parametrize("kwargs,name", [({"horizon_s": -1.0}, "horizon_s"), ({"step_s": 0.0}, "step_s"),
-                                         ({"margin_m": math.nan}, "margin_m"), ({"max_repairs": 11}, "max_repairs")])
+                                         ({"margin_m": math.nan}, "margin_m"), ({"max_repairs": 11}, "max_repairs"),
+                                         ({"meeting_s": -0.5}, "meeting_s")])
 def test_settings_are_checked(kwargs, name):
     with pytest.raises(ValueError, match=name):
         TrafficSettings(**kwargs)
@@ -209,3 +235,36 @@ def test_the_leg_is_kept_when_the_way_round_is_too_long_or_the_goal_is_taken(blo
     assert np.array_equal(at_goal.path, blind.path)
     none = _plan(block_world, [oncoming], TrafficSettings(max_repairs=0))
     assert (none.traffic_repairs, none.traffic_conflicts) == (0, 1) and np.array_equal(none.path, blind.path)
+
+
+def _floater_on_the_lane(world, traffic):
+    """A floater parked 0.3 m north of the eastbound obstacle's lane (y = 1.2) at x = 3, the boat
+    at (1, 3.5): the boat is there at about 4.2 s, just as the obstacle (from x = 2.2 at 0.25
+    m/s) passes."""
+    from drift_predictor.query import PredictionQuery, TrackPrediction
+    w, vis = world
+    t = np.linspace(0.0, 120.0, 61)
+    q = PredictionQuery([TrackPrediction(1, t, np.tile([3.0, 1.5], (len(t), 1)), np.tile(np.eye(2) * 1e-4, (len(t), 1, 1)))])
+    return plan_mission(PlanRequest(w, (1.0, 3.5), 0.0, (11.0, 7.0), q, RRT, SPEED, vis=vis, track_ids=[1],
+                                    traffic=traffic))
+
+
+def test_a_meeting_waits_until_the_obstacle_has_left_the_floater(block_world):
+    from global_planner.planner import STATUS_PLANNED
+    track = ObstacleTrack(0, (2.2, 1.2), (0.25, 0.0), 0.3, 0.0)
+    s = TrafficSettings()
+    blind = _floater_on_the_lane(block_world, None)
+    plan = _floater_on_the_lane(block_world, Traffic([track], 0.0, s))
+    b, m = blind.targets[0], plan.targets[0]
+    assert b.status == m.status == STATUS_PLANNED
+    reach = 0.3 + HULL + s.margin_m
+
+    def gap(t):
+        return math.hypot(3.0 - (2.2 + 0.25 * t), 1.5 - 1.2)
+    assert gap(b.eta_s) < reach                                  # the earliest meeting is taken by the obstacle
+    assert m.eta_s > b.eta_s
+    # the meeting is clear of it from meeting_s before to meeting_s after, and is the first such time
+    for dt in np.linspace(-s.meeting_s, s.meeting_s, 21):
+        assert gap(m.eta_s + dt) >= reach - 1e-6
+    first_clear = (3.0 + math.sqrt(reach ** 2 - 0.3 ** 2) - 2.2) / 0.25 + s.meeting_s
+    assert m.eta_s == pytest.approx(first_clear, abs=0.1)

@@ -28,7 +28,9 @@ of the first floaters in every run), giving way cost missions: 9 of 18 succeeded
 without it, and 1 of 4 against 4 of 4 with the order's 15 s to spare. There the floaters' deadlines
 (the north edge) rule, and the seconds spent waiting, then drifting with the current towards the
 lane and escaping (in the traced run), are lost; the DWA's own evasion, running ahead of the obstacle, loses fewer.
-It is there for waters where keeping clear matters more than time.
+Measured again with the controller's turn commitment and the planner's meeting timing: in the
+closed-loop harness 72 of 90 runs against 88 without it (accelerating 0 of 10), on the node graph
+4 of 12 both ways. It is there for waters where keeping clear matters more than time.
 """
 from __future__ import annotations
 

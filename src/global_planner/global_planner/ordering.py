@@ -10,6 +10,10 @@ legs' sites (start, each target's nominal intercept from the start, final target
 order is then re-timed with ratios measured between the actual intercept points
 (``RouteTimer.retime``).
 
+Moving obstacles (``RouteTimer(traffic=...)``, traffic.Traffic): a meeting place an obstacle
+takes at the meeting time (``Traffic.clear_at``) waits, like one inside a reef's clearance, for
+the first moment the floater is clear and the boat can be there.
+
 - <= ``exact_max_targets`` targets: exact dynamic programming over subsets on earliest arrival
   (Held-Karp with times; exact because arriving earlier never makes a later intercept later when
   the targets are slower than the boat).
@@ -150,7 +154,7 @@ class RouteTimer:
     def __init__(self, query, boat_xy, t0_s: float, speed_mps: float, final_xy, *,
                  world: CollisionWorld | None = None, vis=None, track_ids: Sequence[int] | None = None,
                  reach_tolerance_m: float = 0.0, wait_step_s: float = 0.5, max_wait_s: float = 120.0,
-                 spare_time_s: float = 0.0) -> None:
+                 spare_time_s: float = 0.0, traffic=None, hull_radius_m: float = 0.0) -> None:
         if not (math.isfinite(speed_mps) and speed_mps > 0.0):
             raise ValueError(f"speed_mps: must be > 0, got {speed_mps}")
         self.query = query
@@ -164,6 +168,8 @@ class RouteTimer:
         self.wait_step_s = float(wait_step_s)
         self.max_wait_s = float(max_wait_s)
         self.spare_time_s = float(spare_time_s)
+        self.traffic = traffic                 # traffic.Traffic: meetings wait until no obstacle is at them
+        self.hull_radius_m = float(hull_radius_m)
         self.tracks = TrackTable(query)
         ids = list(query.track_ids()) if track_ids is None else [int(i) for i in track_ids]
         self.skipped: list[Skipped] = []
@@ -247,7 +253,7 @@ class RouteTimer:
         """The earliest meeting at a usable point: the intercept itself when it is usable, else
         the first later moment the floater has drifted to a usable point the boat can be at by
         then (it waits or follows), see _wait_until_usable."""
-        if ic is None or self.world is None or self._usable(ic.xy):
+        if ic is None or self.world is None or (self._usable(ic.xy) and self._clear(ic.xy, float(ic.t_s))):
             return ic
         t, xy = np.array([float(ic.t_s)]), np.asarray(ic.xy, dtype=float).reshape(1, 2).copy()
         if not self._wait_until_usable(tid, t, xy, np.asarray(from_xy, dtype=float).reshape(1, 2),
@@ -308,12 +314,22 @@ class RouteTimer:
         """(M, K): at ts[i, j] the floater is at a usable point the boat (from from_xy[i] at t_s[i]
         at speed[i]) can be at by then."""
         pts = self.tracks.positions(tid, ts.ravel()).reshape(*ts.shape, 2)
-        usable = self.world.points_usable(pts.reshape(-1, 2), self.reach_tolerance_m).reshape(ts.shape)
+        usable = self.world.points_usable(pts.reshape(-1, 2), self.reach_tolerance_m).reshape(ts.shape) \
+            & self._clear(pts, ts)
         dist = np.hypot(pts[..., 0] - from_xy[:, None, 0], pts[..., 1] - from_xy[:, None, 1])
         return usable & (dist <= speed[:, None] * (ts - t_s[:, None]) + 1e-9)
 
     def _usable(self, xy) -> bool:
         return self.world.point_usable(xy, self.reach_tolerance_m)
+
+    def _clear(self, pts, ts) -> np.ndarray:
+        """Meetings at pts (..., 2) at times ts (...) that no moving obstacle takes (traffic.Traffic
+        .clear_at; all of them without traffic)."""
+        ts = np.asarray(ts, dtype=float)
+        if self.traffic is None or not len(self.traffic):
+            return np.ones(ts.shape, dtype=bool)
+        return self.traffic.clear_at(np.asarray(pts, dtype=float).reshape(-1, 2), ts.ravel(),
+                                     self.hull_radius_m).reshape(ts.shape)
 
     def intercept(self, tid: int, from_xy, t_s: float, ratio: float):
         """Earliest usable meeting with the boat at speed / ratio, or None (memoised)."""
@@ -381,7 +397,7 @@ class RouteTimer:
         meetings at points that are not usable wait for the floater (t and xy updated in place);
         (M,) feasible."""
         world, reach = self.world, self.reach_tolerance_m
-        wait = ~world.points_usable(xy, reach)
+        wait = ~(world.points_usable(xy, reach) & self._clear(xy, t))
         for k in np.unique(ks[wait]):
             rows = (wait & (ks == k)).nonzero()[0]
             tw, xyw = t[rows], xy[rows]
@@ -451,7 +467,7 @@ class RouteTimer:
         gap = np.hypot(pts[:, 0] - near_xy[0], pts[:, 1] - near_xy[1])
         good = reach & (gap <= radius_m)
         if self.world is not None:
-            good &= self.world.points_usable(pts, self.reach_tolerance_m)
+            good &= self.world.points_usable(pts, self.reach_tolerance_m) & self._clear(pts, ts)
         if not good.any():
             return None
         k = int(np.flatnonzero(good)[np.argmin(gap[good])])

@@ -733,7 +733,8 @@ def _order(req: PlanRequest, start: StartPoint) -> _Ordered | None:
         return None
     timer = RouteTimer(req.query, start.xy, req.t0_s + start.moves_s, req.speed_mps, req.final_xy, world=req.world,
                        vis=req.vis, track_ids=ids, reach_tolerance_m=req.reach_tolerance_m,
-                       spare_time_s=req.order.spare_time_s)
+                       spare_time_s=req.order.spare_time_s, traffic=req.traffic,
+                       hull_radius_m=req.world.settings.hull_radius_m)
     return _Ordered(order_with(timer, req.order, req.prefer_first), timer)
 
 

@@ -15,8 +15,14 @@ constraint and plans again), up to ``max_repairs`` times, and takes the new leg 
 obstacle and is at most ``max_detour_s`` longer at the plan's speed. A leg through a passage the
 obstacle is coming along passes it on the side with room, or goes the other way round. Where
 there is no way round (the boat or the meeting inside that reach, a passage the obstacle fills)
-the leg is kept and the controller keeps clear of the obstacle; waiting for it to pass is not
-planned.
+the leg is kept and the controller keeps clear of the obstacle.
+
+Meetings are timed against the obstacles too (``Traffic.clear_at``, used by
+``ordering.RouteTimer``): a floater's meeting place is *taken* while an obstacle comes within the
+same reach of it from ``meeting_s`` before the meeting to ``meeting_s`` after; the meeting then
+waits for the first moment the floater is clear (as it waits for a floater to leave a reef's
+clearance), so a floater beside a lane is met before or after the obstacle passes, and the order
+is timed with those waits.
 """
 from __future__ import annotations
 
@@ -39,8 +45,9 @@ class TrafficSettings:
     margin_m: float = field(default=0.1, metadata={
         "description": "a leg meets an obstacle closer than the hull and obstacle radii plus this [m]",
         "lo": 0.0, "hi": 10.0})
-    growth_mps: float = field(default=0.05, metadata={
-        "description": "the margin grows by this per second ahead of now (timing uncertainty) [m/s]",
+    growth_mps: float = field(default=0.0, metadata={
+        "description": "the margin grows by this per second ahead of now (timing uncertainty; 0.05 made meetings "
+                       "wait for obstacles metres away) [m/s]",
         "lo": 0.0, "hi": 10.0})
     step_s: float = field(default=0.25, metadata={
         "description": "time step of the conflict check along a leg [s]", "lo": 0.01, "hi": 10.0})
@@ -56,9 +63,13 @@ class TrafficSettings:
     memory_s: float = field(default=3.0, metadata={
         "description": "an obstacle the lidar has not reported for this long is forgotten [s]",
         "lo": 0.0, "hi": 600.0})
+    meeting_s: float = field(default=1.0, metadata={
+        "description": "a meeting place is taken while an obstacle comes within reach of it from this long before "
+                       "the meeting to this long after: the meeting waits until the floater is clear [s]",
+        "lo": 0.0, "hi": 60.0})
 
     def __post_init__(self) -> None:
-        for name in ("horizon_s", "margin_m", "growth_mps", "sweep_s", "max_detour_s", "memory_s"):
+        for name in ("horizon_s", "margin_m", "growth_mps", "sweep_s", "max_detour_s", "memory_s", "meeting_s"):
             v = getattr(self, name)
             check(math.isfinite(v) and v >= 0.0, name, f"must be finite and >= 0, got {v}")
         check(math.isfinite(self.step_s) and self.step_s > 0.0, "step_s", f"must be finite and > 0, got {self.step_s}")
@@ -136,21 +147,41 @@ class Traffic:
         ahead = max(conflict.t_s - self.now_s, 0.0)
         return conflict.radius_m + hull_radius_m + self.settings.margin_m + self.settings.growth_mps * ahead
 
+    def _gaps(self, t: np.ndarray, boat: np.ndarray, hull_radius_m: float) -> np.ndarray:
+        """(K, M) bool: the boat at boat[k] (K, 2) at t[k] within the reach of obstacle m (known then)."""
+        obs, known = self.positions(t)
+        gap = np.hypot(*(boat[:, None, :] - obs).transpose(2, 0, 1))
+        ahead = np.maximum(t - self.now_s, 0.0)[:, None]
+        reach = self._r[None, :] + hull_radius_m + self.settings.margin_m + self.settings.growth_mps * ahead
+        return known & (gap < reach)
+
+    def clear_at(self, xy, t_s, hull_radius_m: float) -> np.ndarray:
+        """(N,) bool: a boat at xy[i] (N, 2) from meeting_s before t_s[i] (N,) to meeting_s after it
+        (sampled every step_s or finer, both ends included) stays out of every obstacle's reach (a
+        meeting place that is not taken then)."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        t = np.asarray(t_s, dtype=float).reshape(-1)
+        ok = np.ones(len(t), dtype=bool)
+        if not self.tracks or not self.settings.enabled or not len(t):
+            return ok
+        w = self.settings.meeting_s
+        n = max(1, int(math.ceil(2.0 * w / self.settings.step_s))) + 1 if w > 0.0 else 1
+        for dt in np.linspace(-w, w, n):
+            ok &= ~self._gaps(t + dt, xy, hull_radius_m).any(axis=1)
+        return ok
+
     def first_conflict(self, path, t_depart_s: float, speed_mps: float, hull_radius_m: float) -> Conflict | None:
         """The first time the boat, timed along path at speed_mps from t_depart_s, meets an obstacle
         (None: it meets none within the horizon)."""
         if not self.tracks or not self.settings.enabled or len(np.asarray(path).reshape(-1, 2)) == 0:
             return None
         t, boat = timed_points(path, t_depart_s, speed_mps, self.settings.step_s)
-        obs, known = self.positions(t)
-        gap = np.hypot(*(boat[:, None, :] - obs).transpose(2, 0, 1))
-        ahead = np.maximum(t - self.now_s, 0.0)[:, None]
-        reach = self._r[None, :] + hull_radius_m + self.settings.margin_m + self.settings.growth_mps * ahead
-        hit = known & (gap < reach)
+        hit = self._gaps(t, boat, hull_radius_m)
         if not hit.any():
             return None
         k, m = np.argwhere(hit)[0]
-        return Conflict(self.tracks[m].id, float(t[k]), boat[k].copy(), obs[k, m].copy(), float(self._r[m]),
+        obs, _ = self.positions(t[k:k + 1])
+        return Conflict(self.tracks[m].id, float(t[k]), boat[k].copy(), obs[0, m].copy(), float(self._r[m]),
                         self.tracks[m].velocity_mps)
 
 
