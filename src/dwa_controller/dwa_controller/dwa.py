@@ -192,16 +192,24 @@ def dynamic_window(s: DwaSettings, v0: float, w0: float, speed_cap_mps: float | 
     return Window(v_lo, v_hi, w_lo, w_hi)
 
 
+def bow_to_goal_rad(state: BoatState, goal_xy) -> float | None:
+    """The bearing of the local goal from the bow, CCW in [-pi, pi) [rad]; None when the goal is
+    within half a metre (its bearing is meaningless there)."""
+    dx, dy = float(goal_xy[0]) - state.x, float(goal_xy[1]) - state.y
+    if math.hypot(dx, dy) < 0.5:
+        return None
+    return wrap_angle(math.atan2(dy, dx) - state.yaw)
+
+
 def turn_speed_cap(s: DwaSettings, state: BoatState, goal_xy) -> float | None:
     """Top speed while the local goal is far off the bow: full speed below
     turn_slowdown_start_rad, turn_speed_mps beyond turn_slowdown_full_rad, linear between (so the
     boat turns on a tight circle first instead of sweeping wide at speed). None when the goal is
     within half a metre (its bearing is meaningless there)."""
-    dx, dy = float(goal_xy[0]) - state.x, float(goal_xy[1]) - state.y
-    if math.hypot(dx, dy) < 0.5:
+    off = bow_to_goal_rad(state, goal_xy)
+    if off is None:
         return None
-    err = abs(wrap_angle(math.atan2(dy, dx) - state.yaw))
-    f = (err - s.turn_slowdown_start_rad) / (s.turn_slowdown_full_rad - s.turn_slowdown_start_rad)
+    f = (abs(off) - s.turn_slowdown_start_rad) / (s.turn_slowdown_full_rad - s.turn_slowdown_start_rad)
     f = min(max(f, 0.0), 1.0)
     if f <= 0.0:
         return None
@@ -213,11 +221,8 @@ def turn_side(s: DwaSettings, state: BoatState, goal_xy) -> int:
     """The side the boat must turn to (+1 left, -1 right), 0 when free to choose: the local goal
     is within turn_commit_rad of the bow, or within half a metre. Near a half turn (the goal
     within 0.3 rad of dead astern) the side it is already turning to."""
-    dx, dy = float(goal_xy[0]) - state.x, float(goal_xy[1]) - state.y
-    if s.turn_commit_rad >= math.pi or math.hypot(dx, dy) < 0.5:
-        return 0
-    err = wrap_angle(math.atan2(dy, dx) - state.yaw)
-    if abs(err) <= s.turn_commit_rad:
+    err = bow_to_goal_rad(state, goal_xy)
+    if err is None or abs(err) <= s.turn_commit_rad:
         return 0
     if abs(err) > math.pi - 0.3 and abs(state.w) > 0.05:
         return 1 if state.w > 0.0 else -1
