@@ -183,9 +183,13 @@ class ClosedLoop:
         plan = self._plan_mission(t, d, query)
         landed = self.policy.plan_landed(plan, t, d.target_ids, ids)   # no sim time passes while planning
         if landed.accepted:
-            tids = tuple(int(tg.track_id) for tg in plan.targets if tg.status == STATUS_PLANNED)
+            planned = [tg for tg in plan.targets if tg.status == STATUS_PLANNED]
             keys = tuple(int(k) for k in plan.key_node_indices)
-            self._plan = Stamped(t, PlanInput(landed.plan_id, plan.path, keys, tids[:len(keys) - 1]))
+            n = len(keys) - 1
+            self._plan = Stamped(t, PlanInput(landed.plan_id, plan.path, keys,
+                                              tuple(int(tg.track_id) for tg in planned[:n]),
+                                              tuple(None if math.isnan(tg.not_before_s) else tg.not_before_s
+                                                    for tg in planned[:n])))
 
     def _predictions(self, t: float, ids: tuple[int, ...]) -> PredictionQuery | None:
         """The true drift of the active floaters, refreshed as often as the predictor publishes

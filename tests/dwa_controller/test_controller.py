@@ -306,3 +306,40 @@ def test_bad_critic_settings_are_refused():
         ControllerConfig(critics={"nope": ProgressSettings()})
     with pytest.raises(ValueError, match="critics"):
         ControllerConfig(critics={"apf": ProgressSettings()})
+
+
+def test_a_meeting_due_later_holds_the_boat_back_and_says_so():
+    """Planned meeting 4 m ahead, not before t = 20 s: the command stays within what gets the boat
+    there on time (0.25 m/s floor), the log says why, throttled on the input clock; once due the
+    boat goes at full speed."""
+    path = np.array([[0.0, 0.0], [4.0, 0.0], [8.0, 0.0]])
+    plan = Stamped(0.0, PlanInput(2, path, (1, 2), (7,), (20.0,)))
+    ctl = LocalController()
+    times = np.round(np.arange(0.0, 12.0, DT), 1)
+    outs, on_time, x, v = [], [], 0.0, 0.0
+    for t in times:                                  # a boat that does what it is told
+        out = ctl.step(inputs(t, plan=plan, odom=odom(t, x=x, vx=v)))
+        outs.append(out)
+        on_time.append(max(0.25, (4.0 - x) / (20.0 - t)))
+        v, x = out.v_mps, x + out.v_mps * DT
+    assert all(o.mode == MODE_DWA for o in outs)
+    assert all(o.v_mps <= c + 1e-9 for o, c in zip(outs, on_time))
+    assert max(o.v_mps for o in outs) > 0.2                              # it does move on
+    said = [t for o, t in zip(outs, times) for e in o.events if "holding back" in e.text]
+    assert said and said[0] == 0.0 and all(b - a >= 5.0 - 1e-9 for a, b in zip(said, said[1:]))
+    late = LocalController().step(inputs(20.0, plan=plan, odom=odom(20.0, x=1.0, vx=0.8)))
+    assert late.status.speed_cap_mps is None and late.v_mps > 0.7
+
+
+@pytest.mark.parametrize("behind_m, held", [(1.6, False), (4.0, True)])
+def test_no_holding_back_while_a_moving_obstacle_comes_at_the_boat(behind_m, held):
+    """The meeting above, an obstacle (r 0.3 m) coming up from behind at 0.4 m/s: 1.6 m behind it
+    would be within hold_back_clearance_m (1 m) of a boat staying put inside the 3 s horizon, so
+    the DWA keeps its full speed to keep away; 4 m behind it would not (the boat holds back)."""
+    path = np.array([[0.0, 0.0], [4.0, 0.0], [8.0, 0.0]])
+    plan = Stamped(0.0, PlanInput(2, path, (1, 2), (7,), (20.0,)))
+    ob = ObstacleSet(np.array([[-behind_m, 0.0]]), np.array([[0.4, 0.0]]), np.array([0.3]))
+    out = LocalController().step(inputs(0.0, plan=plan, odom=odom(0.0, vx=0.25), obstacles=Stamped(0.0, ob)))
+    assert out.mode == MODE_DWA and out.status.hold_back_cap_mps == pytest.approx(0.25)
+    assert any("holding back" in e.text for e in out.events) is held
+    assert (out.dwa.window.v_max <= 0.25 + 1e-9) is held

@@ -179,3 +179,11 @@ def test_node_steers_to_the_first_key_node_and_stops_on_stale_odometry(ros):
     ros.wait_for(lambda: any(e.segment_index == 1 for e in evals[ev_count:]), 20.0, "segment 1 in /dwa/evaluation")
     ev = next(e for e in evals[ev_count:] if e.segment_index == 1)
     assert (ev.segment_target.x, ev.segment_target.y) == (8.0, 4.0)
+
+
+@pytest.mark.parametrize("sec,nanosec,expected", [(0, 0, None), (12, 500_000_000, 12.5), (0, 1, 1e-9)])
+def test_a_targets_not_before_stamp_becomes_a_time_or_none(sec, nanosec, expected):
+    from builtin_interfaces.msg import Time
+    from dwa_controller.node import _not_before
+    t = CleaningTarget(track_id=5, status=CleaningTarget.STATUS_PLANNED, not_before=Time(sec=sec, nanosec=nanosec))
+    assert _not_before(t) == (None if expected is None else pytest.approx(expected))

@@ -1,6 +1,7 @@
 """Segment manager, progress / oscillation checks, recovery and the staleness guard (pure)."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -304,3 +305,65 @@ def test_progress_checker_drifting_with_the_current_is_no_progress():
     # a new phase (segment, homing) restarts the baseline
     c = ProgressChecker(P)
     assert not any(c.check((0.0, 0.0), 0.1 * k, progress_m=0.0, phase=(k // 40, False)) for k in range(160))
+
+
+# --- holding back for a meeting's not-before time -----------------------------------------------
+
+@pytest.mark.parametrize("t_s,not_before,cap,left", [
+    (0.0, 7.0, 0.5, 7.0),          # 3.5 m left along the segment in 7 s: 0.5 m/s
+    (2.0, 9.0, 0.5, 7.0),
+    (0.0, 70.0, 0.25, 70.0),       # never below hold_back_min_speed_mps
+    (0.0, 2.0, 1.75, 2.0),         # late already: the cap does not bind (above any top speed)
+    (7.0, 7.0, None, None),        # due: no hold back
+    (9.0, 7.0, None, None)])
+def test_a_meeting_not_to_be_reached_early_caps_the_speed_to_get_there_on_time(t_s, not_before, cap, left):
+    m = SegmentManager(SET)
+    m.set_plan(PlanInput(3, PATH, (2, 4, 6), (7, 9), (not_before, None)))
+    s = m.update((0.5, 0.0), t_s)
+    assert not s.homing and s.index == 0 and s.speed_cap_mps is None      # the controller applies it
+    assert s.hold_back_cap_mps == (None if cap is None else pytest.approx(cap))
+    assert s.held_back_s == (None if left is None else pytest.approx(left))
+
+
+def test_holding_back_while_homing_aims_at_the_floater_and_keeps_the_homing_cap():
+    m = SegmentManager(SET)                     # homing_speed_mps 0.4
+    m.set_plan(PlanInput(3, PATH, (2, 4, 6), (7, 9), (20.0, None)))
+    tr = tracks(t7=(TRACK_CONFIRMED, (4.0, 0.0)), t9=(TRACK_CONFIRMED, (4.0, 4.0)))
+    s = m.update((3.0, 0.0), 10.0, tr)          # 1 m from the floater, due in 10 s
+    assert s.homing and s.speed_cap_mps == pytest.approx(0.4)
+    assert s.hold_back_cap_mps == pytest.approx(0.25) and s.held_back_s == pytest.approx(10.0)
+    s = m.update((3.0, 0.0), 19.0, tr)          # due in 1 s: 1 m/s would do (the homing cap binds)
+    assert s.hold_back_cap_mps == pytest.approx(1.0)
+
+
+def test_only_the_meeting_with_a_not_before_time_is_held_back_and_never_when_off():
+    m = SegmentManager(SET)
+    m.set_plan(PlanInput(3, PATH, (2, 4, 6), (7, 9), (None, 30.0)))
+    assert m.update((0.5, 0.0), 0.0).hold_back_cap_mps is None        # segment 0: any time
+    m.update((4.0, 0.0), 1.0, collected=[CollectedEvent(1.0, (4.0, 0.0))])
+    s = m.update((4.0, 0.5), 1.0)
+    assert s.index == 1 and s.hold_back_cap_mps == pytest.approx(0.25)   # 3.5 m in 29 s: the floor
+    off = SegmentManager(dataclasses.replace(SET, hold_back=False))
+    off.set_plan(PlanInput(3, PATH, (2, 4, 6), (7, 9), (30.0, None)))
+    s = off.update((0.5, 0.0), 0.0)
+    assert s.hold_back_cap_mps is None and s.held_back_s is None
+
+
+def test_another_not_before_time_is_another_plan():
+    m = SegmentManager(SET)
+    assert m.set_plan(PlanInput(3, PATH, (2, 4, 6), (7, 9), (5.0, None)))
+    assert not m.set_plan(PlanInput(3, PATH, (2, 4, 6), (7, 9), (5.0, None)))
+    assert m.set_plan(PlanInput(3, PATH, (2, 4, 6), (7, 9), (6.0, None)))
+
+
+@pytest.mark.parametrize("not_before", [(1.0,), (1.0, 2.0, 3.0), (math.inf, None), (math.nan, None)])
+def test_not_before_times_are_checked(not_before):
+    with pytest.raises(ValueError, match="not_before_s"):
+        PlanInput(3, PATH, (2, 4, 6), (7, 9), not_before)
+
+
+def test_hold_back_settings_are_checked():
+    with pytest.raises(ValueError, match="hold_back_min_speed_mps"):
+        SegmentSettings(hold_back_min_speed_mps=0.0)
+    with pytest.raises(ValueError, match="hold_back_clearance_m"):
+        SegmentSettings(hold_back_clearance_m=-0.1)

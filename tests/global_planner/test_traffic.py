@@ -237,7 +237,7 @@ def test_the_leg_is_kept_when_the_way_round_is_too_long_or_the_goal_is_taken(blo
     assert (none.traffic_repairs, none.traffic_conflicts) == (0, 1) and np.array_equal(none.path, blind.path)
 
 
-def _floater_on_the_lane(world, traffic):
+def _floater_on_the_lane(world, traffic, order=None):
     """A floater parked 0.3 m north of the eastbound obstacle's lane (y = 1.2) at x = 3, the boat
     at (1, 3.5): the boat is there at about 4.2 s, just as the obstacle (from x = 2.2 at 0.25
     m/s) passes."""
@@ -245,8 +245,9 @@ def _floater_on_the_lane(world, traffic):
     w, vis = world
     t = np.linspace(0.0, 120.0, 61)
     q = PredictionQuery([TrackPrediction(1, t, np.tile([3.0, 1.5], (len(t), 1)), np.tile(np.eye(2) * 1e-4, (len(t), 1, 1)))])
+    kw = {} if order is None else {"order": order}
     return plan_mission(PlanRequest(w, (1.0, 3.5), 0.0, (11.0, 7.0), q, RRT, SPEED, vis=vis, track_ids=[1],
-                                    traffic=traffic))
+                                    traffic=traffic, **kw))
 
 
 def test_a_meeting_waits_until_the_obstacle_has_left_the_floater(block_world):
@@ -268,3 +269,57 @@ def test_a_meeting_waits_until_the_obstacle_has_left_the_floater(block_world):
         assert gap(m.eta_s + dt) >= reach - 1e-6
     first_clear = (3.0 + math.sqrt(reach ** 2 - 0.3 ** 2) - 2.2) / 0.25 + s.meeting_s
     assert m.eta_s == pytest.approx(first_clear, abs=0.1)
+
+
+def test_a_meeting_that_waits_is_sent_with_its_time_as_not_before(block_world):
+    """The controller holds back for it (CleaningTarget.not_before); a meeting that does not wait
+    has none, nor one that waits less than order.hold_back_min_s."""
+    from global_planner.ordering import OrderSettings
+    track = ObstacleTrack(0, (2.2, 1.2), (0.25, 0.0), 0.3, 0.0)
+    blind = _floater_on_the_lane(block_world, None).targets[0]
+    plan = _floater_on_the_lane(block_world, Traffic([track], 0.0))
+    waits = plan.targets[0]
+    assert math.isnan(blind.not_before_s)
+    assert waits.not_before_s == waits.eta_s and waits.eta_s > blind.eta_s + 1.0
+    patient_plan = _floater_on_the_lane(block_world, Traffic([track], 0.0),
+                                        OrderSettings(hold_back_min_s=waits.eta_s - blind.eta_s + 1.0))
+    patient = patient_plan.targets[0]
+    assert patient.eta_s == waits.eta_s and math.isnan(patient.not_before_s)
+    # the leg to it is checked as the boat drives it: slowly enough to get there at the meeting
+    # time it meets no obstacle; at the cruise speed it would (at the taken meeting place)
+    leg = plan.path[:plan.key_node_indices[0] + 1]
+    length = float(np.hypot(*np.diff(leg, axis=0).T).sum())
+    assert Traffic([track], 0.0).first_conflict(leg, 0.0, length / waits.eta_s, HULL) is None
+    assert Traffic([track], 0.0).first_conflict(leg, 0.0, SPEED, HULL) is not None
+    assert plan.traffic_conflicts == patient_plan.traffic_conflicts - 1
+
+
+def test_a_cleaning_point_an_obstacle_takes_when_the_leg_passes_it_is_not_collected_there(monkeypatch):
+    """Floater B (5.5, 2.1) lies on the way to floater A (10, 2); an obstacle coming south takes B
+    from about 5 s to 10 s. The order meets A first (B's own meeting waits); the leg to A, with no
+    way round (max_repairs 0), passes B at 7.5 s, and as a key node (Figure 4) would count B as
+    collected there, in the obstacle's reach. It is planned again without cleaning points; B keeps
+    a meeting of its own, clear of the obstacle."""
+    from drift_predictor.query import PredictionQuery, TrackPrediction
+    from global_planner.planner import _Mission
+    w = CollisionWorld(box(0.0, 0.0, 12.0, 8.0), [box(4.0, 4.5, 8.0, 7.5)], CollisionSettings(HULL, 0.5))
+    vis = VisibilityGraph(w)
+    t = np.linspace(0.0, 120.0, 61)
+
+    def parked(i, xy):
+        return TrackPrediction(i, t, np.tile(xy, (len(t), 1)), np.tile(np.eye(2) * 1e-4, (len(t), 1, 1)))
+    q = PredictionQuery([parked(1, [10.0, 2.0]), parked(2, [5.5, 2.1])])
+    traffic = Traffic([ObstacleTrack(0, (5.5, 4.0), (0.0, -0.25), 0.3, 0.0)], 0.0, TrafficSettings(max_repairs=0))
+
+    def plan():
+        return plan_mission(PlanRequest(w, (1.0, 2.0), 0.0, (1.0, 1.0), q, RRT, SPEED, vis=vis, track_ids=[1, 2],
+                                        traffic=traffic))
+
+    def taken(p):
+        return [x.track_id for x in p.targets if not traffic.clear_at(x.xy[None], np.array([x.eta_s]), HULL)[0]]
+    p = plan()
+    assert p.success and [x.track_id for x in p.targets] == [1, 2] and taken(p) == []
+    assert p.targets[1].eta_s > p.targets[0].eta_s                           # B after A, on the way back
+    monkeypatch.setattr(_Mission, "passes_taken_point", lambda self, leg: False)   # the check off: B at 7.5 s
+    off = plan()
+    assert [x.track_id for x in off.targets] == [2, 1] and taken(off) == [2]

@@ -12,6 +12,9 @@ One :meth:`LocalController.step` is one control cycle. The node, the closed-loop
       -> final target reached: hold (zero command) unless a moving obstacle is predicted closer
          than ``hold_evade_margin_m`` to the holding boat (then the DWA moves it)
       -> a recovery manoeuvre running (progress.py): its command
+      -> hold back (segments.py): a meeting not to be reached before its not-before time caps the
+         top speed (logged), unless a moving obstacle would come within hold_back_clearance_m of
+         the boat staying where it is (then the DWA keeps its full speed to keep away)
       -> give way (give_way.py): a moving obstacle about to cross the straight way to the local goal,
          with waiting safe, caps the DWA's top speed so that the boat lets it pass
       -> the DWA (dwa.py) from the boat's surge through the water (surge.py); blocked, stuck or
@@ -241,7 +244,8 @@ class ControllerOutput:
 
 
 # event kinds throttled like the node's log calls used to be [s of input time]
-_THROTTLE_S = {"stop_warning": 5.0, "stop_info": 10.0, "hold_evade": 5.0, "blocked": 5.0, "give_way": 5.0}
+_THROTTLE_S = {"stop_warning": 5.0, "stop_info": 10.0, "hold_evade": 5.0, "blocked": 5.0, "give_way": 5.0,
+              "hold_back": 5.0}
 
 
 class LocalController:
@@ -301,7 +305,7 @@ class LocalController:
         current = self._fresh(inp.current, now, self.config.node.flow_timeout_s)
         current_here = self._current_at(current, xy)
         state = self._boat_state(odom, current_here, now)
-        cap = None if status.finished else status.speed_cap_mps
+        cap = None if status.finished else self._held_back(now, xy, status, obstacles)
         conflict = None if status.finished else self._conflict(now, xy, status.goal_xy, obstacles, current_here)
         if conflict is not None:
             cap = min(self.config.give_way.speed_cap_mps, math.inf if cap is None else cap)
@@ -374,6 +378,20 @@ class LocalController:
         self._event("warning", "holding at the final target: a moving obstacle is coming, moving out of its way",
                     kind="hold_evade", now=now)
         return True
+
+    def _held_back(self, now: float, xy, status: SegmentStatus, obstacles: ObstacleSet | None) -> float | None:
+        """The cycle's speed cap: the segment's, lowered to the hold-back speed for a meeting's
+        not-before time (logged when below the top speed) unless a moving obstacle would come within
+        segments.hold_back_clearance_m of the boat staying where it is. (The progress check stays
+        on: at hold_back_min_speed_mps the boat moves on.)"""
+        cap, hold = status.speed_cap_mps, status.hold_back_cap_mps
+        if hold is None or hold >= (self.config.dwa.max_speed_mps if cap is None else cap):
+            return cap
+        if hold_threatened(self.config.dwa, xy, obstacles, self.config.segments.hold_back_clearance_m):
+            return cap
+        self._event("info", f"holding back for the meeting with track {status.track_id}: due in "
+                            f"{status.held_back_s:.1f} s, top speed {hold:.2f} m/s", kind="hold_back", now=now)
+        return hold
 
     def _conflict(self, now: float, xy, goal_xy, obstacles: ObstacleSet | None,
                   drift: np.ndarray | None) -> Conflict | None:

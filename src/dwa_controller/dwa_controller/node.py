@@ -64,6 +64,12 @@ def _color(r: float, g: float, b: float, a: float = 1.0) -> ColorRGBA:
     return ColorRGBA(r=float(r), g=float(g), b=float(b), a=float(a))
 
 
+def _not_before(target: CleaningTarget) -> float | None:
+    """A target's not-before time [s] (None: a zero stamp, any time)."""
+    t = target.not_before
+    return None if t.sec == 0 and t.nanosec == 0 else to_sec(t)
+
+
 class DwaControllerNode(LockstepNode):
     def __init__(self) -> None:
         super().__init__("dwa_controller")
@@ -153,7 +159,8 @@ class DwaControllerNode(LockstepNode):
         if reason is None:
             reason = self._check_path(msg.path)
         if reason is None:
-            planned = [int(t.track_id) for t in msg.targets if t.status == CleaningTarget.STATUS_PLANNED]
+            targets = [t for t in msg.targets if t.status == CleaningTarget.STATUS_PLANNED]
+            planned = [int(t.track_id) for t in targets]
             keys = [int(k) for k in msg.key_node_indices]
             if not keys:
                 reason = "no key nodes"
@@ -162,7 +169,9 @@ class DwaControllerNode(LockstepNode):
         if reason is None:
             xy = np.array([[ps.pose.position.x, ps.pose.position.y] for ps in msg.path.poses])
             try:
-                plan = PlanInput(int(msg.plan_id), xy, tuple(keys), tuple(planned[:len(keys) - 1]))
+                n = len(keys) - 1
+                plan = PlanInput(int(msg.plan_id), xy, tuple(keys), tuple(planned[:n]),
+                                 tuple(_not_before(t) for t in targets[:n]))
             except ValueError as exc:
                 reason = str(exc)
         if reason is not None:

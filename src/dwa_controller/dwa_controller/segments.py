@@ -23,6 +23,14 @@ Segment k runs from key node k-1 (the path start for k = 0) to key node k.
   further than ``station_keep_radius_m`` away, the final segment re-opens (straight back to the
   target) until it arrives again. On the final segment the top speed falls with the distance
   (sqrt(2 a d)) so the boat stops near the target instead of overshooting.
+- hold back (``hold_back``): a planned meeting the plan says not to reach before a time
+  (``PlanInput.not_before_s``: a moving obstacle takes the meeting place until then, or the
+  floater is still inside a reef's clearance) caps the top speed at what the rest of the way
+  (along the segment, or to the floater while homing) needs to get there at that time, never
+  below ``hold_back_min_speed_mps`` (``SegmentStatus.hold_back_cap_mps``; the controller applies
+  it while no moving obstacle comes near the boat). Without it the boat, faster than the plan's
+  cruise speed, came to the meeting place seconds early and ran into the obstacle the plan
+  waited for.
 - a new plan (plan_id changes) restarts at segment 0.
 """
 from __future__ import annotations
@@ -65,14 +73,25 @@ class SegmentSettings:
     station_keep_radius_m: float = field(default=1.0, metadata=_spec(
         "after arriving, a boat the current pushes further than this from the final target "
         "approaches it again (0 = never: hold wherever it drifts) [m]", 0.0, 100.0))
+    hold_back: bool = field(default=True, metadata=_spec(
+        "a meeting the plan says not to reach before a time (CleaningTarget.not_before) caps the speed "
+        "so that the boat gets there at that time"))
+    hold_back_min_speed_mps: float = field(default=0.25, metadata=_spec(
+        "holding back never caps the speed below this (the boat keeps steering way against the "
+        "current) [m/s]", 0.01, 10.0))
+    hold_back_clearance_m: float = field(default=1.0, metadata=_spec(
+        "the controller does not hold back while a moving obstacle, predicted over the DWA horizon, "
+        "comes closer than this to a boat that would stay where it is (hull to obstacle): a slow boat "
+        "cannot get out of its way [m]", 0.0, 100.0))
 
     def __post_init__(self) -> None:
         for name in ("arrive_radius_m", "homing_speed_mps", "collect_match_radius_m",
-                     "intercept_reached_radius_m", "homing_timeout_s", "lookahead_step_m"):
+                     "intercept_reached_radius_m", "homing_timeout_s", "lookahead_step_m",
+                     "hold_back_min_speed_mps"):
             v = getattr(self, name)
             _require(math.isfinite(v) and v > 0.0, name, f"must be finite and > 0, got {v}")
         for name in ("homing_radius_m", "lookahead_m", "final_decel_mps2", "min_approach_speed_mps",
-                     "station_keep_radius_m", "sight_clearance_m"):
+                     "station_keep_radius_m", "sight_clearance_m", "hold_back_clearance_m"):
             v = getattr(self, name)
             _require(math.isfinite(v) and v >= 0.0, name, f"must be finite and >= 0, got {v}")
 
@@ -84,6 +103,9 @@ class PlanInput:
     path_xy: np.ndarray                  # (N, 2) map ENU [m]
     key_node_indices: tuple[int, ...]    # into path_xy: planned intercepts, then the final target
     target_track_ids: tuple[int, ...]    # track of each planned intercept (len = len(keys) - 1)
+    # per planned intercept: the time before which the boat should not be there (None: any time);
+    # () = none for every intercept [s of the input clock]
+    not_before_s: tuple[float | None, ...] = ()
 
     def __post_init__(self) -> None:
         p = np.asarray(self.path_xy, dtype=float)
@@ -102,6 +124,15 @@ class PlanInput:
         _require(len(ids) == len(keys) - 1, "target_track_ids",
                  f"needs one track per planned intercept ({len(keys) - 1}), got {len(ids)}")
         object.__setattr__(self, "target_track_ids", ids)
+        nb = tuple(None if t is None else float(t) for t in self.not_before_s)
+        _require(len(nb) in (0, len(ids)), "not_before_s",
+                 f"needs one time (or None) per planned intercept ({len(ids)}) or none, got {len(nb)}")
+        _require(all(t is None or math.isfinite(t) for t in nb), "not_before_s", f"must be finite or None, got {nb}")
+        object.__setattr__(self, "not_before_s", nb)
+
+    def not_before(self, index: int) -> float | None:
+        """When the boat should be at planned intercept `index` at the earliest (None: any time)."""
+        return self.not_before_s[index] if index < len(self.not_before_s) else None
 
     @classmethod
     def from_path(cls, plan_id: int, path_xy) -> "PlanInput":
@@ -147,6 +178,8 @@ class SegmentStatus:
     goal_velocity_mps: tuple[float, float] | None = None   # homing: the floater's drift [m/s]
     progress_m: float | None = None    # for the progress check: arc length along the segment, or
                                        # minus the distance to the floater while homing [m]
+    held_back_s: float | None = None   # holding back: how long until the meeting's not-before time [s]
+    hold_back_cap_mps: float | None = None  # holding back: the speed that gets the boat there then [m/s]
 
 
 def _polyline_arclength(p: np.ndarray) -> np.ndarray:
@@ -194,7 +227,8 @@ def points_at(p: np.ndarray, s_cum: np.ndarray, s: np.ndarray) -> np.ndarray:
 
 def _same_plan(a: PlanInput, b: PlanInput) -> bool:
     return (a.plan_id == b.plan_id and a.key_node_indices == b.key_node_indices
-            and a.target_track_ids == b.target_track_ids and np.array_equal(a.path_xy, b.path_xy))
+            and a.target_track_ids == b.target_track_ids and a.not_before_s == b.not_before_s
+            and np.array_equal(a.path_xy, b.path_xy))
 
 
 class SegmentManager:
@@ -387,5 +421,18 @@ class SegmentManager:
             d = float(np.hypot(*(xy - key_xy)))
             cap = max(st.min_approach_speed_mps, math.sqrt(2.0 * st.final_decel_mps2 * d))
         progress = -float(np.hypot(*(xy - goal))) if homing else self._s_progress
+        rest_m = float(np.hypot(*(xy - goal))) if homing else float(s_cum[-1]) - self._s_progress
+        held = (None, None) if is_final else self._hold_back(idx, t_s, rest_m)
         return SegmentStatus(True, False, idx, is_final, tid, key_xy, np.asarray(goal, dtype=float),
-                             homing, cap, path, done, goal_vel, progress)
+                             homing, cap, path, done, goal_vel, progress, *held)
+
+    def _hold_back(self, idx: int, t_s: float, rest_m: float) -> tuple[float | None, float | None]:
+        """(time left until the meeting's not-before time, the speed that gets the boat there
+        then, at least hold_back_min_speed_mps), or (None, None): no hold back (off, no such
+        time, or it has passed)."""
+        st = self.settings
+        t_nb = self.plan.not_before(idx)
+        if not st.hold_back or t_nb is None or t_nb <= t_s:
+            return None, None
+        left = t_nb - t_s
+        return left, max(st.hold_back_min_speed_mps, max(rest_m, 0.0) / left)

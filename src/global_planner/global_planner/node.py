@@ -383,6 +383,7 @@ class GlobalPlannerNode(LockstepNode):
             if np.all(np.isfinite(t.xy)):
                 ct.intercept = Point(x=float(t.xy[0]), y=float(t.xy[1]), z=0.0)
             ct.eta = _time_msg(t.eta_s)
+            ct.not_before = _time_msg(t.not_before_s)
             ct.intercept_std_m = float(t.std_m) if math.isfinite(t.std_m) else 0.0
             ct.reason = t.reason
             msg.targets.append(ct)

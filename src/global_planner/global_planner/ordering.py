@@ -78,6 +78,11 @@ class OrderSettings:
         "description": "when no order meets every target with spare_time_s to spare, the planner orders them "
                        "again with this much (global_planner.planner.plan_mission) before it sprints [s]",
         "lo": 0.0, "hi": 3600.0})
+    hold_back_min_s: float = field(default=1.0, metadata={
+        "description": "a meeting that waits (a moving obstacle takes the place, the floater is still in a reef's "
+                       "clearance) this much longer than the boat takes to get there at the cruise speed is sent "
+                       "with its time as not_before (CleaningTarget): the controller holds back to arrive then "
+                       "instead of waiting at the place [s]", "lo": 0.0, "hi": 3600.0})
 
     def __post_init__(self) -> None:
         check(0 <= self.exact_max_targets <= 12, "exact_max_targets", "must be in [0, 12] (2^n states)")
@@ -90,6 +95,8 @@ class OrderSettings:
               f"must be finite and >= 0, got {self.spare_time_s}")
         check(math.isfinite(self.spare_time_min_s) and self.spare_time_min_s >= 0.0, "spare_time_min_s",
               f"must be finite and >= 0, got {self.spare_time_min_s} (at or above spare_time_s it is not used)")
+        check(math.isfinite(self.hold_back_min_s) and self.hold_back_min_s >= 0.0, "hold_back_min_s",
+              f"must be finite and >= 0, got {self.hold_back_min_s}")
 
 
 @dataclass(frozen=True)
@@ -253,7 +260,7 @@ class RouteTimer:
         """The earliest meeting at a usable point: the intercept itself when it is usable, else
         the first later moment the floater has drifted to a usable point the boat can be at by
         then (it waits or follows), see _wait_until_usable."""
-        if ic is None or self.world is None or (self._usable(ic.xy) and self._clear(ic.xy, float(ic.t_s))):
+        if ic is None or self.world is None or (self._usable(ic.xy) and self.clear(ic.xy, float(ic.t_s))):
             return ic
         t, xy = np.array([float(ic.t_s)]), np.asarray(ic.xy, dtype=float).reshape(1, 2).copy()
         if not self._wait_until_usable(tid, t, xy, np.asarray(from_xy, dtype=float).reshape(1, 2),
@@ -315,14 +322,14 @@ class RouteTimer:
         at speed[i]) can be at by then."""
         pts = self.tracks.positions(tid, ts.ravel()).reshape(*ts.shape, 2)
         usable = self.world.points_usable(pts.reshape(-1, 2), self.reach_tolerance_m).reshape(ts.shape) \
-            & self._clear(pts, ts)
+            & self.clear(pts, ts)
         dist = np.hypot(pts[..., 0] - from_xy[:, None, 0], pts[..., 1] - from_xy[:, None, 1])
         return usable & (dist <= speed[:, None] * (ts - t_s[:, None]) + 1e-9)
 
     def _usable(self, xy) -> bool:
         return self.world.point_usable(xy, self.reach_tolerance_m)
 
-    def _clear(self, pts, ts) -> np.ndarray:
+    def clear(self, pts, ts) -> np.ndarray:
         """Meetings at pts (..., 2) at times ts (...) that no moving obstacle takes (traffic.Traffic
         .clear_at; all of them without traffic)."""
         ts = np.asarray(ts, dtype=float)
@@ -397,7 +404,7 @@ class RouteTimer:
         meetings at points that are not usable wait for the floater (t and xy updated in place);
         (M,) feasible."""
         world, reach = self.world, self.reach_tolerance_m
-        wait = ~(world.points_usable(xy, reach) & self._clear(xy, t))
+        wait = ~(world.points_usable(xy, reach) & self.clear(xy, t))
         for k in np.unique(ks[wait]):
             rows = (wait & (ks == k)).nonzero()[0]
             tw, xyw = t[rows], xy[rows]
@@ -467,7 +474,7 @@ class RouteTimer:
         gap = np.hypot(pts[:, 0] - near_xy[0], pts[:, 1] - near_xy[1])
         good = reach & (gap <= radius_m)
         if self.world is not None:
-            good &= self.world.points_usable(pts, self.reach_tolerance_m) & self._clear(pts, ts)
+            good &= self.world.points_usable(pts, self.reach_tolerance_m) & self.clear(pts, ts)
         if not good.any():
             return None
         k = int(np.flatnonzero(good)[np.argmin(gap[good])])

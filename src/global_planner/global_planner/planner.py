@@ -24,7 +24,9 @@
    the floater, e.g. one that first has to drift clear of a reef). When the leg's real length
    puts the floater more than ``intercept_tolerance_m`` away from the point at the boat's arrival,
    the intercept is solved again with the leg's detour ratio and the leg planned once more. Cleaning points the leg
-   passes (key nodes, Figure 4) count as collected there. A target whose leg finds no path is
+   passes (key nodes, Figure 4) count as collected there -- unless a moving obstacle takes one
+   when the boat passes it (``traffic``): then the leg is planned again without cleaning points
+   and that target keeps a meeting of its own. A target whose leg finds no path is
    skipped with the RRT*'s reason; the mission goes on from the same point. Leg k of a plan uses
    the RRT seed ``leg_seed(rrt.seed, k)`` and samples in the corridor round the visibility
    graph's path (``plan_leg``). The legs of a plan share ``rrt.plan_iterations`` RRT iterations and
@@ -35,7 +37,9 @@
    from the boat's arrival at the previous point, is checked against the obstacles' predicted
    tracks; one that would meet an obstacle is planned again round that stretch of its track
    (``_Mission.clear_of_traffic``), and kept when no way round meets none within
-   ``traffic.max_detour_s``.
+   ``traffic.max_detour_s``. A meeting that waits more than ``order.hold_back_min_s`` is sent
+   with its time as ``not_before`` (the controller holds back to arrive then rather than wait
+   at the place), and its leg is checked at the speed that arrives then.
 4. The final leg ends at the final target; when it fails the mission fails (with the reason).
    The concatenated path is checked again with exact geometry. Never a path through a reef.
 5. Time to spare, then sprint: a plan that skips a target is ordered again with the order's
@@ -78,6 +82,7 @@ class PlannedTarget:
     std_m: float                     # 1-sigma of the predicted position there (largest axis) [m]
     reason: str = ""
     intercept_t_s: float = math.nan  # time the prediction puts the floater at xy [s]
+    not_before_s: float = math.nan   # the meeting waits: the boat should not be at xy before this [s] (NaN: any time)
 
 
 @dataclass(frozen=True)
@@ -523,31 +528,53 @@ class _Mission:
     def plan_leg(self, goal, cleaning, world: CollisionWorld | None = None, vis=None) -> RrtResult:
         """The next leg, by RRT* with the leg's seed within what is left of the plan's iteration
         budget (rrt.plan_iterations), for the plan's first rrt.plan_rrt_legs legs; else along the
-        visibility graph's path (graph_reason). In the request's world, or in world (with vis)."""
+        visibility graph's path (graph_reason). In the request's world, or in world (with vis).
+        A leg that would collect a cleaning point a moving obstacle takes then is planned again
+        without cleaning points (passes_taken_point)."""
         req = self.req
-        world, vis = (req.world, req.vis) if world is None else (world, vis)
+        in_world, in_vis = (req.world, req.vis) if world is None else (world, vis)
         rrt = dataclasses.replace(req.rrt, seed=leg_seed(req.rrt.seed, len(self.legs)))
         left = self.budget - sum(lg.iterations for lg in self.legs)
         why = self.graph_reason(left)
         if why:
-            leg = graph_leg(world, self.cur, goal, rrt, cleaning, vis, why)
+            leg = graph_leg(in_world, self.cur, goal, rrt, cleaning, in_vis, why)
         else:
-            if rrt.plan_iterations and vis is not None:
+            if rrt.plan_iterations and in_vis is not None:
                 rrt = dataclasses.replace(rrt, max_iterations=min(rrt.max_iterations, left))
-            leg = plan_leg(world, self.cur, goal, rrt, cleaning, vis)
+            leg = plan_leg(in_world, self.cur, goal, rrt, cleaning, in_vis)
         self.legs.append(leg)
+        if leg.success and self.passes_taken_point(leg):
+            return self.plan_leg(goal, None, world, vis)
         return leg
 
-    def clear_of_traffic(self, goal, cleaning, leg: RrtResult) -> RrtResult:
+    def passes_taken_point(self, leg: RrtResult) -> bool:
+        """The leg collects a cleaning point (key node) at a time a moving obstacle takes it
+        (RouteTimer.clear): the leg is planned again without cleaning points, and that target keeps
+        a meeting of its own, checked like every meeting."""
+        return self.timer is not None and any(
+            not bool(self.timer.clear(leg.path[pi], tk)) for pi, tk in zip(leg.key_node_indices, leg.key_times_s))
+
+    def leg_speed(self, leg: RrtResult, ic) -> float:
+        """The speed the boat drives the leg at: the cruise speed, or, to a meeting it holds back
+        for (not_before), the one that gets it there at the meeting time [m/s]."""
+        if ic is None or leg.length_m <= 1e-9:
+            return self.req.speed_mps
+        t_arr = self.arrival_s(leg, ic)
+        if math.isnan(self.not_before(leg, t_arr)):
+            return self.req.speed_mps
+        return leg.length_m / (t_arr - self.t)
+
+    def clear_of_traffic(self, goal, cleaning, leg: RrtResult, ic=None) -> RrtResult:
         """The leg, or, when it would meet a moving obstacle, the leg made again round the stretch of
         the obstacle's track where they would meet (and round each one the new leg meets, up to
         traffic.max_repairs): the first that meets none and is at most traffic.max_detour_s longer
-        (traffic module)."""
+        (traffic module). Each leg is timed at leg_speed (ic: the meeting at its end; None: the final
+        target)."""
         req, traffic = self.req, self.req.traffic
         if traffic is None or not leg.success or req.vis is None:
             return leg
         hull = req.world.settings.hull_radius_m
-        conflict = traffic.first_conflict(leg.path, self.t, req.speed_mps, hull)
+        conflict = traffic.first_conflict(leg.path, self.t, self.leg_speed(leg, ic), hull)
         if conflict is None:
             return leg
         regions: list = []
@@ -557,7 +584,7 @@ class _Mission:
             alt = self.leg_round(regions, goal, cleaning)
             if alt is None or alt.length_m > leg.length_m + traffic.settings.max_detour_s * req.speed_mps:
                 break
-            conflict = traffic.first_conflict(alt.path, self.t, req.speed_mps, hull)
+            conflict = traffic.first_conflict(alt.path, self.t, self.leg_speed(alt, ic), hull)
             if conflict is None:
                 self.repairs += 1
                 return alt
@@ -599,6 +626,12 @@ class _Mission:
     def arrival_s(self, leg: RrtResult, ic) -> float:
         """When the boat is at the leg's end: its length at the speed, waiting when early."""
         return max(self.t + leg.length_m / self.req.speed_mps, float(ic.t_s))
+
+    def not_before(self, leg: RrtResult, t_arr: float) -> float:
+        """The meeting time when the meeting waits more than order.hold_back_min_s for the boat
+        at the cruise speed (the controller holds back to arrive then), else NaN."""
+        waits = t_arr - (self.t + leg.length_m / self.req.speed_mps)
+        return t_arr if waits > self.req.order.hold_back_min_s else math.nan
 
     def retimed(self, tid: int, planned: TargetLeg, cleaning) -> TargetLeg:
         """When the leg's real length puts the floater more than intercept_tolerance_m from the
@@ -643,7 +676,7 @@ class _Mission:
         t_arr = self.arrival_s(leg, m.intercept)
         xy_tgt, cov_tgt = query.position(tid, t_arr)
         self.done.append(PlannedTarget(tid, STATUS_PLANNED, m.goal, t_arr, Visit(tid, t_arr, xy_tgt, cov_tgt).std_m,
-                                       "", float(m.intercept.t_s)))
+                                       "", float(m.intercept.t_s), self.not_before(leg, t_arr)))
         self.key_pos.append(last)
         self.cur, self.t = m.goal, t_arr
 
@@ -659,7 +692,8 @@ class _Mission:
             self.skipped.append(_skipped(tid, f"no path: {leg.failure_reason}", m.intercept))
             return
         planned = self.retimed(tid, TargetLeg(m, leg), cleaning)
-        planned = TargetLeg(planned.meeting, self.clear_of_traffic(planned.meeting.goal, cleaning, planned.leg))
+        planned = TargetLeg(planned.meeting, self.clear_of_traffic(planned.meeting.goal, cleaning, planned.leg,
+                                                                   planned.meeting.intercept))
         self.collect(tid, planned, remaining)
 
     # ------------------------------------------------------------------ results
