@@ -127,3 +127,47 @@ def test_controller_slows_down_for_a_crossing_obstacle():
     # a passed obstacle is not waited for
     gone = _step(LocalController(on), one((1.2, 2.0), (0.3, 0.0)))
     assert gone.give_way is None and gone.v_mps >= 0.6
+
+
+# --- while holding back for a meeting (while_held_back) ---------------------------------------
+# a meeting at key node (0, 3) not before t = 10 s: the boat at (0, 0) holds back to 0.3 m/s
+HELD = Stamped(0.0, PlanInput(3, np.array([[0.0, 0.0], [0.0, 3.0], [0.0, 6.0]]), (1, 2), (7,), (10.0,)))
+DUE = Stamped(0.0, PlanInput(3, np.array([[0.0, 0.0], [0.0, 3.0], [0.0, 6.0]]), (1, 2), (7,), (None,)))
+
+
+def _held_step(plan, ob, give_way_settings, v=0.3):
+    odom = OdomSample(0.0, 0.0, 0.0, math.pi / 2, v, 0.0, 0.0)
+    ctl = LocalController(ControllerConfig(give_way=give_way_settings))
+    return ctl.step(ControllerInputs(now_s=0.0, odom=odom, plan=plan, distance_field=FIELD,
+                                     obstacles=Stamped(0.0, ob)))
+
+
+@pytest.mark.parametrize("while_held_back", [True, False])
+def test_a_boat_held_back_gives_way_to_an_obstacle_crossing_its_way(while_held_back):
+    """Giving way in general is off; held back, the boat is early, so it lets the obstacle that
+    crosses its way at the hold-back speed pass: the top speed drops to give_way.speed_cap_mps."""
+    crossing = one((-1.5, 2.0), (0.3, 0.0))
+    assert brute_gap((0.0, 0.0), (0.0, 3.0), crossing, 0.3, 6.0) < S.margin_m
+    out = _held_step(HELD, crossing, GiveWaySettings(while_held_back=while_held_back))
+    assert out.status.hold_back_cap_mps == pytest.approx(0.3)
+    assert any("holding back" in e.text for e in out.events)
+    assert (out.give_way is not None) is while_held_back
+    assert any("giving way" in e.text for e in out.events) is while_held_back
+    assert (out.dwa.window.v_max <= 0.3 - 0.8 * 0.25 + 1e-9) is while_held_back   # braking at its hardest
+
+
+def test_a_boat_not_held_back_does_not_give_way():
+    """The same obstacle with the meeting due now (no not-before time): giving way stays off."""
+    out = _held_step(DUE, one((-1.5, 2.0), (0.3, 0.0)), GiveWaySettings(while_held_back=True))
+    assert out.status.hold_back_cap_mps is None and out.give_way is None
+
+
+def test_held_back_the_course_is_judged_at_the_hold_back_speed():
+    """An obstacle crossing at y = 2.5 blocks a course at the give-way course speed (0.6 m/s) but
+    not one at the hold-back speed (0.3 m/s): the held-back boat goes on."""
+    ob = one((-1.2, 2.5), (0.3, 0.0))
+    assert brute_gap((0.0, 0.0), (0.0, 3.0), ob, S.course_speed_mps, S.horizon_s) < S.margin_m
+    assert brute_gap((0.0, 0.0), (0.0, 3.0), ob, 0.3, S.horizon_s) > S.margin_m
+    assert give_way(S, (0.0, 0.0), (0.0, 3.0), ob, HULL) is not None
+    out = _held_step(HELD, ob, GiveWaySettings(while_held_back=True))
+    assert out.status.hold_back_cap_mps == pytest.approx(0.3) and out.give_way is None

@@ -16,7 +16,8 @@ One :meth:`LocalController.step` is one control cycle. The node, the closed-loop
          top speed (logged), unless a moving obstacle would come within hold_back_clearance_m of
          the boat staying where it is (then the DWA keeps its full speed to keep away)
       -> give way (give_way.py): a moving obstacle about to cross the straight way to the local goal,
-         with waiting safe, caps the DWA's top speed so that the boat lets it pass
+         with waiting safe, caps the DWA's top speed so that the boat lets it pass (off in general;
+         on while the boat holds back, the way judged at the hold-back speed: while_held_back)
       -> the DWA (dwa.py) from the boat's surge through the water (surge.py); blocked, stuck or
          oscillating ask for a replan, at most every ``replan_min_interval_s`` per reason; stuck
          and oscillating start a recovery
@@ -28,6 +29,7 @@ events on an idle and on a loaded machine. Times are seconds of the input clock.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from dataclasses import dataclass, field
@@ -305,8 +307,9 @@ class LocalController:
         current = self._fresh(inp.current, now, self.config.node.flow_timeout_s)
         current_here = self._current_at(current, xy)
         state = self._boat_state(odom, current_here, now)
-        cap = None if status.finished else self._held_back(now, xy, status, obstacles)
-        conflict = None if status.finished else self._conflict(now, xy, status.goal_xy, obstacles, current_here)
+        cap, held = (None, False) if status.finished else self._held_back(now, xy, status, obstacles)
+        conflict = None if status.finished else self._conflict(now, xy, status.goal_xy, obstacles, current_here,
+                                                               cap if held else None)
         if conflict is not None:
             cap = min(self.config.give_way.speed_cap_mps, math.inf if cap is None else cap)
         problem = LocalProblem(goal_xy=tuple(status.goal_xy), path_xy=status.path_xy,
@@ -379,26 +382,31 @@ class LocalController:
                     kind="hold_evade", now=now)
         return True
 
-    def _held_back(self, now: float, xy, status: SegmentStatus, obstacles: ObstacleSet | None) -> float | None:
-        """The cycle's speed cap: the segment's, lowered to the hold-back speed for a meeting's
-        not-before time (logged when below the top speed) unless a moving obstacle would come within
-        segments.hold_back_clearance_m of the boat staying where it is. (The progress check stays
-        on: at hold_back_min_speed_mps the boat moves on.)"""
+    def _held_back(self, now: float, xy, status: SegmentStatus,
+                   obstacles: ObstacleSet | None) -> tuple[float | None, bool]:
+        """The cycle's speed cap and whether it holds the boat back: the segment's cap, lowered to
+        the hold-back speed for a meeting's not-before time (logged when below the top speed)
+        unless a moving obstacle would come within segments.hold_back_clearance_m of the boat
+        staying where it is. (The progress check stays on: at hold_back_min_speed_mps the boat
+        moves on.)"""
         cap, hold = status.speed_cap_mps, status.hold_back_cap_mps
         if hold is None or hold >= (self.config.dwa.max_speed_mps if cap is None else cap):
-            return cap
+            return cap, False
         if hold_threatened(self.config.dwa, xy, obstacles, self.config.segments.hold_back_clearance_m):
-            return cap
+            return cap, False
         self._event("info", f"holding back for the meeting with track {status.track_id}: due in "
                             f"{status.held_back_s:.1f} s, top speed {hold:.2f} m/s", kind="hold_back", now=now)
-        return hold
+        return hold, True
 
     def _conflict(self, now: float, xy, goal_xy, obstacles: ObstacleSet | None,
-                  drift: np.ndarray | None) -> Conflict | None:
+                  drift: np.ndarray | None, held_back_mps: float | None) -> Conflict | None:
         """The moving obstacle to give way to this cycle (give_way.py), or None; drift: the current
-        at the boat. Waiting for it is not a lack of progress: the progress baseline restarts while
-        the boat gives way."""
+        at the boat; held_back_mps: the hold-back speed while the boat holds back for a meeting
+        (give_way.while_held_back: giving way then, its course judged at that speed). Waiting for
+        it is not a lack of progress: the progress baseline restarts while the boat gives way."""
         gs = self.config.give_way
+        if held_back_mps is not None and gs.while_held_back:
+            gs = dataclasses.replace(gs, enabled=True, course_speed_mps=max(held_back_mps, 1e-3))
         if not gs.enabled:
             self._give_way.reset()
             return None

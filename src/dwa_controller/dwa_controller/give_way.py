@@ -31,6 +31,14 @@ lane and escaping (in the traced run), are lost; the DWA's own evasion, running 
 Measured again with the controller's turn commitment and the planner's meeting timing: in the
 closed-loop harness 72 of 90 runs against 88 without it (accelerating 0 of 10), on the node graph
 4 of 12 both ways. It is there for waters where keeping clear matters more than time.
+
+While the boat holds back for a meeting's not-before time (segments.hold_back) the waiting costs
+nothing: the boat is early. Then it gives way whatever ``enabled`` says (``while_held_back``, on),
+its course judged at the hold-back speed instead of ``course_speed_mps``: the planner timed the
+meeting after the obstacle has passed the place, and the boat waits on its side of the obstacle's
+way instead of running ahead of the obstacle at the hold-back speed (traced: uniform_0p15 seed 2,
+where the boat then ran east in front of the obstacle for 14 s and four floaters left the area).
+Once the meeting is due the hold-back ends, and with it the give-way.
 """
 from __future__ import annotations
 
@@ -65,6 +73,10 @@ class GiveWaySettings:
         "top speed through the water while giving way [m/s]", 0.0, 10.0))
     max_duration_s: float = field(default=10.0, metadata=_spec(
         "longest give-way in one go; the DWA is then free as long [s]", 0.1, 1e4))
+    while_held_back: bool = field(default=True, metadata=_spec(
+        "also give way, whatever enabled says, while the boat holds back for a meeting's not-before "
+        "time (segments.hold_back): it is early, so letting the obstacle pass costs no time; the "
+        "course is then judged at the hold-back speed"))
 
     def __post_init__(self) -> None:
         for name in ("horizon_s", "step_s", "course_speed_mps", "max_duration_s"):
