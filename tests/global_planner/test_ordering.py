@@ -261,12 +261,13 @@ def test_track_table_intercepts_are_the_query_intercepts(seed, t0_range):
             assert (ic is None and np.isnan(got[i])) or (ic is not None and ic.t_s == got[i]), (tid, i)
 
 
-@pytest.mark.parametrize("spare_s", [0.0, 5.0])
-def test_batched_legs_are_the_single_legs(open_world, spare_s):
+@pytest.mark.parametrize("spare_s, waits", [(0.0, None), (5.0, None), (0.0, {2: 4.0, 3: 7.5})])
+def test_batched_legs_are_the_single_legs(open_world, spare_s, waits):
     # intercepts in the reef, along the bank and beyond it, waits for a floater to drift clear
     q = drifting({1: (14.5, 8.0), 2: (5.0, 25.0), 3: (28.9, 15.0), 4: (20.0, 22.0)},
                  {1: (0.0, 0.06), 2: (0.0, 0.05), 3: (0.02, 0.0), 4: (-0.1, -0.02)}, horizon=120.0)
-    kw = dict(world=open_world, vis=VisibilityGraph(open_world), reach_tolerance_m=0.35, spare_time_s=spare_s)
+    kw = dict(world=open_world, vis=VisibilityGraph(open_world), reach_tolerance_m=0.35, spare_time_s=spare_s,
+              start_waits=waits)
     rng = np.random.default_rng(4)
     xy, t = rng.uniform(1.0, 29.0, (40, 2)), rng.uniform(0.0, 90.0, 40)
     sites = rng.integers(0, 5, 40)
@@ -281,6 +282,25 @@ def test_batched_legs_are_the_single_legs(open_world, spare_s):
                 assert np.isnan(met.t_s[i])
             else:
                 assert met.t_s[i] == ic.t_s and np.array_equal(met.xy[i], ic.xy)
+
+
+@pytest.mark.parametrize("wait_s", [0.5, 4.0, 12.0])
+def test_a_start_wait_delays_only_the_first_leg_to_its_target(open_world, wait_s):
+    q = drifting({1: (10.0, 5.0), 2: (5.0, 25.0), 3: (20.0, 22.0)}, {1: (0.0, 0.05), 2: (0.05, 0.0), 3: (-0.1, 0.0)})
+    kw = dict(world=open_world, vis=VisibilityGraph(open_world), reach_tolerance_m=0.35)
+    plain = RouteTimer(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), **kw)
+    waits = RouteTimer(q, (2.0, 2.0), 0.0, SPEED, (28.0, 28.0), start_waits={1: wait_s}, **kw)
+    k = waits.ids.index(1)
+    late, now = waits.leg(0, waits.boat_xy, 0.0, k), plain.leg(0, plain.boat_xy, 0.0, k)
+    # ground truth: the intercept of a boat that leaves wait_s later
+    assert late.t_s == plain.leg(0, plain.boat_xy, wait_s, k).t_s and late.t_s > now.t_s
+    # from any other site, and to the other targets, nothing changes
+    for j in range(3):
+        assert waits.leg(2, (15.0, 25.0), 10.0, j).t_s == plain.leg(2, (15.0, 25.0), 10.0, j).t_s
+        if j != k:
+            assert waits.leg(0, waits.boat_xy, 0.0, j).t_s == plain.leg(0, plain.boat_xy, 0.0, j).t_s
+    order = [k] + [j for j in range(3) if j != k]
+    assert waits.retime(order).visits[0].t_s == pytest.approx(plain.detour_intercept(1, plain.boat_xy, wait_s).t_s)
 
 
 def test_memoised_timer_answers_like_a_fresh_one(open_world):

@@ -161,7 +161,8 @@ def test_a_meeting_place_is_taken_while_an_obstacle_is_within_reach(meeting_s):
 
 @pytest.mark.parametrize("kwargs,name", [({"horizon_s": -1.0}, "horizon_s"), ({"step_s": 0.0}, "step_s"),
                                          ({"margin_m": math.nan}, "margin_m"), ({"max_repairs": 11}, "max_repairs"),
-                                         ({"meeting_s": -0.5}, "meeting_s")])
+                                         ({"meeting_s": -0.5}, "meeting_s"), ({"wait_step_s": 0.0}, "wait_step_s"),
+                                         ({"wait_replans": -1}, "wait_replans")])
 def test_settings_are_checked(kwargs, name):
     with pytest.raises(ValueError, match=name):
         TrafficSettings(**kwargs)
@@ -292,6 +293,98 @@ def test_a_meeting_that_waits_is_sent_with_its_time_as_not_before(block_world):
     assert Traffic([track], 0.0).first_conflict(leg, 0.0, length / waits.eta_s, HULL) is None
     assert Traffic([track], 0.0).first_conflict(leg, 0.0, SPEED, HULL) is not None
     assert plan.traffic_conflicts == patient_plan.traffic_conflicts - 1
+
+
+@pytest.mark.parametrize("v_obs", [0.1, 0.2, 0.3])
+def test_the_departure_wait_is_the_first_step_that_meets_no_obstacle(v_obs):
+    # a slow obstacle ahead on the boat's straight way east: the boat catches it up unless it
+    # leaves late enough for the obstacle to be past the end of the way when it gets there
+    s = TrafficSettings(margin_m=0.1, growth_mps=0.0, horizon_s=100.0, step_s=0.05, wait_step_s=0.5)
+    tr = Traffic([ObstacleTrack(0, (4.0, 0.0), (v_obs, 0.0), 0.3, 0.0)], 0.0, s)
+    path = [(0.0, 0.0), (8.0, 0.0)]
+    w = tr.departure_wait(path, 0.0, SPEED, HULL)
+    assert w > 0.0 and w % 0.5 == pytest.approx(0.0, abs=1e-9)
+    assert tr.first_conflict(path, w, SPEED, HULL) is None
+    assert tr.first_conflict(path, w - 0.5, SPEED, HULL) is not None
+    # ground truth: the obstacle's disc (0.65 m reach) clears x = 8 at (8.65 - 4) / v; the boat gets there 8 / 0.6 s after leaving
+    assert w == pytest.approx((8.65 - 4.0) / v_obs - 8.0 / SPEED, abs=0.5 + 1e-6)
+    assert tr.departure_wait([(0.0, 3.0), (8.0, 3.0)], 0.0, SPEED, HULL) == 0.0      # a way it does not meet
+    short = Traffic(tr.tracks, 0.0, dataclasses.replace(s, horizon_s=5.0))          # nothing is predicted after 5 s
+    assert short.departure_wait(path, 0.0, SPEED, HULL) <= 5.0
+
+
+def _two_floaters(world, traffic, track_ids=(1, 2), final=(1.0, 7.0)):
+    """Floater 1 parked beyond the south passage's east end (9.5, 1.5), floater 2 north-west of the
+    block (2, 6.5); the boat at (1, 1.5) at the passage's west end."""
+    from drift_predictor.query import PredictionQuery, TrackPrediction
+    w, vis = world
+    t = np.linspace(0.0, 200.0, 101)
+    q = PredictionQuery([TrackPrediction(i, t, np.tile(p, (len(t), 1)), np.tile(np.eye(2) * 1e-4, (len(t), 1, 1)))
+                         for i, p in ((1, (9.5, 1.5)), (2, (2.0, 6.5)))])
+    return plan_mission(PlanRequest(w, (1.0, 1.5), 0.0, final, q, RRT, SPEED, vis=vis, track_ids=list(track_ids),
+                                    traffic=traffic))
+
+
+# an obstacle going east along the south passage at 0.2 m/s, 3 m ahead of the boat: no room to
+# pass it there, and the north way round is more than max_detour_s longer
+_AHEAD = ObstacleTrack(0, (4.0, 1.5), (0.2, 0.0), 0.3, 0.0)
+_NO_WAY_ROUND = TrafficSettings(max_detour_s=2.0, horizon_s=60.0, wait_replans=4)
+
+
+def test_a_first_leg_with_no_way_round_is_timed_with_its_wait_and_the_order_serves_another_first(block_world):
+    blind = _two_floaters(block_world, None)
+    assert [t.track_id for t in blind.targets] == [1, 2]          # blind: through the passage first
+    once = _two_floaters(block_world, Traffic([_AHEAD], 0.0, dataclasses.replace(_NO_WAY_ROUND, wait_replans=0)))
+    assert [t.track_id for t in once.targets] == [1, 2] and once.traffic_conflicts >= 1
+    tid, wait = once.first_leg_wait
+    leg = once.path[:once.key_node_indices[0] + 1]
+    traffic = Traffic([_AHEAD], 0.0, _NO_WAY_ROUND)
+    assert tid == 1 and wait == traffic.departure_wait(leg, 0.0, SPEED, HULL) > 5.0
+    plan = _two_floaters(block_world, traffic)
+    assert plan.success and plan.start_waits == ((1, wait),)
+    assert [t.track_id for t in plan.targets] == [2, 1]            # floater 2 while the obstacle clears the passage
+    # the order with the wait is the better one: the first order finishes later by the wait
+    assert plan.eta_final_s < once.eta_final_s + wait
+    # off (the default): the wait is reported, not charged
+    assert TrafficSettings().wait_replans == 0 and once.start_waits == ()
+
+
+def test_an_obstacle_in_the_way_whichever_way_the_boat_leaves_is_left_to_the_controller(block_world):
+    # an obstacle backing off south from the boat's own position at 0.1 m/s: every first leg meets
+    # it at once and would wait the same 6.5 s (0.65 m reach / 0.1 m/s). Charged to floater 2
+    # (first, with the final target near the start), the order serves floater 1 first, which
+    # waits as long: no wait is charged, the first plan is taken
+    backing_off = ObstacleTrack(0, (1.0, 1.5), (0.0, -0.1), 0.3, 0.0)
+    s = dataclasses.replace(_NO_WAY_ROUND, horizon_s=20.0)
+    home = (3.0, 0.8)
+    once = _two_floaters(block_world, Traffic([backing_off], 0.0, dataclasses.replace(s, wait_replans=0)), final=home)
+    assert once.first_leg_wait == (2, pytest.approx(6.5))
+    charged = _two_floaters(block_world, Traffic([backing_off], 0.0, dataclasses.replace(s, wait_replans=1)), final=home)
+    assert charged.targets[0].track_id == 1 and charged.first_leg_wait == (1, pytest.approx(6.5))
+    plan = _two_floaters(block_world, Traffic([backing_off], 0.0, s), final=home)
+    assert plan.success and plan.start_waits == () and plan.first_leg_wait == once.first_leg_wait
+    assert [t.track_id for t in plan.targets] == [t.track_id for t in once.targets]
+    assert [t.eta_s for t in plan.targets] == [t.eta_s for t in once.targets]
+
+
+@pytest.mark.parametrize("waits", [((1, -1.0),), ((1, math.nan),), ((1, math.inf),)])
+def test_a_request_refuses_bad_start_waits(block_world, waits):
+    w, vis = block_world
+    with pytest.raises(ValueError, match="start_waits"):
+        PlanRequest(w, (1.0, 1.5), 0.0, (11.0, 2.0), None, RRT, SPEED, vis=vis, start_waits=waits)
+
+
+def test_a_first_target_that_stays_first_is_met_after_the_wait_and_held_back_for(block_world):
+    blind = _two_floaters(block_world, None, track_ids=[1], final=(11.0, 2.0))
+    traffic = Traffic([_AHEAD], 0.0, _NO_WAY_ROUND)
+    plan = _two_floaters(block_world, traffic, track_ids=[1], final=(11.0, 2.0))
+    (_, wait), = plan.start_waits
+    b, m = blind.targets[0], plan.targets[0]
+    assert m.track_id == 1 and m.eta_s >= b.eta_s + wait - 1e-6
+    assert m.not_before_s == m.eta_s                                # the controller holds back to arrive then
+    off = _two_floaters(block_world, Traffic([_AHEAD], 0.0, dataclasses.replace(_NO_WAY_ROUND, wait_replans=0)),
+                        track_ids=[1], final=(11.0, 2.0))
+    assert off.start_waits == () and off.targets[0].eta_s == pytest.approx(b.eta_s)
 
 
 def test_a_cleaning_point_an_obstacle_takes_when_the_leg_passes_it_is_not_collected_there(monkeypatch):

@@ -354,6 +354,10 @@ class GlobalPlannerNode(LockstepNode):
             + (f"; starts {plan.lead_time_s:.1f} s ahead on the boat's track" if plan.lead_time_s > 0.0 else "")
             + (f"; {plan.traffic_repairs} leg(s) round moving obstacles" if plan.traffic_repairs else "")
             + (f"; {plan.traffic_conflicts} leg(s) meet a moving obstacle (no way round)" if plan.traffic_conflicts else "")
+            + "".join(f"; the first leg to track {tid} timed to leave {w:.1f} s later (a moving obstacle fills its way)"
+                      for tid, w in plan.start_waits)
+            + (f"; the first leg to track {plan.first_leg_wait[0]} meets a moving obstacle with no way round "
+               f"(a {plan.first_leg_wait[1]:.1f} s wait, not in the timing)" if plan.first_leg_wait is not None else "")
             + "".join(f"; skipped track {t.track_id}: {t.reason}" for t in plan.targets if t.status != STATUS_PLANNED))
 
     def _publish(self, plan: MissionPlan, now: float, reason: str, variant: str) -> None:

@@ -161,7 +161,8 @@ class RouteTimer:
     def __init__(self, query, boat_xy, t0_s: float, speed_mps: float, final_xy, *,
                  world: CollisionWorld | None = None, vis=None, track_ids: Sequence[int] | None = None,
                  reach_tolerance_m: float = 0.0, wait_step_s: float = 0.5, max_wait_s: float = 120.0,
-                 spare_time_s: float = 0.0, traffic=None, hull_radius_m: float = 0.0) -> None:
+                 spare_time_s: float = 0.0, traffic=None, hull_radius_m: float = 0.0,
+                 start_waits: dict[int, float] | None = None) -> None:
         if not (math.isfinite(speed_mps) and speed_mps > 0.0):
             raise ValueError(f"speed_mps: must be > 0, got {speed_mps}")
         self.query = query
@@ -177,6 +178,8 @@ class RouteTimer:
         self.spare_time_s = float(spare_time_s)
         self.traffic = traffic                 # traffic.Traffic: meetings wait until no obstacle is at them
         self.hull_radius_m = float(hull_radius_m)
+        # the first leg to a track waits this long before it leaves (a moving obstacle fills its way) [s]
+        self.start_waits = {int(k): float(v) for k, v in (start_waits or {}).items()}
         self.tracks = TrackTable(query)
         ids = list(query.track_ids()) if track_ids is None else [int(i) for i in track_ids]
         self.skipped: list[Skipped] = []
@@ -347,10 +350,17 @@ class RouteTimer:
             self._intercepts[key] = self._reachable_free(tid, ic, from_xy, t_s, speed)
         return self._intercepts[key]
 
+    def start_wait(self, tid: int) -> float:
+        """How long the first leg to track tid waits at the start (start_waits) [s]."""
+        return self.start_waits.get(tid, 0.0)
+
     def leg(self, from_site: int, from_xy, t_s: float, k: int):
-        """Intercept of target index k (into self.ids) from a site, or None (reason in last_reason).
-        Memoised: the same leg asked again (orders sharing a prefix) is answered from the memo."""
+        """Intercept of target index k (into self.ids) from a site, or None (reason in last_reason);
+        from the start (site 0) the leg leaves after its start_wait. Memoised: the same leg asked
+        again (orders sharing a prefix) is answered from the memo."""
         tid = self.ids[k]
+        if from_site == 0:
+            t_s = t_s + self.start_wait(tid)
         key = (from_site, k, float(t_s), float(from_xy[0]), float(from_xy[1]))
         hit = self._legs.get(key)
         if hit is None:
@@ -377,6 +387,9 @@ class RouteTimer:
         reason in last_reason)."""
         ks, from_sites = np.asarray(ks), np.asarray(from_sites)
         m = len(ks)
+        if self.start_waits:                                         # as leg(): from the start after the wait
+            waits = np.array([self.start_wait(self.ids[int(k)]) for k in ks], dtype=float).reshape(m)
+            t_s = np.asarray(t_s, dtype=float) + np.where(from_sites == 0, waits, 0.0)
         t, xy = np.full(m, np.nan), np.full((m, 2), np.nan)
         ratio = self.ratio[from_sites, ks + 1]
         speed = self.speed / ratio
@@ -489,7 +502,7 @@ class RouteTimer:
         visits, skipped = [], []
         for k in order:
             tid = self.ids[k]
-            ic = self.detour_intercept(tid, xy, t)
+            ic = self.detour_intercept(tid, xy, t + (self.start_wait(tid) if not visits else 0.0))
             if not self._feasible(tid, ic):
                 skipped.append(Skipped(tid, self.last_reason.get(tid, "infeasible")))
                 continue

@@ -37,9 +37,12 @@
    from the boat's arrival at the previous point, is checked against the obstacles' predicted
    tracks; one that would meet an obstacle is planned again round that stretch of its track
    (``_Mission.clear_of_traffic``), and kept when no way round meets none within
-   ``traffic.max_detour_s``. A meeting that waits more than ``order.hold_back_min_s`` is sent
-   with its time as ``not_before`` (the controller holds back to arrive then rather than wait
-   at the place), and its leg is checked at the speed that arrives then.
+   ``traffic.max_detour_s``; for a first leg kept that way the plan reports the boat's wait for
+   the obstacle, and with ``traffic.wait_replans`` it is planned again with that wait charged to
+   its target (plan_mission, traffic module). A meeting that waits more
+   than ``order.hold_back_min_s`` is sent with its time as ``not_before`` (the controller holds
+   back to arrive then rather than wait at the place), and its leg is checked at the speed that
+   arrives then.
 4. The final leg ends at the final target; when it fails the mission fails (with the reason).
    The concatenated path is checked again with exact geometry. Never a path through a reef.
 5. Time to spare, then sprint: a plan that skips a target is ordered again with the order's
@@ -103,6 +106,10 @@ class MissionPlan:
     lead_time_s: float = 0.0         # the planned path starts where the boat is this much later [s]
     traffic_repairs: int = 0         # legs made again round moving obstacles they would meet (traffic module)
     traffic_conflicts: int = 0       # legs that still meet one (no way round within traffic.max_detour_s)
+    # (track id, wait [s]): the first leg meets a moving obstacle with no way round and, leaving
+    # that much later, would meet none (not charged in this plan: plan_mission plans again with it)
+    first_leg_wait: tuple[int, float] | None = None
+    start_waits: tuple[tuple[int, float], ...] = ()  # the request's waits, charged in this plan
 
     @property
     def length_m(self) -> float:
@@ -179,6 +186,9 @@ class PlanRequest:
     motion: BoatMotion | None = None
     prefer_first_xy: np.ndarray | None = None  # its previous meeting place [m]
     traffic: Traffic | None = None       # moving obstacles: legs are planned clear of them (traffic module)
+    # (track id, wait [s]): the first leg to that track leaves this much later, when a moving
+    # obstacle fills its way (plan_mission adds them; ordering.RouteTimer.start_waits)
+    start_waits: tuple[tuple[int, float], ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "start_xy", _finite_xy("start_xy", self.start_xy))
@@ -189,6 +199,10 @@ class PlanRequest:
             object.__setattr__(self, "track_ids", tuple(int(i) for i in self.track_ids))
         if self.prefer_first is not None:
             object.__setattr__(self, "prefer_first", int(self.prefer_first))
+        waits = tuple((int(k), float(w)) for k, w in self.start_waits)
+        if not all(math.isfinite(w) and w >= 0.0 for _, w in waits):
+            raise ValueError(f"PlanRequest.start_waits: needs (track id, finite wait >= 0) pairs, got {self.start_waits!r}")
+        object.__setattr__(self, "start_waits", waits)
         for name in ("t0_s", "speed_mps", "intercept_tolerance_m", "reach_tolerance_m"):
             v = getattr(self, name)
             if not (isinstance(v, numbers.Real) and math.isfinite(v)):
@@ -499,6 +513,7 @@ class _Mission:
         self.joined = 0                        # legs in the path so far
         self.repairs = 0                       # legs taken round moving obstacles (clear_of_traffic)
         self.conflicts = 0                     # legs that still meet one
+        self.first_wait: tuple[int, float] | None = None   # the first leg's wait for one (MissionPlan.first_leg_wait)
         self.cur = start.xy
         self.t = req.t0_s + start.moves_s
 
@@ -607,9 +622,10 @@ class _Mission:
         """The target's intercept from where and when the boat is (the kept meeting place for the
         target it is heading for), moved into free water and connected; or why it is skipped."""
         req, timer = self.req, self.timer
-        ic = timer.detour_intercept(tid, self.cur, self.t)   # detour-aware, from where the boat really is
+        t_dep = self.departure_s(tid, first)
+        ic = timer.detour_intercept(tid, self.cur, t_dep)   # detour-aware, from where the boat really is
         if first and tid == req.prefer_first and req.prefer_first_xy is not None and req.order.keep_radius_m > 0.0:
-            kept = timer.near_intercept(tid, self.cur, self.t, req.prefer_first_xy, req.order.keep_radius_m)
+            kept = timer.near_intercept(tid, self.cur, t_dep, req.prefer_first_xy, req.order.keep_radius_m)
             if kept is not None and (ic is None or kept.t_s <= ic.t_s + req.order.switch_gain_s):
                 ic = kept                                     # the boat keeps its meeting place (hysteresis)
         if ic is None:
@@ -623,6 +639,11 @@ class _Mission:
             return _skipped(tid, "intercept not connected to the boat's position (visibility graph)", ic, goal)
         return Meeting(ic, np.asarray(goal, dtype=float))
 
+    def departure_s(self, tid: int, first: bool) -> float:
+        """When the leg to track tid leaves: now, or, the plan's first leg, after the wait charged to
+        it for a moving obstacle (PlanRequest.start_waits) [s]."""
+        return self.t + (self.timer.start_wait(tid) if first else 0.0)
+
     def arrival_s(self, leg: RrtResult, ic) -> float:
         """When the boat is at the leg's end: its length at the speed, waiting when early."""
         return max(self.t + leg.length_m / self.req.speed_mps, float(ic.t_s))
@@ -633,7 +654,7 @@ class _Mission:
         waits = t_arr - (self.t + leg.length_m / self.req.speed_mps)
         return t_arr if waits > self.req.order.hold_back_min_s else math.nan
 
-    def retimed(self, tid: int, planned: TargetLeg, cleaning) -> TargetLeg:
+    def retimed(self, tid: int, first: bool, planned: TargetLeg, cleaning) -> TargetLeg:
         """When the leg's real length puts the floater more than intercept_tolerance_m from the
         leg's end at the boat's arrival: the intercept with the leg's detour ratio and the leg
         once more (kept when it succeeds)."""
@@ -643,7 +664,7 @@ class _Mission:
             return planned
         straight = float(np.hypot(*(np.asarray(m.intercept.xy) - self.cur)))
         ratio = leg.length_m / straight if straight > 1e-9 else 1.0
-        ic2 = self.timer.intercept(tid, self.cur, self.t, max(ratio, 1.0))
+        ic2 = self.timer.intercept(tid, self.cur, self.departure_s(tid, first), max(ratio, 1.0))
         goal2 = req.world.snap_to_free(ic2.xy, req.reach_tolerance_m) if ic2 is not None else None
         if goal2 is None or not _connected(req.vis, self.cur, goal2):
             return planned
@@ -691,10 +712,24 @@ class _Mission:
         if not leg.success:
             self.skipped.append(_skipped(tid, f"no path: {leg.failure_reason}", m.intercept))
             return
-        planned = self.retimed(tid, TargetLeg(m, leg), cleaning)
+        planned = self.retimed(tid, first, TargetLeg(m, leg), cleaning)
+        conflicts = self.conflicts
         planned = TargetLeg(planned.meeting, self.clear_of_traffic(planned.meeting.goal, cleaning, planned.leg,
                                                                    planned.meeting.intercept))
+        if first and self.conflicts > conflicts:
+            self.note_first_wait(tid, planned.leg)
         self.collect(tid, planned, remaining)
+
+    def note_first_wait(self, tid: int, leg: RrtResult) -> None:
+        """The first leg meets a moving obstacle with no way round: how long the boat would wait
+        before driving it at the cruise speed (Traffic.departure_wait), unless that wait is charged
+        already (then it stays as charged)."""
+        req = self.req
+        if tid in dict(req.start_waits):
+            return
+        wait = req.traffic.departure_wait(leg.path, self.t, req.speed_mps, req.world.settings.hull_radius_m)
+        if wait > 0.0:
+            self.first_wait = (tid, wait)
 
     # ------------------------------------------------------------------ results
     def targets(self) -> list[PlannedTarget]:
@@ -728,7 +763,8 @@ class _Mission:
                            float(self.t + leg.length_m / req.speed_mps), sum(lg.iterations for lg in self.legs),
                            sum(lg.node_count for lg in self.legs), time.perf_counter() - t_start, "",
                            start.escaped, tuple(self.legs), lead_time_s=start.lead_s, traffic_repairs=self.repairs,
-                           traffic_conflicts=self.conflicts)
+                           traffic_conflicts=self.conflicts, first_leg_wait=self.first_wait,
+                           start_waits=req.start_waits)
 
 
 def _fail(reason: str, t_start: float, final_xy, targets=()) -> MissionPlan:
@@ -768,7 +804,7 @@ def _order(req: PlanRequest, start: StartPoint) -> _Ordered | None:
     timer = RouteTimer(req.query, start.xy, req.t0_s + start.moves_s, req.speed_mps, req.final_xy, world=req.world,
                        vis=req.vis, track_ids=ids, reach_tolerance_m=req.reach_tolerance_m,
                        spare_time_s=req.order.spare_time_s, traffic=req.traffic,
-                       hull_radius_m=req.world.settings.hull_radius_m)
+                       hull_radius_m=req.world.settings.hull_radius_m, start_waits=dict(req.start_waits))
     return _Ordered(order_with(timer, req.order, req.prefer_first), timer)
 
 
@@ -817,6 +853,31 @@ class _Prepared:
 
 
 def plan_mission(req: PlanRequest) -> MissionPlan:
+    """The plan (_plan_once); when its first leg meets a moving obstacle with no way round
+    (MissionPlan.first_leg_wait), planned again with that wait charged to its first target, up to
+    traffic.wait_replans times: the order then times that target as the boat will reach it, and
+    may serve another one first. When the next first target has to wait as long (within
+    traffic.wait_step_s) the obstacle is in the way whichever way the boat leaves: that is the
+    controller's to avoid, and the first plan is taken, timed without waits. Otherwise the last
+    plan is taken (unless it fails): its timing is the one the boat can keep."""
+    t0 = time.perf_counter()
+    plan = first = _plan_once(req)
+    replans = req.traffic.settings.wait_replans if req.traffic is not None else 0
+    for _ in range(replans):
+        if not plan.success or plan.first_leg_wait is None:
+            break
+        if any(abs(plan.first_leg_wait[1] - w) <= req.traffic.settings.wait_step_s for _, w in req.start_waits):
+            plan = first
+            break
+        req = dataclasses.replace(req, start_waits=(*req.start_waits, plan.first_leg_wait))
+        again = _plan_once(req)
+        if not again.success:
+            break
+        plan = again
+    return dataclasses.replace(plan, planning_time_s=time.perf_counter() - t0)
+
+
+def _plan_once(req: PlanRequest) -> MissionPlan:
     """See the module docstring. When the order with the time to spare skips a target, the targets
     are ordered again with spare_time_min_s, and when that still skips one, at the sprint speed
     (> speed_mps, the boat's top speed) without time to spare (_levels). The plan that collects

@@ -17,6 +17,16 @@ obstacle is coming along passes it on the side with room, or goes the other way 
 there is no way round (the boat or the meeting inside that reach, a passage the obstacle fills)
 the leg is kept and the controller keeps clear of the obstacle.
 
+A first leg that keeps its conflict (no way round) makes the boat wait, and the order did not
+know: ``Traffic.departure_wait`` is how much later the boat could leave along it at the plan's
+speed and meet no obstacle (``MissionPlan.first_leg_wait``, in the planner's log line). With
+``wait_replans`` > 0 (off by default: even on the mission bench, see the change log)
+``planner.plan_mission`` plans again with that wait charged to the first target
+(``ordering.RouteTimer.start_waits``), up to ``wait_replans`` times, so the order may serve another
+target while the obstacle clears the way. When the next first target has to wait as long, the
+obstacle is in the boat's way whichever way it leaves (one passing the boat now): that is the
+controller's, and the plan without waits is taken.
+
 Meetings are timed against the obstacles too (``Traffic.clear_at``, used by
 ``ordering.RouteTimer``): a floater's meeting place is *taken* while an obstacle comes within the
 same reach of it from ``meeting_s`` before the meeting to ``meeting_s`` after; the meeting then
@@ -63,6 +73,13 @@ class TrafficSettings:
     memory_s: float = field(default=3.0, metadata={
         "description": "an obstacle the lidar has not reported for this long is forgotten [s]",
         "lo": 0.0, "hi": 600.0})
+    wait_replans: int = field(default=0, metadata={
+        "description": "times a plan whose first leg meets a moving obstacle with no way round is made again "
+                       "with the wait for it charged to that first target (the order may then serve another "
+                       "target first); 0: off, the wait is only reported (off: 4 was even on the mission "
+                       "bench, 82 against 81 of 96, with a reef contact in 31 more runs)", "lo": 0, "hi": 10})
+    wait_step_s: float = field(default=0.5, metadata={
+        "description": "the wait for a leg with no way round is found in steps of this [s]", "lo": 0.01, "hi": 60.0})
     meeting_s: float = field(default=1.0, metadata={
         "description": "a meeting place is taken while an obstacle comes within reach of it from this long before "
                        "the meeting to this long after: the meeting waits until the floater is clear [s]",
@@ -72,8 +89,12 @@ class TrafficSettings:
         for name in ("horizon_s", "margin_m", "growth_mps", "sweep_s", "max_detour_s", "memory_s", "meeting_s"):
             v = getattr(self, name)
             check(math.isfinite(v) and v >= 0.0, name, f"must be finite and >= 0, got {v}")
-        check(math.isfinite(self.step_s) and self.step_s > 0.0, "step_s", f"must be finite and > 0, got {self.step_s}")
-        check(0 <= self.max_repairs <= 10, "max_repairs", f"must be in [0, 10], got {self.max_repairs}")
+        for name in ("step_s", "wait_step_s"):
+            v = getattr(self, name)
+            check(math.isfinite(v) and v > 0.0, name, f"must be finite and > 0, got {v}")
+        for name in ("max_repairs", "wait_replans"):
+            v = getattr(self, name)
+            check(0 <= v <= 10, name, f"must be in [0, 10], got {v}")
 
 
 @dataclass(frozen=True)
@@ -183,6 +204,18 @@ class Traffic:
         obs, _ = self.positions(t[k:k + 1])
         return Conflict(self.tracks[m].id, float(t[k]), boat[k].copy(), obs[0, m].copy(), float(self._r[m]),
                         self.tracks[m].velocity_mps)
+
+    def departure_wait(self, path, t_depart_s: float, speed_mps: float, hull_radius_m: float) -> float:
+        """How long the boat waits before it drives path at speed_mps and meets no obstacle: the
+        least multiple of wait_step_s (0 when it meets none leaving at t_depart_s). Beyond the
+        horizon nothing is predicted, so the wait ends there at the latest [s]."""
+        step = self.settings.wait_step_s
+        last = max(float(self._seen.max()) + self.settings.horizon_s - t_depart_s, 0.0) if len(self) else 0.0
+        n = int(math.ceil(last / step)) + 1
+        for k in range(n + 1):
+            if self.first_conflict(path, t_depart_s + k * step, speed_mps, hull_radius_m) is None:
+                return k * step
+        return n * step
 
 
 def conflict_region(conflict: Conflict, sweep_s: float, reach_m: float, clearance_m: float,
