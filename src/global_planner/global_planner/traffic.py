@@ -77,7 +77,8 @@ class TrafficSettings:
         "description": "times a plan whose first leg meets a moving obstacle with no way round is made again "
                        "with the wait for it charged to that first target (the order may then serve another "
                        "target first); 0: off, the wait is only reported (off: 4 was even on the mission "
-                       "bench, 82 against 81 of 96, with a reef contact in 31 more runs)", "lo": 0, "hi": 10})
+                       "bench, 137 against 136 of 160, with a reef contact and a boat stuck at a reef "
+                       "corner; see the change log)", "lo": 0, "hi": 10})
     wait_step_s: float = field(default=0.5, metadata={
         "description": "the wait for a leg with no way round is found in steps of this [s]", "lo": 0.01, "hi": 60.0})
     meeting_s: float = field(default=1.0, metadata={
