@@ -1,10 +1,38 @@
 """The Jazzy main() shape, shared by every node module."""
 from __future__ import annotations
 
+import signal
+import threading
 from typing import Callable
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
+
+_STOPPING = threading.Event()
+"""Set by the first SIGINT (Ctrl-C, or ``ros2 launch`` stopping the node)."""
+
+
+def _note_sigint() -> None:
+    """Make SIGINT set ``_STOPPING`` before it raises KeyboardInterrupt as before.
+
+    Installed before ``rclpy.init``: rclpy's own handler chains to it. The KeyboardInterrupt can
+    land inside rclpy's C++ take, in the message's Python conversion; pybind11 then reports it as
+    ``RuntimeError: Unable to convert call argument '0' ...`` while rclpy's deferred thread has not
+    yet shut the context down, so ``rclpy.ok()`` alone cannot tell that race from a real error."""
+    previous = signal.getsignal(signal.SIGINT)
+
+    def handler(signum, frame):
+        _STOPPING.set()
+        if callable(previous):
+            previous(signum, frame)
+        else:
+            raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, handler)
+
+
+def _stopping() -> bool:
+    return _STOPPING.is_set() or not rclpy.ok()
 
 
 def run_node(factory: Callable[[], "rclpy.node.Node"], args=None, *,
@@ -13,6 +41,8 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], args=None, *,
 
     ``executor_factory`` (e.g. ``lambda: MultiThreadedExecutor(num_threads=4)``) spins the node in
     that executor instead of the default single-threaded one (for service callbacks that wait)."""
+    if threading.current_thread() is threading.main_thread():
+        _note_sigint()
     rclpy.init(args=args)
     node = None
     executor = None
@@ -27,10 +57,10 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], args=None, *,
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
-        if rclpy.ok():
+        if not _stopping():
             raise
-        # a take racing Ctrl-C's context shutdown ("Unable to convert call argument"): the node
-        # was being stopped anyway, so it ends as cleanly as after KeyboardInterrupt
+        # Ctrl-C landing in a take ("Unable to convert call argument", see _note_sigint): the
+        # node was being stopped anyway, so it ends as cleanly as after KeyboardInterrupt
     finally:
         if executor is not None:
             executor.shutdown()
@@ -38,7 +68,7 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], args=None, *,
             try:
                 node.destroy_node()
             except RuntimeError:
-                if rclpy.ok():
+                if not _stopping():
                     raise
                 # the same race in the teardown after Ctrl-C's context shutdown (the recorder's bag
                 # is closed before its entities go): nothing is left to clean up
