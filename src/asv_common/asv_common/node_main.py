@@ -20,13 +20,12 @@ def _note_sigint() -> None:
     ``RuntimeError: Unable to convert call argument '0' ...`` while rclpy's deferred thread has not
     yet shut the context down, so ``rclpy.ok()`` alone cannot tell that race from a real error."""
     previous = signal.getsignal(signal.SIGINT)
+    if not callable(previous):
+        return      # SIGINT ignored or default: no KeyboardInterrupt can land in a take
 
     def handler(signum, frame):
         _STOPPING.set()
-        if callable(previous):
-            previous(signum, frame)
-        else:
-            raise KeyboardInterrupt
+        previous(signum, frame)
 
     signal.signal(signal.SIGINT, handler)
 
