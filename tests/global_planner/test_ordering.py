@@ -128,7 +128,7 @@ def test_a_floater_with_no_time_to_spare_in_any_order_is_skipped_with_the_reason
                          settings=OrderSettings(spare_time_s=0.0), track_ids=[1]).visits
 
 
-@pytest.mark.parametrize("name", ["spare_time_s", "spare_time_min_s", "keep_radius_m"])
+@pytest.mark.parametrize("name", ["spare_time_s", "spare_time_min_s", "keep_radius_m", "narrow_margin_m"])
 @pytest.mark.parametrize("bad", [-1.0, math.nan, math.inf])
 def test_order_settings_reject_a_bad_spare_time_or_keep_radius(name, bad):
     with pytest.raises(ValueError, match=name):

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -580,3 +581,85 @@ def test_a_leg_never_ends_longer_than_the_refine_bound(world, vis):
         else:
             assert leg.length_m == raw.length_m
     assert replaced >= 1            # the bound did replace some
+
+
+# --- a narrower margin for a target the full one shuts out (order.narrow_margin_m) -----------------
+def strip_world() -> CollisionWorld:
+    """A 10 m square with a reef 4 m long whose top is 1.5 m below the north bank: the strip between
+    them is closed at the full clearance (0.75 m each side), 0.7 m wide at the narrow one (0.40 m)."""
+    from shapely.geometry import box
+    return CollisionWorld(box(0, 0, 10, 10), [box(2.0, 6.0, 6.0, 8.5)])
+
+
+def in_the_strip(t_end: float = 121.0) -> PredictionQuery:
+    t = np.arange(0.0, t_end, 1.0)
+    return PredictionQuery([TrackPrediction(1, t, np.tile([4.0, 9.25], (len(t), 1)), np.tile(np.eye(2) * 0.01, (len(t), 1, 1))),
+                            TrackPrediction(2, t, np.tile([8.0, 3.0], (len(t), 1)), np.tile(np.eye(2) * 0.01, (len(t), 1, 1)))])
+
+
+def strip_request(**order) -> PlanRequest:
+    order = {"narrow_replan": True, **order}
+    w = strip_world()
+    return PlanRequest(w, (1.0, 1.0), 0.0, (9.0, 1.0), in_the_strip(), RRT, SPEED, vis=VisibilityGraph(w),
+                       reach_tolerance_m=catch_reach_m(0.35, 0.5, 0.3), order=OrderSettings(**order))
+
+
+def test_a_floater_in_a_strip_the_full_margin_closes_is_planned_through_it_with_the_narrow_margin():
+    for off in ({"narrow_replan": False}, {"narrow_margin_m": 0.5}):   # switched off, or at the collision margin
+        full = plan_mission(strip_request(**off))
+        assert full.success and not full.narrowed
+        st = {t.track_id: t for t in full.targets}
+        assert st[2].status == STATUS_PLANNED and st[1].status == STATUS_SKIPPED
+    assert not OrderSettings().narrow_replan                          # off by default
+    plan = plan_mission(strip_request())
+    assert plan.success and plan.narrowed and plan.planned_count == 2
+    narrow = strip_world().narrowed(0.15)
+    assert_path_clear(narrow, plan.path, (1.0, 1.0), (9.0, 1.0), clearance=narrow.clearance_m)
+    (catch,) = [t for t in plan.targets if t.track_id == 1]
+    assert np.hypot(*(catch.xy - (4.0, 9.25))) <= catch_reach_m(0.35, 0.15, 0.3) + 1e-9
+    # it goes through the strip: the full margin's check refuses that path
+    assert not strip_world().path_is_free(plan.path).ok
+
+
+def test_the_narrow_margin_keeps_the_catch_as_far_from_a_straight_bank_as_the_full_one():
+    # a floater 0.15 m from the east bank, nothing in the way: the full margin's catch reach
+    # (0.55 m to free water 0.75 m from the bank) does not reach it, and neither does the narrow
+    # one (0.20 m to free water 0.40 m from the bank): the same point of the bank is the limit
+    from shapely.geometry import box
+    w = CollisionWorld(box(0, 0, 10, 10), [])
+    t = np.arange(0.0, 121.0, 1.0)
+    q = PredictionQuery([TrackPrediction(1, t, np.tile([9.85, 5.0], (len(t), 1)), np.tile(np.eye(2) * 0.01, (len(t), 1, 1)))])
+    plan = plan_mission(PlanRequest(w, (5.0, 5.0), 0.0, (5.0, 1.0), q, RRT, SPEED, vis=VisibilityGraph(w),
+                                    reach_tolerance_m=catch_reach_m(0.35, 0.5, 0.3),
+                                    order=OrderSettings(narrow_replan=True)))
+    assert plan.success and not plan.narrowed and plan.planned_count == 0
+
+
+def test_a_plan_that_skips_nothing_is_the_same_with_the_narrow_margin_on_or_off(world, vis):
+    req = PlanRequest(world, PAPER.start_xy, 0.0, PAPER.final_target, drifting_floaters(), RRT, SPEED, vis=vis,
+                      reach_tolerance_m=0.55, order=OrderSettings(narrow_replan=True))
+    on = plan_mission(req)
+    assert on.success and on.planned_count == len(on.targets) and not on.narrowed
+    assert _same_plan(on, plan_mission(dataclasses.replace(req, order=OrderSettings())))
+
+
+def test_a_narrow_margin_that_collects_no_more_leaves_the_full_margin_plan():
+    from shapely.geometry import box
+    ring = box(3, 3, 7, 7).difference(box(4.0, 4.0, 6.0, 6.0))          # a lagoon with no way in
+    w = CollisionWorld(box(0, 0, 10, 10), [ring])
+    q = PredictionQuery.static({1: (5.0, 5.0), 2: (1.5, 8.5)}, 0.0)
+    plan = plan_mission(PlanRequest(w, (1.0, 1.0), 0.0, (9.0, 9.0), q, RRT, SPEED, vis=VisibilityGraph(w),
+                                    order=OrderSettings(narrow_replan=True)))
+    assert plan.success and not plan.narrowed
+    assert_path_clear(w, plan.path, (1.0, 1.0), (9.0, 9.0))       # the full clearance
+
+
+def test_a_narrowed_world_is_made_once_per_margin_and_refuses_a_wider_or_bad_one():
+    w = strip_world()
+    n = w.narrowed(0.15)
+    assert n is w.narrowed(0.15) and n.settings.safety_margin_m == 0.15 and n.reefs == w.reefs
+    assert w.narrowed(w.settings.safety_margin_m) is w
+    assert n.point_free((4.0, 9.25)) and not w.point_free((4.0, 9.25))
+    for bad in (-0.1, 0.6, math.nan):
+        with pytest.raises(ValueError, match="safety_margin_m"):
+            w.narrowed(bad)

@@ -25,6 +25,7 @@ true distances to the raw reefs.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Iterable, Sequence
@@ -182,6 +183,18 @@ class CollisionWorld:
         self._near_groups: dict[tuple[float, int], tuple[int, ...]] = {}
         self._boundaries = np.array([shp.boundary for shp in self._shapes])
         self._usable_regions: dict[float, BaseGeometry] = {}
+
+    def narrowed(self, safety_margin_m: float) -> "CollisionWorld":
+        """This world with a smaller safety margin (the same reefs, boundary and hull), made once
+        per margin and kept. A strip narrower than twice the full clearance is free water here."""
+        m = float(safety_margin_m)
+        check(math.isfinite(m) and 0.0 <= m <= self.settings.safety_margin_m, "safety_margin_m",
+              f"must be in [0, {self.settings.safety_margin_m}] (this world's margin), got {safety_margin_m}")
+        cache = self.__dict__.setdefault("_narrowed", {})
+        if m not in cache:
+            cache[m] = self if m == self.settings.safety_margin_m else CollisionWorld(
+                self.boundary, self.reefs, dataclasses.replace(self.settings, safety_margin_m=m), names=self.names)
+        return cache[m]
 
     def with_obstacles(self, polygons, names: Sequence[str]) -> "CollisionWorld":
         """This world with more obstacles (polygons, map ENU [m]) under the given names."""

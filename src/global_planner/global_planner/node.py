@@ -351,6 +351,8 @@ class GlobalPlannerNode(LockstepNode):
             f"{len(plan.targets) - n_planned} skipped, {plan.length_m:.1f} m, eta {plan.eta_final_s:.1f} s, "
             f"{plan.iterations} iterations, {plan.node_count} nodes, planned in {plan.planning_time_s:.3f} s"
             + (" (intercepts timed at full speed: the cruise-speed plan skipped more)" if plan.sprinted else "")
+            + (f" (safety margin {self._order_binding.settings.narrow_margin_m:g} m: the full one skipped more)"
+               if plan.narrowed else "")
             + (f"; starts {plan.lead_time_s:.1f} s ahead on the boat's track" if plan.lead_time_s > 0.0 else "")
             + (f"; {plan.traffic_repairs} leg(s) round moving obstacles" if plan.traffic_repairs else "")
             + (f"; {plan.traffic_conflicts} leg(s) meet a moving obstacle (no way round)" if plan.traffic_conflicts else "")

@@ -83,6 +83,15 @@ class OrderSettings:
                        "clearance) this much longer than the boat takes to get there at the cruise speed is sent "
                        "with its time as not_before (CleaningTarget): the controller holds back to arrive then "
                        "instead of waiting at the place [s]", "lo": 0.0, "hi": 3600.0})
+    narrow_replan: bool = field(default=False, metadata={
+        "description": "when a plan still skips a target, the targets are planned again with narrow_margin_m as "
+                       "the safety margin from reefs and banks, and that plan is taken when it collects more "
+                       "(global_planner.planner): a floater in a strip narrower than twice the full clearance is "
+                       "reached through it. Off: even on the mission bench, and the boat can stall in the strip "
+                       "(docs/CHANGELOG.md)"})
+    narrow_margin_m: float = field(default=0.15, metadata={
+        "description": "the safety margin of narrow_replan's plan (the controller keeps its own contact margin); "
+                       "at or above the collision safety margin there is no such plan [m]", "lo": 0.0, "hi": 50.0})
 
     def __post_init__(self) -> None:
         check(0 <= self.exact_max_targets <= 12, "exact_max_targets", "must be in [0, 12] (2^n states)")
@@ -97,6 +106,8 @@ class OrderSettings:
               f"must be finite and >= 0, got {self.spare_time_min_s} (at or above spare_time_s it is not used)")
         check(math.isfinite(self.hold_back_min_s) and self.hold_back_min_s >= 0.0, "hold_back_min_s",
               f"must be finite and >= 0, got {self.hold_back_min_s}")
+        check(math.isfinite(self.narrow_margin_m) and self.narrow_margin_m >= 0.0, "narrow_margin_m",
+              f"must be finite and >= 0, got {self.narrow_margin_m}")
 
 
 @dataclass(frozen=True)

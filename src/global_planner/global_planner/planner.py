@@ -51,6 +51,12 @@
    and no time to spare; the one that collects the most is taken, the most careful of those that
    collect as many (the sprint is the last resort for a floater about to leave). Legs are
    planned only where they can change that choice (see plan_mission).
+6. A narrower margin (``order.narrow_replan``, off by default: even on the mission bench, see the
+   change log): when that plan still skips a target, the same request is planned again with
+   ``order.narrow_margin_m`` as the safety margin from reefs and banks (``PlanRequest.narrowed``;
+   the catch reach shrinks by the margin given up), and that plan is taken when it collects more
+   (``narrowed``). A floater in a strip narrower than twice the full clearance (between a reef and
+   the bank) is then reached through the strip; the controller keeps its own contact margin.
 
 The same request gives the same plan (the RRT is seeded, no decision depends on the clock);
 ``planning_time_s`` only reports the wall time.
@@ -103,6 +109,7 @@ class MissionPlan:
     start_escaped: bool = False
     legs: tuple[RrtResult, ...] = ()
     sprinted: bool = False           # intercepts timed at the sprint speed (plan_mission)
+    narrowed: bool = False           # planned with order.narrow_margin_m (the full margin skipped more)
     lead_time_s: float = 0.0         # the planned path starts where the boat is this much later [s]
     traffic_repairs: int = 0         # legs made again round moving obstacles they would meet (traffic module)
     traffic_conflicts: int = 0       # legs that still meet one (no way round within traffic.max_detour_s)
@@ -236,6 +243,17 @@ class PlanRequest:
         if o.spare_time_min_s >= o.spare_time_s:
             return None
         return dataclasses.replace(self, order=dataclasses.replace(o, spare_time_s=o.spare_time_min_s))
+
+    def narrowed(self) -> "PlanRequest | None":
+        """The request in the world with order.narrow_margin_m as its safety margin (None when
+        order.narrow_replan is off or that margin is not smaller than the world's). The catch reach shrinks by the margin given up, so a floater
+        beside a straight bank is caught as close to it as before; only strips and gaps open."""
+        full, m = self.world.settings.safety_margin_m, self.order.narrow_margin_m
+        if not self.order.narrow_replan or m >= full:
+            return None
+        world = self.world.narrowed(m)
+        return dataclasses.replace(self, world=world, vis=None if self.vis is None else _visibility(world),
+                                   reach_tolerance_m=max(0.0, self.reach_tolerance_m - (full - m)))
 
     def sprinting(self) -> "PlanRequest":
         """The sprint request: intercepts timed at the top speed, no time to spare asked for."""
@@ -877,7 +895,28 @@ def plan_mission(req: PlanRequest) -> MissionPlan:
     return dataclasses.replace(plan, planning_time_s=time.perf_counter() - t0)
 
 
+def _visibility(world: CollisionWorld) -> VisibilityGraph:
+    """The visibility graph of a world, made on first use and kept with it."""
+    vis = world.__dict__.get("_visibility")
+    if vis is None:
+        vis = world.__dict__["_visibility"] = VisibilityGraph(world)
+    return vis
+
+
 def _plan_once(req: PlanRequest) -> MissionPlan:
+    """The plan of _plan_levels; when it skips a target, the plan of the same request with the
+    narrow safety margin (PlanRequest.narrowed) when that one collects more (``narrowed``)."""
+    plan = _plan_levels(req)
+    narrow = req.narrowed()
+    if narrow is None or not plan.success or plan.planned_count == len(plan.targets):
+        return plan
+    again = _plan_levels(narrow)
+    if again.success and again.planned_count > plan.planned_count:
+        return dataclasses.replace(again, narrowed=True)
+    return plan
+
+
+def _plan_levels(req: PlanRequest) -> MissionPlan:
     """See the module docstring. When the order with the time to spare skips a target, the targets
     are ordered again with spare_time_min_s, and when that still skips one, at the sprint speed
     (> speed_mps, the boat's top speed) without time to spare (_levels). The plan that collects
