@@ -246,8 +246,9 @@ class PlanRequest:
 
     def narrowed(self) -> "PlanRequest | None":
         """The request in the world with order.narrow_margin_m as its safety margin (None when
-        order.narrow_replan is off or that margin is not smaller than the world's). The catch reach shrinks by the margin given up, so a floater
-        beside a straight bank is caught as close to it as before; only strips and gaps open."""
+        order.narrow_replan is off or that margin is not smaller than the world's). The catch reach
+        shrinks by the margin given up, so a floater beside a straight bank is caught as close to it
+        as before; only strips and gaps open."""
         full, m = self.world.settings.safety_margin_m, self.order.narrow_margin_m
         if not self.order.narrow_replan or m >= full:
             return None
