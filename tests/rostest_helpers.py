@@ -31,10 +31,13 @@ class NodeProcess:
 
     def __init__(self, module: str, domain_id: int, *, params: dict | None = None,
                  params_file: str | Path | None = None, name: str | None = None,
-                 log_dir: Path | None = None, extra_args: list[str] | None = None) -> None:
+                 log_dir: Path | None = None, extra_args: list[str] | None = None,
+                 remaps: dict[str, str] | None = None) -> None:
         cmd = [sys.executable, "-m", module, *(extra_args or []), "--ros-args"]
         if name:
             cmd += ["-r", f"__node:={name}"]
+        for src, dst in (remaps or {}).items():
+            cmd += ["-r", f"{src}:={dst}"]
         if params_file:
             cmd += ["--params-file", str(params_file)]
         for k, v in (params or {}).items():

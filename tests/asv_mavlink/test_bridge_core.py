@@ -416,3 +416,43 @@ def test_link_diagnostic_levels(state, level, words):
     assert v["commands_sent"] == "7" and v["reconnects"] == "1" and v["mode"] == state.mode
     assert v["armed"] == str(state.armed and state.connected).lower()
     assert v["heartbeat_age_s"] == ("-" if state.heartbeat_age_s == float("inf") else f"{state.heartbeat_age_s:.2f}")
+
+
+# --- the GCS heartbeat before the node clock runs -----------------------------------------------
+@pytest.mark.parametrize("rate_hz, period_s", [(50.0, 1.0), (5.0, 1.0), (20.0, 0.5), (2.0, 2.0)])
+def test_the_vehicle_clock_paces_the_heartbeat_until_the_timer_runs(rate_hz, period_s):
+    """Messages every 1/rate_hz of the vehicle's clock, with jitter: a HEARTBEAT about once a
+    period, never two within one, never a gap of more than a period and a message."""
+    hb = bc.VehicleClockHeartbeat()
+    rng = np.random.default_rng(int(rate_hz * 10 + period_s))
+    t = np.cumsum(rng.uniform(0.5, 1.5, int(60.0 * rate_hz)) / rate_hz)
+    sent = np.array([ti for ti in t if hb.due(float(ti), period_s)])
+    gaps = np.diff(sent)
+    assert sent[0] == t[0]                                    # the first message already counts
+    assert gaps.min() >= period_s and gaps.max() <= period_s + 1.5 / rate_hz + 1e-9
+    span_s = t[-1] - t[0]
+    assert span_s / (period_s + 1.5 / rate_hz) <= len(sent) - 1 <= span_s / period_s
+
+
+def test_a_rebooted_vehicle_gets_a_heartbeat_at_once():
+    hb = bc.VehicleClockHeartbeat()
+    assert hb.due(40.0, 1.0) and not hb.due(40.5, 1.0)
+    assert hb.due(0.2, 1.0)                                  # its clock went back
+    assert not hb.due(0.9, 1.0) and hb.due(1.2, 1.0)
+
+
+def test_the_timer_alone_sends_heartbeats_once_it_ran():
+    """After the node clock's timer ran, its silence is a stalled executor: the vehicle's clock
+    no longer stands in for it."""
+    hb = bc.VehicleClockHeartbeat()
+    assert hb.due(1.0, 1.0)
+    hb.hand_over()
+    assert not any(hb.due(1.0 + k * 0.5, 1.0) for k in range(1, 40))
+    assert not hb.due(0.0, 1.0)                              # nor after a reboot
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_a_bad_vehicle_clock_sends_nothing(bad):
+    hb = bc.VehicleClockHeartbeat()
+    assert not hb.due(bad, 1.0)
+    assert hb.due(3.0, 1.0) and not hb.due(bad, 1.0) and not hb.due(3.5, 1.0)

@@ -310,6 +310,26 @@ def test_ground_station_check_against_run_all_asv_sim(domain_id, tmp_path):
                 proc.communicate()
 
 
+def failsafe_watcher(port: int):
+    """A second client (sysid 254, not SYSID_MYGCS: it does not keep the failsafe off itself) that
+    collects what the vehicle sends; look() keeps it from being idle and drains it into msgs."""
+    watcher = connect(port, sysid=254)
+    msgs: list = []
+
+    def look():
+        watcher.mav.heartbeat_send(A.MAV_TYPE_GCS, A.MAV_AUTOPILOT_INVALID, 0, 0, 0)   # not idle
+        drain(watcher, msgs)
+    return watcher, msgs, look
+
+
+def assert_guided_without_failsafe(msgs: list, sim) -> None:
+    """Every vehicle heartbeat said GUIDED; no failsafe in its STATUSTEXTs or the sim's log."""
+    beats = [m for m in msgs if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1]
+    assert beats and {m.custom_mode for m in beats} == {GUIDED}
+    assert not any(m.get_type() == "STATUSTEXT" and "Failsafe" in m.text for m in msgs)
+    assert "GCS Failsafe" not in sim.log()
+
+
 @pytest.mark.integration
 def test_the_bridge_keeps_the_gcs_failsafe_off_at_rtf_20(ros, tmp_path):
     """The GCS failsafe counts sim seconds (FS_GCS_TIMEOUT 5 + FS_TIMEOUT 1.5); the bridge's
@@ -323,12 +343,7 @@ def test_the_bridge_keeps_the_gcs_failsafe_off_at_rtf_20(ros, tmp_path):
     probe = Probe(ros)
     ros.wait_for(lambda: probe.state is not None and probe.state.armed and probe.state.mode == "GUIDED", 90.0,
                  "auto GUIDED + armed")
-    watcher = connect(port, sysid=254)            # not SYSID_MYGCS: it does not keep the failsafe off itself
-    msgs: list = []
-
-    def look():
-        watcher.mav.heartbeat_send(A.MAV_TYPE_GCS, A.MAV_AUTOPILOT_INVALID, 0, 0, 0)   # not idle
-        drain(watcher, msgs)
+    watcher, msgs, look = failsafe_watcher(port)
     try:
         ros.wait_for(lambda: look() or any(m.get_type() == "LOCAL_POSITION_NED" for m in msgs),
                      30.0, "telemetry")
@@ -339,10 +354,49 @@ def test_the_bridge_keeps_the_gcs_failsafe_off_at_rtf_20(ros, tmp_path):
             lp = [m for m in msgs if m.get_type() == "LOCAL_POSITION_NED"]
             return lp[-1].time_boot_ms - t0 > 60_000
         ros.wait_for(sixty_sim_seconds, 60.0, "60 sim s")
-        beats = [m for m in msgs if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1]
-        assert beats and {m.custom_mode for m in beats} == {GUIDED}
-        assert not any(m.get_type() == "STATUSTEXT" and "Failsafe" in m.text for m in msgs)
-        assert "GCS Failsafe" not in sim.log()
+        assert_guided_without_failsafe(msgs, sim)
+    finally:
+        watcher.close()
+
+
+@pytest.mark.integration
+def test_the_gcs_failsafe_stays_off_while_the_bridge_waits_for_its_clock(ros, tmp_path):
+    """With use_sim_time the bridge's clock stands at zero until its first /clock, which can come
+    later than the 6.5 sim s the failsafe allows (0.33 s of wall time at rtf 20). Here its /clock
+    is withheld for 20 sim s after the boat is armed in GUIDED, then relayed: no failsafe in
+    either part, and the boat stays in GUIDED."""
+    from rosgraph_msgs.msg import Clock as ClockMsg
+    from asv_common import qos as q
+    port = free_port()
+    sim = ros.start("asv_sim.sim_node", name="sim_node", log_dir=tmp_path,
+                    params={"scenario_path": str(SCENARIO), "rtf": 20.0, "mavlink_port": port})
+    ros.start("asv_mavlink.bridge_node", name="mavlink_bridge", params_file=CONFIG, log_dir=tmp_path,
+              params={"connection": f"tcp:127.0.0.1:{port}", "auto_arm": True, "use_sim_time": True},
+              remaps={"/clock": "/clock_withheld"})
+    probe = Probe(ros)
+    relay = {"on": False}
+    late_clock = ros.node.create_publisher(ClockMsg, "/clock_withheld", q.CLOCK)
+    ros.node.create_subscription(ClockMsg, "/clock", lambda m: relay["on"] and late_clock.publish(m), q.CLOCK)
+    ros.wait_for(lambda: probe.state is not None and probe.state.armed and probe.state.mode == "GUIDED", 90.0,
+                 "auto GUIDED + armed with no clock")
+    watcher, msgs, look = failsafe_watcher(port)
+
+    def sim_s(since_ms: int, span_s: float):
+        def passed():
+            look()
+            lp = [m for m in msgs if m.get_type() == "LOCAL_POSITION_NED"]
+            return bool(lp) and lp[-1].time_boot_ms - since_ms > span_s * 1000.0
+        return passed
+    try:
+        ros.wait_for(lambda: look() or any(m.get_type() == "LOCAL_POSITION_NED" for m in msgs), 30.0, "telemetry")
+        t0 = next(m for m in msgs if m.get_type() == "LOCAL_POSITION_NED").time_boot_ms
+        ros.wait_for(sim_s(t0, 20.0), 60.0, "20 sim s without a clock")
+        assert probe.odom is None                 # the bridge's clock had not started
+        relay["on"] = True
+        ros.wait_for(lambda: look() or probe.odom is not None, 30.0, "odometry once the clock runs")
+        t1 = [m for m in msgs if m.get_type() == "LOCAL_POSITION_NED"][-1].time_boot_ms
+        ros.wait_for(sim_s(t1, 20.0), 60.0, "20 sim s on the clock")
+        assert_guided_without_failsafe(msgs, sim)
     finally:
         watcher.close()
 

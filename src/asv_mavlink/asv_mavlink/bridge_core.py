@@ -577,6 +577,37 @@ class Backoff:
         self._next = self.min_s
 
 
+class VehicleClockHeartbeat:
+    """The GCS heartbeat until the node clock runs, paced by the vehicle's clock.
+
+    The vehicle's GCS failsafe counts its own clock (``time_boot_ms``: sim seconds in a sim, at any
+    rtf), and it starts counting at the first GCS HEARTBEAT, which the bridge sends on connect.
+    The heartbeat timer runs on the node clock; with use_sim_time that stands at zero until the
+    first /clock arrives, which can take longer than FS_GCS_TIMEOUT + FS_TIMEOUT of a fast sim
+    (6.5 sim s are 0.33 s of wall time at rtf 20). Until the timer's first call a HEARTBEAT is
+    due whenever the vehicle's clock moved a period on (or back: a rebooted vehicle) since the
+    last one; from that call on the timer alone sends them, so that its silence (a stalled
+    executor) is the failsafe's to see. Not thread-safe: the caller serialises access."""
+
+    def __init__(self) -> None:
+        self.handed_over = False
+        self._sent_vehicle_s: float | None = None   # the vehicle's clock at the last heartbeat
+
+    def due(self, vehicle_s: float, period_s: float) -> bool:
+        """A message with the vehicle's clock at vehicle_s arrived: send a HEARTBEAT now?"""
+        if self.handed_over or not math.isfinite(vehicle_s):
+            return False
+        last = self._sent_vehicle_s
+        if last is not None and last <= vehicle_s < last + period_s:
+            return False
+        self._sent_vehicle_s = vehicle_s
+        return True
+
+    def hand_over(self) -> None:
+        """The node clock's heartbeat timer ran: it keeps the failsafe off from now on."""
+        self.handed_over = True
+
+
 # --- stream requests ----------------------------------------------------------------------------
 def message_interval_requests(settings: BridgeSettings) -> list[tuple[int, float]]:
     """(message id, interval [us]) pairs for MAV_CMD_SET_MESSAGE_INTERVAL."""

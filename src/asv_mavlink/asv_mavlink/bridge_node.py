@@ -12,8 +12,10 @@ Threads: one MAVLink reader thread (owns the connection: opens, reads, closes an
 back-off); timers on a steady (wall) clock for sending commands, the state and the supervisor
 (auto GUIDED+arm, stream re-requests); the GCS heartbeat on the node clock (sim time with
 use_sim_time), because the vehicle's GCS failsafe counts sim seconds: at rtf 20 a wall-clock
-heartbeat would be 20 sim seconds apart. Stamps use the node clock; link timeouts use wall time,
-so the link works with or without /clock.
+heartbeat would be 20 sim seconds apart. Until that timer first runs (no /clock yet), the vehicle's
+own clock paces the heartbeat (bridge_core.VehicleClockHeartbeat), so a late /clock cannot trip
+the failsafe that the connect HEARTBEAT armed. Stamps use the node clock; link timeouts use wall
+time, so the link works with or without /clock.
 
 Signing (``mavlink_key_file``): every frame sent is signed with the key and frames from the link
 not signed with it are dropped. auto_arm engages GUIDED + arm once per mission start (the node's
@@ -139,6 +141,7 @@ class MavlinkBridgeNode(LockstepNode):
         self._rejects = RejectCounter(self.get_logger(), NODE_NAME)
         self._hb_sent_s: float | None = None       # node clock of the last GCS heartbeat timer call
         self._hb_sent_mono = time.monotonic()
+        self._hb_before_clock = bc.VehicleClockHeartbeat()   # real time, until the timer's first call
 
         self._odom_pub = self.create_publisher(Odometry, "asv/odom", qos.STATE)
         self._state_pub = self.create_publisher(VehicleState, "asv/state", qos.STATE)
@@ -386,6 +389,7 @@ class MavlinkBridgeNode(LockstepNode):
         with self._lock:
             if not self._link.is_from_vehicle(sysid):
                 return False
+        self._heartbeat_before_clock(msg)
         if mtype in ("ATTITUDE", "LOCAL_POSITION_NED"):
             with self._lock:
                 if mtype == "ATTITUDE":
@@ -482,7 +486,20 @@ class MavlinkBridgeNode(LockstepNode):
     def _heartbeat(self, mav) -> None:
         mav.heartbeat_send(bc.MAV_TYPE_GCS, bc.MAV_AUTOPILOT_INVALID, 0, 0, bc.MAV_STATE_ACTIVE)
 
+    def _heartbeat_before_clock(self, msg) -> None:
+        """Real time: until the node clock's heartbeat timer first runs, the vehicle's clock (the
+        time_boot_ms of what it sends) paces the GCS heartbeat (bridge_core.VehicleClockHeartbeat)."""
+        boot_ms = getattr(msg, "time_boot_ms", None)
+        if self.lockstep or boot_ms is None:
+            return
+        with self._lock:
+            due = self._hb_before_clock.due(boot_ms * 1e-3, 1.0 / self._settings.gcs_heartbeat_hz)
+        if due:
+            self._write("HEARTBEAT", self._heartbeat)
+
     def _send_gcs_heartbeat(self) -> None:
+        with self._lock:
+            self._hb_before_clock.hand_over()
         self._hb_sent_s = self.get_clock().now().nanoseconds * 1e-9
         self._hb_sent_mono = time.monotonic()
         self._write("HEARTBEAT", self._heartbeat)
