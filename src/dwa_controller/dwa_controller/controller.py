@@ -7,8 +7,9 @@ One :meth:`LocalController.step` is one control cycle. The node, the closed-loop
     bin-sensor events, the time)
       -> stale-input guard: zero command without fresh odometry (or with a rejected one), without a
          plan (or with one older than ``plan_timeout_s``), without a water map (``require_map``)
-      -> segment manager (segments.py): which key node, which local goal; segments done ask the
-         planner for a new plan (never rate limited)
+      -> segment manager (segments.py): which key node, which local goal (seen past reefs and, with
+         segments.sight_traffic (off), past the moving obstacles in time: traffic_sight.py); segments
+         done ask the planner for a new plan (never rate limited)
       -> final target reached: hold (zero command) unless a moving obstacle is predicted closer
          than ``hold_evade_margin_m`` to the holding boat (then the DWA moves it)
       -> a recovery manoeuvre running (progress.py): its command
@@ -48,6 +49,7 @@ from .give_way import Conflict, GiveWaySettings, GiveWayTimer, give_way
 from .progress import OscillationChecker, ProgressChecker, ProgressSettings, Recovery, stale_reason
 from .segments import CollectedEvent, PlanInput, SegmentManager, SegmentSettings, SegmentStatus, TrackInfo
 from .surge import SurgeEstimator
+from .traffic_sight import TrafficSight, TrafficSightSettings
 
 # replan request reasons (= asv_uav_msgs/ReplanRequest.REASON_*)
 REPLAN_STUCK, REPLAN_OSCILLATING, REPLAN_BLOCKED, REPLAN_SEGMENT_DONE = 0, 1, 2, 3
@@ -296,8 +298,8 @@ class LocalController:
             self._on_new_plan(inp.plan.value)
         odom = inp.odom
         xy = (odom.x, odom.y)
-        status = self._update_segments(inp, now, xy)
         obstacles = self._obstacles_now(inp.obstacles, now)
+        status = self._update_segments(inp, now, xy, obstacles)
         if status.finished and not self._hold_threatened(now, xy, obstacles):
             return self._stop(now, "final target reached", warn=False, status=status, mode=MODE_HOLDING,
                               new_plan=new_plan)
@@ -356,13 +358,12 @@ class LocalController:
         self._give_way.reset()
         self._hold_logged = False
 
-    def _update_segments(self, inp: ControllerInputs, now: float, xy) -> SegmentStatus:
+    def _update_segments(self, inp: ControllerInputs, now: float, xy,
+                         obstacles: ObstacleSet | None) -> SegmentStatus:
         tracks = self._fresh(inp.tracks, now, self.config.node.tracks_timeout_s)
         events = list(self._collected)
         self._collected.clear()
-        field_ = inp.distance_field
-        sight = None if field_ is None else field_.line_of_sight(self.config.segments.sight_clearance_m)
-        status = self.segments.update(xy, now, tracks, events, sight)
+        status = self.segments.update(xy, now, tracks, events, self._line_of_sight(inp.distance_field, obstacles))
         for d in status.done:
             what = "final target" if d.track_id is None else f"track {d.track_id}"
             self._event("info", f"segment {d.index} ({what}) done: {d.reason}")
@@ -370,6 +371,21 @@ class LocalController:
             self._progress.reset()
             self._oscillation.reset()
         return status
+
+    def _line_of_sight(self, field_: DistanceField | None, obstacles: ObstacleSet | None):
+        """The local goal's line of sight: clear of reefs and banks, and with segments.sight_traffic
+        of the moving obstacles for a boat at the DWA's top speed (traffic_sight.py); None without
+        a water map."""
+        seg = self.config.segments
+        if field_ is None:
+            return None
+        sight = field_.line_of_sight(seg.sight_clearance_m)
+        if not seg.sight_traffic or obstacles is None or len(obstacles) == 0 or self.config.dwa.max_speed_mps <= 0.0:
+            return sight
+        ts = TrafficSightSettings(speed_mps=self.config.dwa.max_speed_mps, margin_m=seg.sight_traffic_margin_m,
+                                  horizon_s=seg.sight_traffic_horizon_s, step_s=seg.sight_traffic_step_s,
+                                  hull_radius_m=self.config.dwa.hull_radius_m)
+        return TrafficSight(sight, ts, obstacles)
 
     def _hold_threatened(self, now: float, xy, obstacles: ObstacleSet | None) -> bool:
         """At the final target: is holding unsafe (a moving obstacle coming)?"""

@@ -110,7 +110,7 @@ def _course(s: GiveWaySettings, xy: np.ndarray, goal_xy: np.ndarray, t: np.ndarr
     return xy[None, :] + run[:, None] * (d / dist)[None, :]
 
 
-def _gaps(track: np.ndarray, obs_pos: np.ndarray, radius_m: np.ndarray, hull_radius_m: float) -> np.ndarray:
+def hull_gaps(track: np.ndarray, obs_pos: np.ndarray, radius_m: np.ndarray, hull_radius_m: float) -> np.ndarray:
     """(T, M) hull-to-disc distances of a boat track (T, 2) to obstacles at (T, M, 2)."""
     d = np.hypot(obs_pos[..., 0] - track[:, None, 0], obs_pos[..., 1] - track[:, None, 1])
     return d - (radius_m[None, :] + hull_radius_m)
@@ -132,14 +132,14 @@ def give_way(s: GiveWaySettings, xy, goal_xy, obstacles: ObstacleSet | None, hul
         return None
     t = _times(s)
     pos = obstacles.at(t)                                                  # (T, M, 2)
-    gaps = _gaps(_course(s, xy, goal, t), pos, obstacles.radius_m, hull_radius_m)
+    gaps = hull_gaps(_course(s, xy, goal, t), pos, obstacles.radius_m, hull_radius_m)
     gaps = np.where(moving[None, :], gaps, np.inf)
     blocking = gaps.min(axis=0) < s.margin_m                               # (M,)
     if not blocking.any():
         return None
     drift = np.zeros(2) if drift_mps is None else np.asarray(drift_mps, dtype=float).reshape(2)
     held = xy[None, :] + t[:, None] * drift[None, :]
-    wait_gaps = np.where(moving[None, :], _gaps(held, pos, obstacles.radius_m, hull_radius_m), np.inf)
+    wait_gaps = np.where(moving[None, :], hull_gaps(held, pos, obstacles.radius_m, hull_radius_m), np.inf)
     if wait_gaps.min() < s.wait_margin_m:
         return None                                                        # waiting is not safe: the DWA evades
     cand = np.flatnonzero(blocking)

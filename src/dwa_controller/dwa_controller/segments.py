@@ -11,7 +11,9 @@ Segment k runs from key node k-1 (the path start for k = 0) to key node k.
   the goal is pulled back along the path (``lookahead_step_m`` at a time, down to the boat's
   projection) until the straight line to it is free. A goal behind a reef corner would pull the
   boat's rollouts into the reef while the reef critics push them back: the local minimum where a
-  boat stalls next to a reef;
+  boat stalls next to a reef; with ``sight_traffic`` (off) the line must also keep clear of the
+  moving obstacles in time (traffic_sight.py), so the goal does not cut a corner the plan made to
+  pass an obstacle astern;
 - within ``homing_radius_m`` of a cleaning target the boat homes on the tracked floater's current
   estimate (paper: approach at reduced speed, corrected by the camera) at ``homing_speed_mps``;
 - a cleaning segment is done when its floater is collected: a bin-sensor event (/asv/collected)
@@ -60,6 +62,18 @@ class SegmentSettings:
     sight_clearance_m: float = field(default=0.5, metadata=_spec(
         "line of sight to the local goal: the straight line keeps this distance from reefs and "
         "banks (boat centre; hull 0.25 m + a 0.25 m gap) [m]", 0.0, 100.0))
+    sight_traffic: bool = field(default=False, metadata=_spec(
+        "the line of sight to the local goal must also keep clear of the moving obstacles: a boat "
+        "running along it at the DWA's top speed stays sight_traffic_margin_m (hull to obstacle) from "
+        "each, extrapolated at constant velocity (traffic_sight.py); so the goal does not cut a corner "
+        "the plan made to pass an obstacle astern (off: no better on the mission bench, see "
+        "traffic_sight.py)"))
+    sight_traffic_margin_m: float = field(default=0.3, metadata=_spec(
+        "clearance of that run from a moving obstacle, hull to obstacle [m]", 0.0, 100.0))
+    sight_traffic_horizon_s: float = field(default=6.0, metadata=_spec(
+        "how far ahead that run is judged [s]", 0.1, 120.0))
+    sight_traffic_step_s: float = field(default=0.25, metadata=_spec(
+        "time step of that check [s]", 0.01, 10.0))
     collect_match_radius_m: float = field(default=1.5, metadata=_spec(
         "a collection event this close to the target completes the segment [m]", 0.01, 100.0))
     intercept_reached_radius_m: float = field(default=0.4, metadata=_spec(
@@ -87,11 +101,12 @@ class SegmentSettings:
     def __post_init__(self) -> None:
         for name in ("arrive_radius_m", "homing_speed_mps", "collect_match_radius_m",
                      "intercept_reached_radius_m", "homing_timeout_s", "lookahead_step_m",
-                     "hold_back_min_speed_mps"):
+                     "hold_back_min_speed_mps", "sight_traffic_horizon_s", "sight_traffic_step_s"):
             v = getattr(self, name)
             _require(math.isfinite(v) and v > 0.0, name, f"must be finite and > 0, got {v}")
         for name in ("homing_radius_m", "lookahead_m", "final_decel_mps2", "min_approach_speed_mps",
-                     "station_keep_radius_m", "sight_clearance_m", "hold_back_clearance_m"):
+                     "station_keep_radius_m", "sight_clearance_m", "hold_back_clearance_m",
+                     "sight_traffic_margin_m"):
             v = getattr(self, name)
             _require(math.isfinite(v) and v >= 0.0, name, f"must be finite and >= 0, got {v}")
 
