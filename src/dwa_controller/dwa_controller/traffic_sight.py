@@ -36,6 +36,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from asv_common.spec import require as _require
+
 from .critics import ObstacleSet
 from .give_way import hull_gaps
 
@@ -52,12 +54,10 @@ class TrafficSightSettings:
     def __post_init__(self) -> None:
         for name in ("speed_mps", "horizon_s", "step_s"):
             v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0.0):
-                raise ValueError(f"TrafficSightSettings.{name}: must be finite and > 0, got {v}")
+            _require(math.isfinite(v) and v > 0.0, name, f"must be finite and > 0, got {v}")
         for name in ("margin_m", "hull_radius_m"):
             v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"TrafficSightSettings.{name}: must be finite and >= 0, got {v}")
+            _require(math.isfinite(v) and v >= 0.0, name, f"must be finite and >= 0, got {v}")
 
 
 def traffic_free(s: TrafficSightSettings, a, bs, obstacles: ObstacleSet | None) -> np.ndarray:
