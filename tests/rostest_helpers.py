@@ -83,11 +83,11 @@ def _param_literal(v) -> str:
 class RosHarness:
     """An rclpy context on a private domain, a test node in it, and started node processes."""
 
-    def __init__(self, domain_id: int) -> None:
+    def __init__(self, domain_id: int, executor_factory=SingleThreadedExecutor) -> None:
         self.domain_id = domain_id
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = executor_factory(context=self.context)
         self.node = rclpy.create_node("test_harness", context=self.context)
         self.executor.add_node(self.node)
         self.processes: list[NodeProcess] = []

@@ -747,6 +747,7 @@ class Monitor:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
         from rosgraph_msgs.msg import Clock
+        from asv_common.node_main import lockstep_executor
         from asv_uav_msgs.msg import MissionStatus
         from asv_common import qos
 
@@ -756,7 +757,8 @@ class Monitor:
                    signal_handler_options=SignalHandlerOptions.NO)
         self.namespace = namespace
         self.node = rclpy.create_node(MONITOR_NODE, namespace=namespace, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        # lockstep: /clock comes every physics step, as fast as the nodes allow
+        self.executor = (lockstep_executor if lockstep else SingleThreadedExecutor)(context=self.context)
         self.executor.add_node(self.node)
         self.status: dict | None = None
         self.clock_s: float | None = None

@@ -147,9 +147,24 @@ def test_gated_qos_is_reliable_and_transient_local_with_some_depth():
 # a LockstepNode driven by hand-made ticks
 
 
+@pytest.fixture(params=["single-threaded", "events"])
+def lockstep_ros(request, domain_id):
+    """A harness spun by rclpy's SingleThreadedExecutor or by the EventsExecutor that lockstep nodes
+    run in (node_main.lockstep_executor), which calls subscription callbacks otherwise."""
+    from rclpy.executors import SingleThreadedExecutor
+    from asv_common.node_main import lockstep_executor
+    from rostest_helpers import RosHarness
+    h = RosHarness(domain_id, SingleThreadedExecutor if request.param == "single-threaded" else lockstep_executor)
+    try:
+        yield h
+    finally:
+        h.close()
+
+
 @pytest.fixture
-def lockstep_node(ros):
+def lockstep_node(lockstep_ros):
     """(harness, participant node, delivered messages, timer calls, readies, send_tick, pub_x)."""
+    ros = lockstep_ros
     from rclpy.parameter import Parameter
     from std_msgs.msg import String
 

@@ -50,3 +50,52 @@ def test_a_runtime_error_ends_the_node_cleanly_only_after_ctrl_c(case, clean, do
         assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr[-3000:]
     else:
         assert proc.returncode != 0 and "a fault of the node's own" in proc.stderr, proc.stderr[-3000:]
+
+
+IDLE_SCRIPT = r"""
+import resource, sys, threading, time
+import rclpy
+from rclpy.node import Node
+from asv_common.node_main import run_node
+
+LOCKSTEP = sys.argv[1] == "lockstep"
+
+
+def cpu_s():
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return ru.ru_utime + ru.ru_stime
+
+
+class Idle(Node):
+    lockstep = LOCKSTEP
+
+    def __init__(self):
+        super().__init__("idle")
+        threading.Thread(target=self.watch, daemon=True).start()
+
+    def watch(self):
+        time.sleep(0.5)                      # start-up done (wall clock: nothing else runs here)
+        cpu0 = cpu_s()
+        time.sleep(2.0)
+        print(type(self.executor).__name__, round(cpu_s() - cpu0, 3), flush=True)
+        rclpy.shutdown()                     # an external shutdown ends run_node cleanly
+
+
+run_node(Idle)
+"""
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("mode, executor", [
+    ("lockstep", "EventsExecutor"),          # node_main.lockstep_executor
+    ("real-time", "SingleThreadedExecutor"),
+])
+def test_a_lockstep_node_spins_in_the_events_executor_and_idles_without_cpu(mode, executor, domain_id):
+    """rclpy 7.1's EventsExecutor.spin() takes a whole core with nothing to do; run_node spins it
+    one bounded wait at a time, so an idle node takes next to no CPU (2 s idle: well under 0.5 s)."""
+    proc = subprocess.run([sys.executable, "-c", IDLE_SCRIPT, mode], env=node_env(domain_id),
+                          capture_output=True, text=True, timeout=90)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr[-3000:]
+    name, cpu = proc.stdout.split()[-2:]
+    assert name == executor
+    assert float(cpu) < 0.5, f"{name} took {cpu} s of CPU in 2 s idle"

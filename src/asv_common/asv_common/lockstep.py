@@ -46,6 +46,7 @@ Outside lockstep (``lockstep:=false``, the default) :class:`LockstepNode` is a p
 """
 from __future__ import annotations
 
+import inspect
 import math
 import threading
 from collections import deque
@@ -294,6 +295,24 @@ class _GatedSub:
         return out
 
 
+class _MessageWithInfo:
+    """A subscription callback that gets each message with its MessageInfo from either executor.
+
+    Its signature has two parameters, so rclpy's Subscription asks for the MessageInfo
+    (``CallbackType.WithMessageInfo``); rclpy's own executors then call it with ``(msg, info)``,
+    while rclpy's EventsExecutor (Jazzy 7.1) passes the one ``(msg, info)`` tuple it took."""
+
+    __signature__ = inspect.Signature([inspect.Parameter("msg", inspect.Parameter.POSITIONAL_ONLY),
+                                       inspect.Parameter("info", inspect.Parameter.POSITIONAL_ONLY)])
+
+    def __init__(self, receive: Callable[[object, dict], None]) -> None:
+        self._receive = receive
+
+    def __call__(self, *args) -> None:
+        msg, info = args if len(args) == 2 else args[0]
+        self._receive(msg, info)
+
+
 class LockstepTimer:
     """What ``create_timer`` returns in lockstep: a periodic task run at barriers (sim time)."""
 
@@ -396,7 +415,8 @@ class _Participant:
         gs = _GatedSub(callback, len(self.subs))
         kwargs.pop("callback_group", None)
         kwargs.setdefault("event_callbacks", no_event_callbacks("sub"))
-        sub = Node.create_subscription(self.node, msg_type, topic, lambda m, i: self._receive(gs, m, i),
+        sub = Node.create_subscription(self.node, msg_type, topic,
+                                       _MessageWithInfo(lambda m, i: self._receive(gs, m, i)),
                                        gated_qos(qos), callback_group=self.group, **kwargs)
         gs.topic, gs.subscription = sub.topic_name, sub
         self.subs.append(gs)

@@ -34,12 +34,41 @@ def _stopping() -> bool:
     return _STOPPING.is_set() or not rclpy.ok()
 
 
+EVENTS_SPIN_S = 0.5
+"""How long one ``spin_once`` of the EventsExecutor waits for work (an idle node wakes this often)."""
+
+
+def lockstep_executor(context=None) -> "rclpy.executors.Executor":
+    """rclpy's EventsExecutor (``rclpy.experimental``): callbacks are dispatched from C++ instead of
+    a wait set rebuilt in Python for every callback. For a lockstep mission it cuts the nodes' CPU
+    by about a fifth, with the same mission to the last bit (every message a lockstep node sees is
+    fixed by the barriers, not by the executor). Lockstep only: there the node's periodic work runs
+    from barriers, not from rclpy timers on a simulated clock. Spin it with :func:`spin`."""
+    from rclpy.experimental import EventsExecutor
+    return EventsExecutor(context=context)
+
+
+def is_events_executor(executor) -> bool:
+    return type(executor).__name__ == "EventsExecutor"
+
+
+def spin(executor, stop: Callable[[], bool] = lambda: not rclpy.ok()) -> None:
+    """``executor.spin()``, except for the EventsExecutor, which rclpy 7.1 spins at 100 % of a core
+    even with nothing to do: it is spun one callback at a time, each wait bounded by EVENTS_SPIN_S."""
+    if not is_events_executor(executor):
+        executor.spin()
+        return
+    while not stop():
+        executor.spin_once(timeout_sec=EVENTS_SPIN_S)
+
+
 def run_node(factory: Callable[[], "rclpy.node.Node"], args=None, *,
              executor_factory: Callable[[], "rclpy.executors.Executor"] | None = None) -> None:
     """rclpy.init, build the node, spin; Ctrl-C and external shutdown end quietly; always clean up.
 
     ``executor_factory`` (e.g. ``lambda: MultiThreadedExecutor(num_threads=4)``) spins the node in
-    that executor instead of the default single-threaded one (for service callbacks that wait)."""
+    that executor instead of the default one: rclpy's single-threaded executor, or for a node in
+    lockstep time (its ``lockstep`` attribute true) :func:`lockstep_executor`."""
     if threading.current_thread() is threading.main_thread():
         _note_sigint()
     rclpy.init(args=args)
@@ -47,12 +76,14 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], args=None, *,
     executor = None
     try:
         node = factory()
+        if executor_factory is None and getattr(node, "lockstep", False):
+            executor_factory = lockstep_executor
         if executor_factory is None:
             rclpy.spin(node)
         else:
             executor = executor_factory()
             executor.add_node(node)
-            executor.spin()
+            spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:

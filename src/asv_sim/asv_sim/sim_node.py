@@ -169,6 +169,11 @@ class SimNode(Node):
             + ("lockstep" if s.lockstep else f"rtf {s.rtf}") + f", timeout {self.world.timeout_s} s; "
             f"MAVLink on tcp:127.0.0.1:{port}")
 
+    @property
+    def lockstep(self) -> bool:
+        """Stepping in lockstep time (run_node then spins it in node_main.lockstep_executor)."""
+        return bool(self._sim.settings.lockstep)
+
     # ------------------------------------------------------------------ parameters
     def _make_rates(self, s: SimSettings) -> None:
         self._r_truth = _Every(s.truth_rate_hz)
