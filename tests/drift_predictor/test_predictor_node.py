@@ -7,6 +7,9 @@
 3. Good samples (uniform 0.1 m/s north, plus one NaN sample in the same array): the field is
    ESTIMATED from exactly the good ones and matches the truth; the confirmed track's prediction
    drifts north at 0.1 m/s; `mode` switches at run time and a bad value is refused.
+4. Drifters (``drifters.enabled``: off by default, on here): once the confirmed track is sure of
+   its velocity (1-sigma below drifters.max_velocity_std_mps) it becomes flow readings of the
+   field fit (in field mode), every drifters.period_s, and the field still matches the truth.
 """
 import math
 from pathlib import Path
@@ -36,6 +39,7 @@ class World:
         self.ros = ros
         n = ros.node
         self.t = T_START
+        self.velocity_var = 0.01             # the tracks' velocity variance: 0.1 m/s, no drifter readings
         self.fields, self.preds = [], []
         self._clock = n.create_publisher(Clock, "/clock", qos.CLOCK)
         self._tracks = n.create_publisher(FloaterTrackArray, "/tracker/tracks", qos.STATE)
@@ -56,7 +60,8 @@ class World:
                                 (8, FloaterTrack.STATUS_TENTATIVE, (6.0, 6.0))):
             tr = FloaterTrack(id=tid, status=status, hits=5)
             tr.position.x, tr.position.y = xy
-            tr.covariance = np.diag([0.01, 0.01, 0.01, 0.01]).reshape(16).astype(float)
+            tr.covariance = np.diag([0.01, 0.01, self.velocity_var, self.velocity_var]).reshape(16).astype(float)
+            tr.velocity.y = 0.1 if tid == 7 else 0.0
             tr.last_update = from_sec(self.t)
             msg.tracks.append(tr)
         self._tracks.publish(msg)
@@ -96,7 +101,7 @@ class World:
 def test_validation_no_estimate_and_predictions(ros, tmp_path):
     w = World(ros)
     proc = ros.start("drift_predictor.predictor_node", name="drift_predictor", log_dir=tmp_path,
-                     params_file=CONFIG, params={"use_sim_time": True})
+                     params_file=CONFIG, params={"use_sim_time": True, "drifters.enabled": True})
     w.publish_water_map()
 
     # 1) before any sample: explicit no-estimate state, zero drift with a large covariance
@@ -160,4 +165,15 @@ def test_validation_no_estimate_and_predictions(ros, tmp_path):
     ros.wait_for(lambda: estimated_prediction(DriftPredictionArray.MODE_UNIFORM) is not None, 30.0,
                  "uniform-mode predictions")
     assert not w.set_mode("teleport")
+    assert proc.alive()
+
+    # 5) drifters: a confident confirmed track adds readings to the field fit
+    assert w.set_mode("field")
+    t5 = w.t
+    w.velocity_var = 0.04 ** 2
+    ros.wait_for(lambda: (w.field_after(t5 + 12.0) is not None
+                          and w.field_after(t5 + 12.0).sample_count >= len(grid) + 2), 60.0,
+                 "a field with the track's drifter readings")
+    f = w.field_after(t5 + 12.0)
+    assert np.allclose(np.asarray(f.v_mean), 0.1, atol=0.01)       # the track drifts with the current
     assert proc.alive()

@@ -10,8 +10,8 @@ import shapely
 from asv_world.flow import FlowModel, VortexFlow
 from dwa_controller.costmap import GridCurrent, build_distance_field
 from dwa_controller.critics import ObstacleSet, default_critics
-from dwa_controller.dwa import (BoatState, DwaPlanner, DwaSettings, LocalProblem, dynamic_window,
-                                hold_threatened, rollout, sample_window, turn_side)
+from dwa_controller.dwa import (BoatState, DwaPlanner, DwaSettings, LocalProblem, commitment_binds,
+                                dynamic_window, hold_threatened, rollout, sample_window, turn_side)
 
 S = DwaSettings()
 
@@ -254,6 +254,46 @@ def test_planner_turns_away_from_the_goal_side_when_that_side_is_blocked():
     assert not res.blocked and res.valid[res.best_index] and res.w_radps < 0.0
 
 
+# accelerating seed 8 at t = 10 s: the floater behind-left, the eastbound obstacle on the left
+_BESIDE = ObstacleSet(np.array([[3.0, 4.2]]), np.array([[0.2, 0.0]]), np.array([0.3]))
+_BESIDE_STATE = BoatState(3.17, 2.72, math.radians(10.4), v=0.37, w=0.0)
+_FREEING = DwaSettings(turn_commit_min_radps=0.1)
+
+
+@pytest.mark.parametrize("goal", [(2.79, 3.19), (2.0, 3.6), (1.9, 3.2)])
+def test_an_obstacle_filling_the_goals_side_frees_the_turn(goal):
+    # the goal's side is left, but the obstacle beside the boat's left makes every left turn cost
+    # more than straight on: the binding side then leaves only straight on, away from the goal (the
+    # traced run went 8 s east at the turn speed); freed, the boat turns right, away from the obstacle
+    assert turn_side(S, _BESIDE_STATE, goal) == 1
+    problem = LocalProblem(goal_xy=goal, obstacles=_BESIDE, current=(0.0, 0.07), homing=True,
+                           goal_velocity_mps=(0.0, 0.07))
+    freed = DwaPlanner(_FREEING, default_critics()).plan(_BESIDE_STATE, problem)
+    bound = DwaPlanner(S, default_critics()).plan(_BESIDE_STATE, problem)      # off by default
+    assert not freed.blocked and freed.w_radps <= -_FREEING.turn_commit_min_radps
+    assert abs(bound.w_radps) < _FREEING.turn_commit_min_radps     # the side binds: straight on
+
+
+def test_without_the_obstacle_the_goals_side_still_binds():
+    res = DwaPlanner(_FREEING, default_critics()).plan(_BESIDE_STATE,
+                                                       LocalProblem(goal_xy=(2.0, 3.6), current=(0.0, 0.07)))
+    assert not res.blocked and res.w_radps >= _FREEING.turn_commit_min_radps
+
+
+@pytest.mark.parametrize("total,w,side,moving,binds", [
+    ([1.0, 2.0, 3.0], [-0.2, 0.0, 0.2], 0, True, False),           # no side to bind
+    ([2.0, 1.0, 3.0], [-0.2, 0.0, 0.2], 1, False, True),           # no moving obstacle: as ever
+    ([2.0, 1.0, 3.0], [-0.2, 0.0, 0.2], 1, True, False),           # the side leaves straight on
+    ([2.0, 3.0, 1.0], [-0.2, 0.0, 0.2], 1, True, True),            # the side's best turns that way
+    ([3.0, 1.0, 2.0], [0.2, 0.0, -0.2], -1, True, False),          # the same, mirrored
+    ([2.0, 1.0, 3.0], [-0.3, -0.2, -0.1], 1, True, True),          # the window cannot turn left yet
+    ([np.inf, 1.0, np.inf], [-0.2, 0.0, 0.2], 1, True, False),     # every left turn invalid
+])
+def test_commitment_binds(total, w, side, moving, binds):
+    assert commitment_binds(_FREEING, np.array(total), np.array(w), side, moving) is binds
+    assert commitment_binds(S, np.array(total), np.array(w), side, moving) is (side != 0)   # off: always
+
+
 @pytest.mark.parametrize("mode", ["none", "max", "minmax"])
 def test_normalisation_keeps_the_valid_ordering_bounded(mode):
     p = DwaPlanner(DwaSettings(normalization=mode), default_critics())
@@ -272,6 +312,8 @@ def test_normalisation_keeps_the_valid_ordering_bounded(mode):
     ({"velocity_response": "jump"}, "velocity_response"), ({"current_mode": "x"}, "current_mode"),
     ({"normalization": "sum"}, "normalization"), ({"hull_radius_m": -0.1}, "hull_radius_m"),
     ({"turn_commit_rad": -0.1}, "turn_commit_rad"), ({"turn_commit_rad": math.nan}, "turn_commit_rad"),
+    ({"turn_commit_min_radps": -0.1}, "turn_commit_min_radps"),
+    ({"turn_commit_min_radps": math.inf}, "turn_commit_min_radps"),
 ])
 def test_settings_reject_bad_values(kw, name):
     with pytest.raises(ValueError, match=name):

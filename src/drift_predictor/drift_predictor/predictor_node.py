@@ -1,5 +1,5 @@
-"""drift_predictor node: flow-field estimate from the UAV's radar samples and drift predictions of
-every confirmed track.
+"""drift_predictor node: flow-field estimate from the UAV's radar samples (and, in field mode, the
+confirmed floater tracks as drifters: drifters.py) and drift predictions of every confirmed track.
 
 Subscribes  /uav/flow_samples (FlowSampleArray, STATE), /tracker/tracks (FloaterTrackArray, STATE),
             /uav/water_map (WaterMap, LATCHED).
@@ -9,9 +9,11 @@ Publishes   /predictor/flow_field (FlowField, STATE) on a grid over the area (wa
             the track's state at the tracks' stamp to now + horizon_s; FLOW_NONE (zero drift,
             large covariance) before any sample.
 Parameters  mode (none | uniform | field), horizon_s, step_s, ... (prediction.PredictionSettings),
-            field.* (field.FieldSettings), node.* (PredictorNodeSettings below).
+            field.* (field.FieldSettings), drifters.* (drifters.DrifterSettings),
+            node.* (PredictorNodeSettings below).
 
-Callbacks validate and cache; the refit timer (~1 Hz sim) refits when new samples arrived; the
+Callbacks validate and cache (each tracks message also yields the drifter readings due); the
+refit timer (~1 Hz sim) refits when new readings arrived; the
 publish timer (~2 Hz sim) publishes both outputs. Every input is checked at the boundary: bad
 messages or samples are rejected, counted and logged (throttled), never fatal.
 """
@@ -42,6 +44,7 @@ from asv_common.timeutil import now_sec, to_sec  # noqa: E402
 from asv_common.validate import RejectCounter, check_header  # noqa: E402
 
 from .conversions import grid_to_msg, predictions_to_msg, samples_from_msg, tracks_from_msg  # noqa: E402
+from .drifters import DrifterSampler, DrifterSettings  # noqa: E402
 from .field import (ESTIMATED, NO_ESTIMATE, FieldSettings, FlowSamples, GridField, GridSpec,  # noqa: E402
                     NoFlowEstimate, SampleStore, fit_field, fit_uniform)
 from .prediction import PredictionSettings, confirmed, predict  # noqa: E402
@@ -89,7 +92,11 @@ class DriftPredictorNode(LockstepNode):
         self._field_settings = SettingsBinding(self, FieldSettings, prefix="field.",
                                                on_change=lambda _s: self._invalidate_fit())
         self._node = SettingsBinding(self, PredictorNodeSettings, prefix="node.")
+        self._drifter_settings = SettingsBinding(self, DrifterSettings, prefix="drifters.",
+                                                 on_change=self._on_drifter_settings)
         self._store = SampleStore()
+        self._drifters = DrifterSampler(self._drifter_settings.settings)
+        self._drifter_store = SampleStore()     # the tracks' readings: the field fit's, not the uniform one's
         self._coarse_logged = 0.0           # the coarsened flow-field resolution last logged
         self._fitted_version = -1
         self._field = NoFlowEstimate(self._pred.settings.no_flow_speed_std_mps)
@@ -160,6 +167,17 @@ class DriftPredictorNode(LockstepNode):
         for tid, why in bad:
             self._rejects.reject(src, f"track {tid}: {why}")
         self._tracks = (to_sec(msg.header.stamp), tracks)
+        if self._pred.settings.mode == "field":
+            self._add_drifters(tracks, self._tracks[0])
+
+    def _add_drifters(self, tracks: list, stamp_s: float) -> None:
+        readings = self._drifters.take(tracks, stamp_s)
+        if len(readings) == 0:
+            return
+        fast = np.hypot(readings.velocity[:, 0], readings.velocity[:, 1]) > self._node.settings.max_speed_mps
+        for _ in range(int(np.count_nonzero(fast))):
+            self._rejects.reject("/tracker/tracks", "implausible track speed for a flow reading")
+        self._drifter_store.add(readings.take(np.nonzero(~fast)[0]))
 
     def _on_water_map(self, msg: WaterMap) -> None:
         src = "/uav/water_map"
@@ -190,17 +208,23 @@ class DriftPredictorNode(LockstepNode):
     def _invalidate_fit(self) -> None:
         self._fitted_version = -1
 
+    def _on_drifter_settings(self, settings: DrifterSettings) -> None:
+        self._drifters.settings = settings
+        self._invalidate_fit()
+
     def _refit(self) -> None:
-        if self._store.version == self._fitted_version:
+        version = (self._store.version, self._drifter_store.version)
+        if version == self._fitted_version:
             return
         now = now_sec(self)
         fs = self._field_settings.settings
         samples = self._store.samples
-        self._fitted_version = self._store.version
-        if len(samples) == 0:
+        self._fitted_version = version
+        if len(samples) == 0:            # the drifters only add to the radar's readings
             self._field = self._uniform = NoFlowEstimate(self._pred.settings.no_flow_speed_std_mps)
             return
-        self._field = fit_field(samples, fs, now)
+        drifters = self._drifter_store.samples if self._drifter_settings.settings.enabled else FlowSamples.empty()
+        self._field = fit_field(samples.concat(drifters), fs, now)
         self._uniform = fit_uniform(samples, fs, now)
         structure = (self._field.temporal.trend, self._field.temporal.period_s is not None)
         text = (f"flow field from {self._field.sample_count} samples: {self._field.model}; "

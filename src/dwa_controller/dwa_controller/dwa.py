@@ -92,6 +92,12 @@ class DwaSettings:
         "bow-to-goal angle above which the boat turns towards the goal's side: samples whose "
         "yaw-rate command turns it away are dropped while any other is valid (near a half turn "
         "the side it is turning to counts); >= pi = off [rad]", 0.0, 4.0))
+    turn_commit_min_radps: float = field(default=0.0, metadata=_spec(
+        "with moving obstacles about, the goal's side binds only while its best sample turns the boat "
+        "at least this fast that way (or the window cannot turn it that way yet): an obstacle on that "
+        "side that leaves only straight on, away from the goal, frees the choice; 0 = off, the side "
+        "always binds (0.1 measured even on the mission bench: 67 against 68 of 80, see "
+        "commitment_binds) [rad/s]", 0.0, 10.0))
     velocity_response: str = field(default="ramp", metadata=_spec(
         "rollout velocity model: ramp (acceleration-limited approach to the command) or instant"))
     current_mode: str = field(default="along_rollout", metadata=_spec(
@@ -128,6 +134,8 @@ class DwaSettings:
                  f"must be finite and >= 0, got {self.turn_speed_mps}")
         _require(math.isfinite(self.turn_commit_rad) and self.turn_commit_rad >= 0.0, "turn_commit_rad",
                  f"must be finite and >= 0, got {self.turn_commit_rad}")
+        _require(math.isfinite(self.turn_commit_min_radps) and self.turn_commit_min_radps >= 0.0,
+                 "turn_commit_min_radps", f"must be finite and >= 0, got {self.turn_commit_min_radps}")
         _require(math.isfinite(self.evade_reverse_speed_mps) and self.evade_reverse_speed_mps >= 0.0,
                  "evade_reverse_speed_mps", f"must be finite and >= 0, got {self.evade_reverse_speed_mps}")
         _require(self.v_samples >= 1, "v_samples", f"must be >= 1, got {self.v_samples}")
@@ -227,6 +235,29 @@ def turn_side(s: DwaSettings, state: BoatState, goal_xy) -> int:
     if abs(err) > math.pi - 0.3 and abs(state.w) > 0.05:
         return 1 if state.w > 0.0 else -1
     return 1 if err > 0.0 else -1
+
+
+def commitment_binds(s: DwaSettings, total: np.ndarray, w: np.ndarray, side: int, moving_obstacles: bool) -> bool:
+    """Does the goal's side (turn_side) bind this cycle? Not when moving obstacles are about, the
+    window can turn the boat to that side at turn_commit_min_radps (> 0) or more, and yet the best
+    of the samples the side keeps does not: what the side then leaves is straight on, away from the
+    goal, beside an obstacle that fills the goal's side (traced: accelerating seed 8, 8 s east at
+    the turn speed with the floater behind-left and the eastbound obstacle beside the boat's left;
+    freed, the boat turns right, away from the obstacle, and that run is cleaned).
+
+    Off by default (turn_commit_min_radps = 0). Measured at 0.1 rad/s on the lockstep mission bench
+    (field/improved, the paper's eight scenarios, seeds 0-9): 67 against 68 of 80 succeeded (4 runs
+    gained, 5 lost), the least obstacle clearance
+    0.023 m against 0.046 m."""
+    if side == 0:
+        return False
+    if not moving_obstacles or w.size == 0 or s.turn_commit_min_radps <= 0.0:
+        return True
+    turning = side * w >= s.turn_commit_min_radps - 1e-9
+    if not bool(np.any(turning)):
+        return True                                     # the window cannot turn it that way yet
+    best = int(np.argmin(_committed(total, w, side)))
+    return bool(turning[best]) or not bool(np.isfinite(total[best]))
 
 
 def _committed(total: np.ndarray, w: np.ndarray, side: int) -> np.ndarray:
@@ -552,7 +583,11 @@ class DwaPlanner:
             vc, wc = (0.0, 0.0) if best < 0 else (float(ev.v[best]), float(ev.w[best]))
             evading = best >= 0
         else:
-            best = int(np.argmin(_committed(total, ev.w, turn_side(s, state, problem.goal_xy))))
+            side = turn_side(s, state, problem.goal_xy)
+            moving = problem.obstacles is not None and len(problem.obstacles) > 0
+            if not commitment_binds(s, total, ev.w, side, moving):
+                side = 0
+            best = int(np.argmin(_committed(total, ev.w, side)))
             vc, wc = float(ev.v[best]), float(ev.w[best])
         return DwaResult(v_mps=vc, w_radps=wc, blocked=blocked, evading=evading, best_index=best, window=win,
                          critic_names=tuple(c.name for c in self.critics),
