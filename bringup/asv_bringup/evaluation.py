@@ -382,11 +382,18 @@ def prediction_errors(d: RunData, lead_s: float = LEAD_S) -> list[dict]:
 
 
 def realtime_factor(rosout: list, t0: float, t1: float, min_wall_s: float = 2.0) -> float | None:
-    """Sim seconds per wall second between the first and last /rosout record logged in [t0, t1]."""
+    """Sim seconds per wall second between the first and last /rosout record logged in [t0, t1].
+
+    Records logged while the clock stands (at the mission's end the simulator stops stepping, and
+    the nodes' and recorder's closing lines come seconds later at the same sim time) do not stretch
+    the span: of the records at the first sim time the last one counts, of those at the last sim
+    time the first one."""
     pts = sorted((s, w) for s, w in rosout if t0 <= s <= t1)
     if len(pts) < 2:
         return None
-    (s0, w0), (s1, w1) = pts[0], pts[-1]
+    s0, s1 = pts[0][0], pts[-1][0]
+    w0 = max(w for s, w in pts if s == s0)
+    w1 = min(w for s, w in pts if s == s1)
     if w1 - w0 < min_wall_s:
         return None
     return (s1 - s0) / (w1 - w0)

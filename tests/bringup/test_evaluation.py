@@ -264,6 +264,9 @@ def test_cross_track_errors_use_the_latest_path_and_the_mission_window():
     ([(1.0, 100.0), (9.0, 104.0), (50.0, 500.0)], 2.0),       # after the window: left out
     ([(1.0, 100.0)], None),                                     # one record
     ([(1.0, 100.0), (2.0, 100.5)], None),                       # less than 2 wall seconds
+    # the clock stood at the end (the mission over) while a closing line came 8 s later
+    ([(1.0, 100.0), (9.0, 104.0), (9.0, 112.0)], 2.0),
+    ([(1.0, 99.0), (1.0, 100.0), (9.0, 104.0)], 2.0),          # and at the start: the last record of it
 ])
 def test_realtime_factor(rosout, expected):
     got = ev.realtime_factor(rosout, 0.5, 20.0)
