@@ -64,6 +64,11 @@ class World:
         n.create_timer(0.05, self._tick)
 
     def _tick(self) -> None:
+        if self.obstacle is not None and self.lidar.get_subscription_count() == 0:
+            # time stands until the planner listens to /asv/obstacles (best effort, no history):
+            # else a planner that starts late plans at its first tick, before any report came in
+            self.clock.publish(Clock(clock=from_sec(self.t)))
+            return
         self.t += 0.05
         stamp = from_sec(self.t)
         self.clock.publish(Clock(clock=stamp))
