@@ -247,8 +247,7 @@ def commitment_binds(s: DwaSettings, total: np.ndarray, w: np.ndarray, side: int
 
     Off by default (turn_commit_min_radps = 0). Measured at 0.1 rad/s on the lockstep mission bench
     (field/improved, the paper's eight scenarios, seeds 0-9): 67 against 68 of 80 succeeded (4 runs
-    gained, 5 lost), the least obstacle clearance
-    0.023 m against 0.046 m."""
+    gained, 5 lost), the least obstacle clearance 0.023 m against 0.046 m."""
     if side == 0:
         return False
     if not moving_obstacles or w.size == 0 or s.turn_commit_min_radps <= 0.0:
@@ -256,8 +255,7 @@ def commitment_binds(s: DwaSettings, total: np.ndarray, w: np.ndarray, side: int
     turning = side * w >= s.turn_commit_min_radps - 1e-9
     if not bool(np.any(turning)):
         return True                                     # the window cannot turn it that way yet
-    best = int(np.argmin(_committed(total, w, side)))
-    return bool(turning[best]) or not bool(np.isfinite(total[best]))
+    return bool(turning[int(np.argmin(_committed(total, w, side)))])
 
 
 def _committed(total: np.ndarray, w: np.ndarray, side: int) -> np.ndarray:
