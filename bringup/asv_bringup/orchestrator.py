@@ -94,8 +94,8 @@ LOCKSTEP_LATENCY_RULE = (
 
 
 def default_planning_latency_s() -> float:
-    from global_planner.replan import PlannerNodeSettings
-    return PlannerNodeSettings().planning_latency_s
+    from global_planner.latency import PLANNING_LATENCY_S    # not global_planner.replan: its imports cost every run
+    return PLANNING_LATENCY_S
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,7 @@
 """asv_common.tf_ros on real rclpy topics: a node's TfBroadcaster sends its pose's transforms on /tf
 with the pose's stamp, its static transforms latched on /tf_static (a late subscriber still gets
-them), and a pose that cannot make a transform sends nothing and is counted."""
+them), a pose that cannot make a transform sends nothing and is counted, and with no reader of
+/tf a pose is checked but not sent."""
 from __future__ import annotations
 
 import math
@@ -29,24 +30,28 @@ def _edges(msgs) -> set[tuple[str, str]]:
 def test_broadcaster_sends_pose_transforms_and_latched_static(ros):
     rejects = RejectCounter(ros.node.get_logger(), "test")
     bc = TfBroadcaster(ros.node, rejects, tf.STATIC_TRANSFORMS)
+    assert not bc.listened()
+    assert not bc.send_pose("odom", tf.boat_transforms, 11.0, _pose(math.inf, 0.0, 0.0))
+    assert rejects.total == 1                  # checked without a reader too
+    assert bc.send_pose("odom", tf.boat_transforms, 11.5, _pose(1.0, 1.0, 0.0))    # no reader: not sent
     got: list[TFMessage] = []
     static: list[TFMessage] = []
     ros.node.create_subscription(TFMessage, "/tf", got.append, qos.TF)
     ros.node.create_subscription(TFMessage, "/tf_static", static.append, qos.TF_STATIC)   # after the publish
-    ros.wait_for(lambda: ros.node.count_publishers("/tf") >= 1 and bool(static), 20.0, "latched /tf_static")
+    ros.wait_for(lambda: bc.listened() and bool(static), 20.0, "the /tf reader matched, latched /tf_static")
     assert _edges(static) == {("uav_base_link", "uav_camera")}
 
     assert bc.send_pose("odom", tf.boat_transforms, 12.25, _pose(3.0, -1.5, 0.7))
     ros.wait_for(lambda: bool(got), 20.0, "/tf")
     assert _edges(got) == {("map", "odom"), ("odom", "base_link")}
     boat = next(t for t in got[0].transforms if t.child_frame_id == "base_link")
-    assert (boat.header.stamp.sec, boat.header.stamp.nanosec) == (12, 250_000_000)
+    assert (boat.header.stamp.sec, boat.header.stamp.nanosec) == (12, 250_000_000)   # not the pose of 11.5 s
     assert (boat.transform.translation.x, boat.transform.translation.y) == (3.0, -1.5)
     assert boat.transform.rotation.z == pytest.approx(math.sin(0.35))
 
     bad = _pose(math.nan, 0.0, 0.0)
     assert not bc.send_pose("odom", tf.boat_transforms, 13.0, bad)
-    assert rejects.total == 1
+    assert rejects.total == 2
     assert bc.send_pose("uav", tf.uav_transforms, 13.5, _pose(1.0, 2.0, 0.0))
     ros.wait_for(lambda: len(got) >= 2, 20.0, "the second /tf")
     assert len(got) == 2 and _edges(got[1:]) == {("map", "uav_base_link")}   # the rejected pose sent nothing

@@ -153,7 +153,8 @@ def test_lockstep_overrides(tmp_path):
     for name in participants:
         assert ov[name]["lockstep"] is True, name
         assert ov[name]["start_type_description_service"] is False, name
-    assert ov["global_planner"]["planning_latency_s"] == orch.default_planning_latency_s() > 0.0
+    from global_planner.replan import PlannerNodeSettings
+    assert ov["global_planner"]["planning_latency_s"] == PlannerNodeSettings().planning_latency_s > 0.0
     sim = ov["sim_node"]
     assert "rtf" not in sim
     assert sim["lockstep"] is True and sim["lockstep_gates"] == ["/run_all"] and sim["lockstep_max_rtf"] == 0.0

@@ -59,11 +59,18 @@ class TfBroadcaster:
             self._send(self._static_pub, tf_message(static))
 
     def send_pose(self, source: str, make: Callable[..., list[tf.Transform]], stamp_s: float, pose) -> bool:
-        """Send ``make(stamp_s, position, orientation)`` for a geometry_msgs/Pose; False if rejected."""
+        """Send ``make(stamp_s, position, orientation)`` for a geometry_msgs/Pose; False if rejected.
+        With no reader of /tf (a bench run without recorder or viewer) the pose is checked but no
+        message is built or sent: /tf is volatile, so a reader that comes later misses nothing."""
         try:
             transforms = make(stamp_s, *pose_tuple(pose))
         except ValueError as exc:
             self._rejects.reject(source, str(exc))
             return False
-        self._send(self._pub, tf_message(transforms))
+        if self.listened():
+            self._send(self._pub, tf_message(transforms))
         return True
+
+    def listened(self) -> bool:
+        """Whether some reader of /tf is matched with this broadcaster."""
+        return self._pub.get_subscription_count() > 0

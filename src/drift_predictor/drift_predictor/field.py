@@ -58,7 +58,6 @@ from typing import Protocol
 import numpy as np
 from scipy.linalg import LinAlgError, solve_triangular
 from scipy.linalg.lapack import dpotrf, dpotrs
-from scipy.optimize import minimize_scalar
 
 from asv_common.grid import DEFAULT_MAX_GRID_CELLS, capped_grid
 from asv_common.geometry import BilinearGrid
@@ -863,6 +862,7 @@ def _search_period(sc: _Scorer, s: FlowSamples, t_ref: float, trend: bool, p_min
     hi = freqs[min(i_best + 1, m - 1)]
     f_best = freqs[i_best]
     if hi > lo:
+        from scipy.optimize import minimize_scalar     # here: the planner imports this module, never fits
         res = minimize_scalar(neg, bounds=(lo, hi), method="bounded", options={"xatol": 1e-6 * f_best})
         if res.success and -res.fun >= ll[i_best]:
             f_best = float(res.x)

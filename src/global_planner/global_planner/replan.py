@@ -30,6 +30,7 @@ import numpy as np
 from asv_common.geometry import point_polyline_distance
 
 from .collision import check
+from .latency import PLANNING_LATENCY_S
 from .ordering import OrderSettings
 from .planner import STATUS_PLANNED, MissionPlan, catch_reach_m
 from .rrt import VARIANTS, RrtSettings
@@ -81,7 +82,7 @@ class PlannerNodeSettings:
         "a plan that skipped a confirmed target is re-planned this often: a floater out of reach now "
         "(behind a reef, in a sliver along a bank) may come within reach [sim s]; 0 = never", 0.0, 3600.0))
     first_plan_wait_s: float = field(default=5.0, metadata=_spec("before the first confirmed track, wait this long (sim time) before planning straight to the final target [s]", 0.0, 3600.0))
-    planning_latency_s: float = field(default=0.3, metadata=_spec(
+    planning_latency_s: float = field(default=PLANNING_LATENCY_S, metadata=_spec(
         "lockstep: a plan lands (is published) this long after its request in sim time, however long "
         "it took to compute; the sim waits for it there [s]", 0.0, 60.0))
 
