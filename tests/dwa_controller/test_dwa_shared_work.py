@@ -1,7 +1,7 @@
 """The DWA's shared work gives the same numbers, to the last bit, as the plain computation:
 cell-table lookups vs asv_common.geometry.BilinearGrid, rollouts sharing their surge / heading
 profiles vs one rollout per sample, row minima vs the full clearance arrays, batched line-of-sight
-checks vs one check per line."""
+checks vs one check per line, the transposed row minimum and running sum vs numpy's own."""
 from __future__ import annotations
 
 import numpy as np
@@ -9,8 +9,8 @@ import pytest
 
 from asv_common.geometry import BilinearGrid
 from dwa_controller.costmap import DistanceField, GridCurrent, build_distance_field
-from dwa_controller.critics import CriticContext, ObstacleSet
-from dwa_controller.dwa import BoatState, DwaSettings, rollout, sample_window, dynamic_window
+from dwa_controller.critics import CriticContext, ObstacleSet, row_min
+from dwa_controller.dwa import BoatState, DwaSettings, _positions, rollout, sample_window, dynamic_window
 
 
 def _plain_lookup(field: DistanceField, xy: np.ndarray) -> np.ndarray:
@@ -117,3 +117,16 @@ def test_first_free_line_of_sight_equals_one_check_per_line(seed):
         one_each = [field.segment_clearance(a, b) >= min(0.5, here - 1e-3) for b in bs]
         assert [see(a, b) for b in bs] == one_each
         assert see.first_free(a, bs) == (one_each.index(True) if any(one_each) else -1)
+
+
+@pytest.mark.parametrize("shape", [(462, 30), (1, 1), (5, 1), (0, 30), (7, 60)])
+def test_row_min_and_positions_equal_numpy_bitwise(shape):
+    rng = np.random.default_rng(shape[0])
+    a = rng.normal(0.0, 1.0, shape)
+    assert np.array_equal(row_min(a), a.min(axis=1))
+    assert np.array_equal(row_min(a[:, ::-1]), a.min(axis=1))           # any layout
+    for mid in (False, True):
+        plain = np.cumsum(a * 0.1, axis=1)
+        if mid:
+            plain -= 0.05 * a
+        assert np.array_equal(_positions(a, 0.1, 2.5, midpoints=mid), plain + 2.5)

@@ -102,10 +102,11 @@ class BilinearGrid:
         g = np.asarray(g, dtype=float)
         return self._interpolate(g[:, 0], g[:, 1], inside).T
 
-    def at(self, fx, fy) -> np.ndarray:
-        """Values (C, ...) at fractional node coordinates (fx, fy) (...), clamped to the grid."""
+    def at(self, fx, fy, *, inside: bool = False) -> np.ndarray:
+        """Values (C, ...) at fractional node coordinates (fx, fy) (...), clamped to the grid;
+        ``inside``: the caller knows every point is within [0, upper] (no clamp)."""
         fx = np.asarray(fx, dtype=float)
-        out = self._interpolate(fx.reshape(-1), np.asarray(fy, dtype=float).reshape(-1), False)
+        out = self._interpolate(fx.reshape(-1), np.asarray(fy, dtype=float).reshape(-1), inside)
         return out.reshape((self.channels,) + fx.shape)
 
     def _interpolate(self, fx: np.ndarray, fy: np.ndarray, inside: bool) -> np.ndarray:

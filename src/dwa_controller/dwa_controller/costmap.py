@@ -56,9 +56,11 @@ class DistanceField:
         inv = 1.0 / self.resolution_m
         fx = (xy[..., 0] - self.origin_x) * inv
         fy = (xy[..., 1] - self.origin_y) * inv
-        d = g.at(fx, fy)[0]
-        if fx.size and fx.min() >= 0.0 and fy.min() >= 0.0 and fx.max() <= g.upper[0] and fy.max() <= g.upper[1]:
-            return d                                  # inside: no distance to the grid to subtract
+        inside = fx.size == 0 or bool(fx.min() >= 0.0 and fy.min() >= 0.0 and fx.max() <= g.upper[0]
+                                      and fy.max() <= g.upper[1])
+        d = g.at(fx, fy, inside=inside)[0]          # (the grid need not check again)
+        if inside:
+            return d                                  # no distance to the grid to subtract
         ox = np.maximum(0.0, np.maximum(-fx, fx - g.upper[0]))
         oy = np.maximum(0.0, np.maximum(-fy, fy - g.upper[1]))
         return d - np.sqrt(ox * ox + oy * oy) * self.resolution_m

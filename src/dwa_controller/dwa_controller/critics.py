@@ -104,6 +104,13 @@ class ObstacleSet:
         return ObstacleSet(now, -self.vel, self.radius_m, 0.0)
 
 
+def row_min(a: np.ndarray) -> np.ndarray:
+    """a.min(axis=1) of an (S, T) array -> (S,), the same values (a minimum is exact, whatever the
+    order), 3x faster: reduced along its rows (T = 30 short), numpy pays a loop set-up per row;
+    over the transposed copy it takes the element-wise minimum of T contiguous rows instead."""
+    return np.ascontiguousarray(a.T).min(axis=0)
+
+
 def _row_min_hypot(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
     """np.hypot(dx, dy).min(axis=1) (S, N) -> (S,), the same values, with hypot (slow: no SIMD)
     evaluated only where it can be the minimum: where dx^2 + dy^2 is within a relative 1e-12 of
@@ -111,7 +118,7 @@ def _row_min_hypot(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
     point's hypot is larger)."""
     d2 = dx * dx
     d2 += dy * dy
-    low = d2.min(axis=1)
+    low = row_min(d2)
     rows, cols = np.nonzero(d2 <= low[:, None] * (1.0 + 1e-12) + 1e-300)   # >= 1 per row, row-major
     h = np.hypot(dx[rows, cols], dy[rows, cols])
     starts = np.flatnonzero(np.concatenate([[True], rows[1:] != rows[:-1]]))
@@ -142,6 +149,7 @@ class CriticContext:
         self._reef: tuple[np.ndarray, float] | None = None
         self._obst_cache: dict[bool, tuple[np.ndarray, float]] = {}
         self._goal_d: np.ndarray | None = None
+        self._goal_closest: np.ndarray | None = None
 
     def goal_at(self, t_s) -> np.ndarray:
         """Where the local goal is t_s after now (a drifting floater moves with its velocity) -> (..., 2)."""
@@ -157,6 +165,12 @@ class CriticContext:
             dy = xy[..., 1] - g[None, :, 1]
             self._goal_d = np.sqrt(dx * dx + dy * dy)
         return self._goal_d
+
+    def closest_goal_distance(self) -> np.ndarray:
+        """(S,) the row minimum of goal_distance: each rollout's closest approach to the goal [m]."""
+        if self._goal_closest is None:
+            self._goal_closest = row_min(self.goal_distance())
+        return self._goal_closest
 
     def pickup_due(self) -> bool:
         """The boat is already within capture_radius_m of the floater it homes on: the pick-up is
@@ -220,7 +234,7 @@ class CriticContext:
         c, _ = self.obstacle_clearance()
         if c is None:
             return None
-        low = c.min(axis=1)
+        low = row_min(c)
         if lookahead_s > 0.0:
             for gap in self._ahead_gaps(lookahead_s, row_min=True):
                 np.minimum(low, gap, out=low)
@@ -250,7 +264,7 @@ class CriticContext:
         if len(self.obstacles) == 0:
             return None
         if turned_back in self._obst_cache:
-            return self._obst_cache[turned_back][0].min(axis=1)
+            return row_min(self._obst_cache[turned_back][0])
         r = self.rollouts
         ob = self.obstacles.turned_back() if turned_back else self.obstacles
         pos = ob.at(r.t_s)                                        # (T, M, 2)
@@ -262,7 +276,7 @@ class CriticContext:
             dx *= dx
             dy *= dy
             dx += dy
-            gap = np.sqrt(dx.min(axis=1)) - reach[m]
+            gap = np.sqrt(row_min(dx)) - reach[m]
             low = gap if low is None else np.minimum(low, gap)
         return low
 
@@ -377,7 +391,7 @@ class HeadingCritic(_WeightedCritic):
         fade = self.settings.fade_distance_m
         if fade > 0.0:
             # a rollout that passes the goal has done its job: its end heading does not matter
-            closest = ctx.goal_distance().min(axis=1)
+            closest = ctx.closest_goal_distance()
             cost = cost * np.minimum(closest / fade, 1.0)
         return CriticResult(cost)
 
@@ -405,7 +419,7 @@ class _ClearanceCritic(_WeightedCritic):
     def _min_clearance(self, ctx: CriticContext) -> tuple[np.ndarray | None, float]:
         """(S,) the least clearance of every rollout (None: nothing to clear) and the current one."""
         clear, now = type(self)._source(ctx)
-        return (None if clear is None else clear.min(axis=1)), now
+        return (None if clear is None else row_min(clear)), now
 
     def evaluate(self, ctx: CriticContext) -> CriticResult:
         low, now = self._min_clearance(ctx)
@@ -630,7 +644,7 @@ class GoalProgressCritic(_WeightedCritic):
         r = ctx.rollouts
         g = ctx.goal_xy
         gd = ctx.goal_distance()
-        d = gd.min(axis=1) if self.settings.use_closest_approach else gd[:, -1]
+        d = ctx.closest_goal_distance() if self.settings.use_closest_approach else gd[:, -1]
         d0 = float(np.hypot(*(r.start_xy - g)))
         reach = max(ctx.max_speed_mps * float(r.t_s[-1]), 1e-6)
         return CriticResult(np.clip((d - (d0 - reach)) / (2.0 * reach), 0.0, 1.0))

@@ -48,7 +48,7 @@ from asv_common.geometry import wrap_angle
 from asv_common.spec import require as _require
 from asv_common.spec import spec as _spec
 
-from .critics import CriticContext, ObstacleSet, Rollouts
+from .critics import CriticContext, ObstacleSet, Rollouts, row_min
 
 Current = Callable[[np.ndarray], np.ndarray] | np.ndarray | Sequence[float] | None
 
@@ -330,8 +330,13 @@ def _yaw_rate_profiles(s: DwaSettings, w0: float, w_cmd: np.ndarray, hold: np.nd
 
 def _positions(vel: np.ndarray, dt: float, x0: float, midpoints: bool = False) -> np.ndarray:
     """(S, T) one coordinate at the end (or the middle) of every step from the velocity during
-    each step (S, T), starting at x0."""
-    p = np.cumsum(vel * dt, axis=1)
+    each step (S, T), starting at x0. The running sum is np.cumsum's along the steps (the same
+    additions in the same order), taken one step at a time over the transposed copy: numpy's
+    cumsum sets a loop up for every one of the S short rows, which costs twice as much."""
+    steps = np.ascontiguousarray((vel * dt).T)                 # (T, S)
+    for k in range(1, len(steps)):
+        steps[k] += steps[k - 1]
+    p = steps.T
     if midpoints:
         p -= (0.5 * dt) * vel
     p += x0
@@ -513,7 +518,7 @@ class DwaPlanner:
         oc = ctx.obstacle_clearance()[0]
         rc = ctx.reef_clearance()[0]
         if oc is not None and bool(np.any(static_valid)):
-            c = np.where(static_valid, oc.min(axis=1), -np.inf)
+            c = np.where(static_valid, row_min(oc), -np.inf)
             k = int(np.argmax(c))
             return k, (1, float(c[k]))
         parts = [c for c in (oc, rc) if c is not None]
@@ -522,7 +527,7 @@ class DwaPlanner:
         clear = np.minimum.reduce(parts)                           # (S, T)
         touching = clear <= 0.0
         first = np.where(touching.any(axis=1), touching.argmax(axis=1), clear.shape[1])
-        score = first + 0.5 * np.tanh(clear.min(axis=1))           # steps first, clearance breaks ties
+        score = first + 0.5 * np.tanh(row_min(clear))           # steps first, clearance breaks ties
         k = int(np.argmax(score))
         return k, (0, float(score[k]))
 

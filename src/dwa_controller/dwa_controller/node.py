@@ -372,6 +372,8 @@ class DwaControllerNode(LockstepNode):
         return out
 
     def _publish_target_marker(self, now: float, status: SegmentStatus) -> None:
+        if self._pub_markers.get_subscription_count() == 0:     # (a viewer's topic only)
+            return
         arr = MarkerArray()
         arr.markers = self._target_markers(from_sec(max(now, 0.0)), status)
         self._pub_markers.publish(arr)
