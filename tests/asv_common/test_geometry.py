@@ -79,3 +79,20 @@ def test_bilinear_grid_refuses_bad_input():
         BilinearGrid((0.0, 0.0), 0.0, np.zeros((2, 2)))
     with pytest.raises(ValueError, match="values"):
         BilinearGrid((0.0, 0.0), 1.0, np.zeros((0, 3)))
+
+
+@pytest.mark.parametrize("channels", [None, 1, 2])
+def test_bilinear_grid_one_point_equals_the_array_path_bitwise(channels):
+    """A single point (the lookup at the boat) takes a Python-float path: the same bits."""
+    rng = np.random.default_rng(3)
+    shape = (6, 9) if channels is None else (6, 9, channels)
+    g = BilinearGrid((-1.0, 0.5), 0.3, rng.normal(0.0, 1.0, shape), offset=0.5)
+    pts = np.concatenate([rng.uniform(-2.0, 4.0, (200, 2)),                     # inside and beyond
+                          np.array([[-0.85, 0.65], [-0.85 + 8 * 0.3, 0.65 + 5 * 0.3]])])   # first / last node
+    for p in pts:
+        pair = g(np.stack([p, p]))                  # two points: the array path
+        assert np.array_equal(g(p[None, :])[0], pair[0])
+    fx, fy = g.node_coordinates(pts).T
+    both = g.at(np.stack([fx, fx], axis=1), np.stack([fy, fy], axis=1))
+    for k in range(len(pts)):
+        assert np.array_equal(g.at(fx[k:k + 1], fy[k:k + 1])[..., 0], both[..., k, 0])

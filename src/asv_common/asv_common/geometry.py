@@ -84,6 +84,7 @@ class BilinearGrid:
         self._last_cell = np.array([w - 2, h - 2])        # the last cell's lower-left node
         self._strides = np.array([1, w - 1])              # cell (i, j) -> its column in _terms
         self.upper = np.array([self.width - 1.0, self.height - 1.0])   # the last node coordinates
+        self._one = (self.width - 1.0, self.height - 1.0, w - 2, h - 2, w - 1)   # _one_inside's, as Python numbers
 
     def node_coordinates(self, xy) -> np.ndarray:
         """Fractional node coordinates (..., 2) of points xy (..., 2), not clamped."""
@@ -113,6 +114,10 @@ class BilinearGrid:
         """(C, N) at node coordinates (fx, fy) (N): a = g00 + tx (g10 - g00), b = g01 + tx (g11 - g01),
         a + ty (b - a) on the cell holding the point (the last cell for points on the far edge).
         Component arrays, not (N, 2): numpy's element-wise loops over a last axis of 2 cost 10x."""
+        if fx.size == 1:
+            one = self._one_inside(float(fx[0]), float(fy[0]))
+            if one is not None:
+                return one
         if not inside and fx.size and not (fx.min() >= 0.0 and fy.min() >= 0.0 and fx.max() <= self.upper[0]
                                            and fy.max() <= self.upper[1]):
             fx = np.minimum(np.maximum(fx, 0.0), self.upper[0])
@@ -130,3 +135,20 @@ class BilinearGrid:
         out *= ty
         out += ab[0]
         return out
+
+    def _one_inside(self, x: float, y: float) -> np.ndarray | None:
+        """_interpolate of one point within the grid, in Python floats: the same operations in the
+        same order (the same bits) without the dozen array operations that cost a lookup at the boat
+        15 us; None for a point beyond the grid (_interpolate clamps it)."""
+        ux, uy, last_i, last_j, stride = self._one
+        if not (0.0 <= x <= ux and 0.0 <= y <= uy):
+            return None
+        i, j = min(int(x), last_i), min(int(y), last_j)
+        tx, ty = x - i, y - j
+        (r0, d0), (r1, d1) = self._terms[:, :, :, j * stride + i].tolist()   # [dj][value / difference][channel]
+        out = []
+        for c in range(self.channels):
+            a = d0[c] * tx + r0[c]
+            b = d1[c] * tx + r1[c]
+            out.append((b - a) * ty + a)
+        return np.array(out).reshape(-1, 1)
