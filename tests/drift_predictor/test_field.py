@@ -153,6 +153,19 @@ def test_grid_export_layout():
     assert np.allclose(gm, est.mean(pts, 100.0), atol=0.01)
 
 
+def test_grid_is_the_velocity_at_the_cell_centres_to_the_last_bit():
+    rng = np.random.default_rng(9)
+    flow = FlowModel((UniformFlow((0.0, 0.05)), VortexFlow((5.0, 5.0), 1.5, 1.5)))
+    est = fit_field(survey(flow, rng, n_lines=5, per_line=5))
+    for spec in (GridSpec.covering(*AREA, 0.5), GridSpec.covering(*AREA, 0.5), GridSpec(-30.0, -2.0, 1.5, 40, 9)):
+        for t in (100.0, 100.5, 1e4):                 # the time-independent parts are kept per spec
+            g = est.grid(spec, t)
+            mean, std = est.velocity(spec.centres().reshape(-1, 2), t)
+            for got, want in ((g.u_mean, mean[:, 0]), (g.v_mean, mean[:, 1]), (g.u_std, std[:, 0]),
+                              (g.v_std, std[:, 1])):
+                np.testing.assert_array_equal(got, want.reshape(spec.height, spec.width))
+
+
 def test_component_std_rotates_speed_and_direction_errors():
     std = component_std(np.array([[0.0, 0.2], [0.2, 0.0], [0.0, 0.0]]),
                         np.array([0.01, 0.01, 0.02]), np.array([0.1, 0.1, 1.8]))
@@ -259,3 +272,13 @@ def test_table_lookup_is_the_shared_bilinear_grid_to_the_last_bit(seed):
     for layout in (pts[keep], np.asfortranarray(pts[keep]), pts[keep][::2]):
         g = (layout - np.array([sp.origin_x, sp.origin_y])) / sp.resolution_m - 0.5
         np.testing.assert_array_equal(tab(layout), ref.at_nodes(g))
+
+    # the same bits where some points are outside the table (far value there) or all are
+    out = pts[keep][:40] + rng.choice([-1.0, 1.0], (40, 2)) * (upper + 1.0) * sp.resolution_m
+    mixed = np.vstack([pts[keep], out])[rng.permutation(int(np.count_nonzero(keep)) + 40)]
+    for layout in (mixed, np.asfortranarray(mixed), out):
+        g = (layout - np.array([sp.origin_x, sp.origin_y])) / sp.resolution_m - 0.5
+        is_in = np.all((g >= 0.0) & (g <= upper), axis=1)
+        got = tab(layout)
+        np.testing.assert_array_equal(got[is_in], ref.at_nodes(g[is_in]))
+        np.testing.assert_array_equal(got[~is_in], np.zeros((int(np.count_nonzero(~is_in)), 3)))

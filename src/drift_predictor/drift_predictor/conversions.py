@@ -56,11 +56,15 @@ def predictions_from_msg(msg: DriftPredictionArray) -> list[TrackPrediction]:
     """Raises ValueError (naming the track) on an empty, non-finite or non-increasing prediction."""
     out = []
     for dp in msg.predictions:
-        if not dp.points:
+        points = dp.points
+        if not points:
             raise ValueError(f"track {dp.track_id}: prediction has no points")
-        t = np.array([to_sec(p.stamp) for p in dp.points])
-        xy = np.array([[p.position.x, p.position.y] for p in dp.points])
-        cov = np.array([np.asarray(p.covariance, dtype=float).reshape(2, 2) for p in dp.points])
+        stamps = [p.stamp for p in points]
+        positions = [p.position for p in points]
+        # to_sec of every stamp, element-wise in numpy (the same two roundings)
+        t = np.array([s.sec for s in stamps], dtype=float) + np.array([s.nanosec for s in stamps], dtype=float) * 1e-9
+        xy = np.array([(q.x, q.y) for q in positions], dtype=float)
+        cov = np.array([p.covariance for p in points], dtype=float).reshape(-1, 2, 2)
         out.append(TrackPrediction(int(dp.track_id), t, xy, cov))
     return out
 

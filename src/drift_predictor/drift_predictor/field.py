@@ -56,8 +56,8 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
-from scipy.linalg import LinAlgError, solve_triangular
-from scipy.linalg.lapack import dpotrf, dpotrs
+from scipy.linalg import LinAlgError
+from scipy.linalg.lapack import dpotrf, dpotrs, dtrtrs
 
 from asv_common.grid import DEFAULT_MAX_GRID_CELLS, capped_grid
 from asv_common.geometry import BilinearGrid
@@ -455,7 +455,18 @@ class _ComponentFit:
     a_inv_sqrt: np.ndarray      # (p, p) S with S S^T = (H^T K^-1 H)^-1, the coefficients' covariance
 
 
-_all = np.logical_and.reduce     # ndarray.all without its Python wrapper (the lookup's hot path)
+def _cell_terms(v: np.ndarray) -> np.ndarray:
+    """(2, 2, C, cells) BilinearGrid's cell terms of node values v (height, width, C), height and
+    width >= 2: ``[0, dj]`` the value of node (i, j + dj), ``[1, dj]`` the difference to node
+    (i + 1, j + dj), cell ``j (width - 1) + i``. Values first, then differences: each half is one
+    contiguous block of a lookup's gather."""
+    h, w, c = v.shape
+    terms = np.empty((2, 2, c, (h - 1) * (w - 1)))
+    for dj in (0, 1):
+        left = np.moveaxis(v[dj:h - 1 + dj, :w - 1], 2, 0).reshape(c, -1)
+        terms[0, dj] = left
+        terms[1, dj] = np.moveaxis(v[dj:h - 1 + dj, 1:], 2, 0).reshape(c, -1) - left
+    return terms
 
 
 class _Table:
@@ -464,8 +475,10 @@ class _Table:
     (the quantity has reached its far-field value), else the exact function.
 
     The lookup is ``asv_common.geometry.BilinearGrid`` on the table's cell centres (grid
-    coordinates: the centres at integers)."""
+    coordinates: the centres at integers), to the last bit: its cell terms and its arithmetic,
+    step by step (:meth:`_interior`), in the cheapest numpy loops (see :meth:`__call__`)."""
     _MAX_CELLS = 200
+    _SHAPES = 16                 # point counts whose constants are kept (a prediction needs one or two)
 
     def __init__(self, lo, hi, res_m: float, exact, far: np.ndarray, tol: np.ndarray) -> None:
         res = max(float(res_m), float(np.max(np.asarray(hi) - np.asarray(lo))) / self._MAX_CELLS)
@@ -478,36 +491,69 @@ class _Table:
         border = np.concatenate([v[0], v[-1], v[:, 0], v[:, -1]])
         self.far = far if np.all(np.abs(border - far) <= tol) else None
         self.exact = exact
-        self._origin = np.array([self.spec.origin_x, self.spec.origin_y])
         self._res = self.spec.resolution_m
-        self._grid = BilinearGrid(self._origin, self._res, v, offset=0.5)
-        self._upper = self._grid.upper                          # the last cell centres
+        self._terms = _cell_terms(v)
+        self._origin = np.array([[self.spec.origin_x], [self.spec.origin_y]])
+        self._upper = np.array([[self.spec.width - 1.0], [self.spec.height - 1.0]])   # the last cell centres
+        self._last = np.array([[self.spec.width - 2], [self.spec.height - 2]])        # the last cell
+        self._row = self.spec.width - 1                                               # cells per row
+        self._consts: dict[int, tuple[np.ndarray, ...]] = {}
         self._far_row = None if self.far is None else np.asarray(self.far, dtype=float).reshape(1, -1)
+
+    def _constants(self, n: int) -> tuple[np.ndarray, ...]:
+        """origin, upper, last (2, n) and row (n,), repeated for n points."""
+        c = self._consts.get(n)
+        if c is None:
+            if len(self._consts) >= self._SHAPES:
+                self._consts.clear()
+            c = self._consts[n] = (self._origin.repeat(n, axis=1), self._upper.repeat(n, axis=1),
+                                   self._last.repeat(n, axis=1), np.full(n, self._row))
+        return c
 
     def __call__(self, pts: np.ndarray) -> np.ndarray:
         # Called four times per RK4 step on a few dozen points, some of them often outside the
         # table (floaters far from the readings so far): the number of numpy operations is what
-        # costs. Points outside are moved onto the table and then replaced by ``far``.
-        g = (pts - self._origin) / self._res - 0.5                         # (N, 2) grid coordinates
-        ok = (g >= 0.0) & (g <= self._upper)                               # NaN: outside
-        if _all(ok, axis=None):
-            return self._bilinear(g)
-        inside = ok[:, 0] & ok[:, 1]
+        # costs, and their kind: an operation on arrays of one shape and layout costs a third of
+        # one that broadcasts (numpy's contiguous fast path). Hence components apart, (2, N) (the RK4's members are the
+        # transpose of such arrays), and the per-axis constants repeated for N points. Points
+        # outside are moved onto the table and then replaced by ``far``.
+        origin, upper, last, row = self._constants(len(pts))
+        g = pts.T - origin                                                 # (2, N) grid coordinates
+        g /= self._res
+        g -= 0.5
+        ok = g >= 0.0                                                      # NaN: outside
+        ok &= g <= upper
+        if np.count_nonzero(ok) == ok.size:
+            return self._interior(g, last, row)
+        inside = ok[0] & ok[1]
         if self.far is None:
             return self._with_exact_outside(pts, g, inside)
-        if not inside.any():
+        if not np.count_nonzero(inside):
             return self._far_row.repeat(len(pts), axis=0)
-        val = self._bilinear(np.where(inside[:, None], g, 0.0))          # any cell will do
+        val = self._interior(np.where(inside, g, 0.0), last, row)         # any cell will do
         return np.where(inside[:, None], val, self.far)
 
-    def _bilinear(self, g: np.ndarray) -> np.ndarray:
-        """Values at grid coordinates g (N, 2), every point within the table (so no clamping)."""
-        return self._grid.at_nodes(g, inside=True)
+    def _interior(self, g: np.ndarray, last: np.ndarray, row: np.ndarray | int) -> np.ndarray:
+        """Values (N, C) at grid coordinates g (2, N) within [0, upper], as BilinearGrid computes
+        them: on the cell holding the point, the last cell for a point on the far edge. ``last``
+        and ``row`` as from :meth:`_constants` (or broadcasting to it)."""
+        i = g.astype(np.intp)
+        np.minimum(i, last, out=i)
+        t = g - i.astype(float)                                            # tx, ty
+        cell = i[1] * row
+        cell += i[0]
+        c = self._terms.take(cell, axis=3)                                 # (2, 2, C, N)
+        ab = c[1] * t[0]                                                   # along x on rows j and j + 1
+        ab += c[0]
+        out = ab[1] - ab[0]
+        out *= t[1]
+        out += ab[0]
+        return out.T
 
     def _with_exact_outside(self, pts: np.ndarray, g: np.ndarray, inside: np.ndarray) -> np.ndarray:
         out = np.empty((len(pts), self.values.shape[1]))
         if inside.any():
-            out[inside] = self._bilinear(g[inside])
+            out[inside] = self._interior(g[:, inside], self._last, self._row)
         out[~inside] = self.exact(pts[~inside])
         return out
 
@@ -534,6 +580,7 @@ class FlowEstimate:
         self._q = float(unmodelled_change)
         self._cache: tuple[_Table, _Table] | None = None
         self._temporal_memo: dict[float, np.ndarray] = {}
+        self._centres: tuple[GridSpec, np.ndarray, np.ndarray] | None = None
         micro = f",micro={self.micro_scale_std_mps:g}mps" if self.micro_scale_std_mps > 0.0 else ""
         self.model = (f"gp(rbf,l={self.length_scale_m:g}m,sf={self.signal_std_mps:g}mps{micro})"
                       + temporal.describe())
@@ -576,7 +623,7 @@ class FlowEstimate:
         var, proj = [], []
         for c in self._comps:
             lmat, lower = c.chol
-            v = solve_triangular(lmat, ks.T, lower=lower, trans=0 if lower else 1, check_finite=False)
+            v = _solve_factor(lmat, lower, ks.T)
             var.append(np.maximum(self.signal_std_mps ** 2 - np.sum(v * v, axis=0), 0.0))
             proj.append(ks @ c.ki_h)
         return np.column_stack(var + proj)
@@ -628,18 +675,23 @@ class FlowEstimate:
 
     def error_columns(self, xy, t_s: float) -> np.ndarray:
         """B of :meth:`error_basis` alone (N, 2, D)."""
-        pts = _points(xy)
-        t = float(t_s)
+        return self._columns(np.ascontiguousarray(self._tables()[1](_points(xy))), float(t_s))
+
+    def _columns(self, err: np.ndarray, t: float) -> np.ndarray:
+        """B (N, 2, D) at time t from the error table's values err (N, 2 + 2p), C-contiguous (the
+        products' order as ever)."""
         h = self.temporal.basis_at(t)
         p = len(h)
-        err = np.ascontiguousarray(self._tables()[1](pts))               # (the products' order as ever)
-        b = np.zeros((len(pts), 2, self.error_dim))
+        n, d = len(err), self.error_dim
+        b = np.zeros((n, 2, d))
         outside = max(0.0, t - self.t_last_s) + max(0.0, self.t_first_s - t)
-        b[:, (0, 1), (0, 1)] = np.sqrt(err[:, :2] + self.micro_scale_std_mps ** 2 + self._q ** 2 * outside)
+        b.reshape(n, 2 * d)[:, ::d + 1] = np.sqrt(err[:, :2] + self.micro_scale_std_mps ** 2
+                                                  + self._q ** 2 * outside)       # b[:, 0, 0], b[:, 1, 1]
         for j, c in enumerate(self._comps):
             b[:, j, 2 + j * p: 2 + (j + 1) * p] = (h - err[:, 2 + j * p: 2 + (j + 1) * p]) @ c.a_inv_sqrt
         if self.temporal.period_s is not None:
-            b[:, :, -1] = [self._period_sigma(c, t) for c in self._comps]
+            b[:, 0, -1] = self._period_sigma(self._comps[0], t)
+            b[:, 1, -1] = self._period_sigma(self._comps[1], t)
         return b
 
     def velocity(self, xy, t_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -658,11 +710,24 @@ class FlowEstimate:
         return float(d_dp * tm.period_std_s)
 
     def grid(self, spec_: "GridSpec", t_s: float) -> "GridField":
-        centres = spec_.centres().reshape(-1, 2)
-        mean, std = self.velocity(centres, t_s)
+        """:meth:`velocity` at the cell centres of spec_, as a GridField."""
+        spatial_mean, err = self._at_centres(spec_)
+        t = float(t_s)
+        mean = spatial_mean + self._temporal_mean(t)
+        b = self._columns(err, t)
+        std = np.sqrt(np.sum(b * b, axis=2))
         shape = (spec_.height, spec_.width)
         return GridField(ESTIMATED, float(t_s), spec_, mean[:, 0].reshape(shape), mean[:, 1].reshape(shape),
                          std[:, 0].reshape(shape), std[:, 1].reshape(shape), self.sample_count, self.model)
+
+    def _at_centres(self, spec_: "GridSpec") -> tuple[np.ndarray, np.ndarray]:
+        """The tables' (time-independent) values at the cell centres of spec_: kept for the last
+        spec (the predictor publishes the same grid at every cycle)."""
+        if self._centres is None or self._centres[0] != spec_:
+            pts = spec_.centres().reshape(-1, 2)
+            mean_table, err_table = self._tables()
+            self._centres = (spec_, mean_table(pts), np.ascontiguousarray(err_table(pts)))
+        return self._centres[1], self._centres[2]
 
 
 def _sqdist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -679,6 +744,21 @@ def _cho_factor(a: np.ndarray) -> tuple[np.ndarray, bool]:
     if info < 0:
         raise ValueError(f"LAPACK reported an illegal value in {-info}-th argument on entry to POTRF")
     return c, True
+
+
+def _solve_factor(c: np.ndarray, lower: bool, b: np.ndarray) -> np.ndarray:
+    """L^-1 b for the factor c of :func:`_cho_factor` (K = L L^T): scipy.linalg.solve_triangular(c,
+    b, lower=lower, trans=0 if lower else 1, check_finite=False), the same LAPACK call (dtrtrs on
+    the Fortran-ordered factor), without the wrapper's per-call overhead (the exact error outside
+    the tables makes two calls per lookup)."""
+    if b.size == 0:
+        return np.empty_like(b)
+    x, info = dtrtrs(c, b, overwrite_b=False, lower=lower, trans=0 if lower else 1, unitdiag=False)
+    if info > 0:
+        raise LinAlgError(f"singular matrix: resolution failed at diagonal {info - 1}")
+    if info < 0:
+        raise ValueError(f"illegal value in {-info}-th argument of internal trtrs")
+    return x
 
 
 def _cho_solve(c_and_lower: tuple[np.ndarray, bool], b: np.ndarray) -> np.ndarray:
