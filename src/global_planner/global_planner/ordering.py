@@ -250,7 +250,7 @@ class RouteTimer:
             if a2 is None or b2 is None:
                 return 1.0
             a, b = a2, b2
-        d = self.vis.distances(np.vstack([a, b]))[0, 1]
+        d = self.vis.distance(a, b)
         return max(1.0, d / eu) if math.isfinite(d) else math.inf
 
     # ------------------------------------------------------------------ one leg

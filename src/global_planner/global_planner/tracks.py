@@ -70,52 +70,53 @@ class TrackTable:
         there is none before the limit), for M departures (boat_xy (M, 2), speed (M,), t0 (M,)):
         query.earliest_intercept's pieces in time order (still at the first point before the
         prediction starts, the prediction's pieces from the departure on, the last piece's
-        velocity beyond the horizon up to the limit), every piece at once, the first root wins."""
+        velocity beyond the horizon up to the limit), the first root wins. The wait at the first
+        point is solved only for the departures before the prediction starts (rare), then the
+        prediction's pieces for every departure still without a meeting, all pieces at once
+        (each root is element-wise, so solving them in two groups gives the same numbers)."""
         tr = self._track(int(tid))
         b = np.asarray(boat_xy, dtype=float).reshape(-1, 2)
         m = len(b)
         s = np.broadcast_to(np.asarray(speed_mps, dtype=float), (m,))[:, None]
         t0 = np.broadcast_to(np.asarray(t0_s, dtype=float), (m,))[:, None]
-        pc = self._pieces(tr)
-        # the pieces of the prediction, (M, P); a departure before it starts first waits at its first
-        # point (a static target: there for ever)
+        out = np.full(m, np.nan)
+        left = np.arange(m)
         static = len(tr.t_s) == 1
-        k0 = np.maximum(0, np.searchsorted(pc.t_knots, t0[:, 0], side="right") - 1)
-        if len(pc.ta) and k0.min() > 0:
-            pc = pc.since(int(k0.min()))            # pieces that end before every departure: none of them
-        first = t0 if static else np.where(t0 < tr.t_s[0], t0, np.nan)          # (M, 1) that piece's start
-        ta = np.concatenate([first, np.broadcast_to(pc.ta, (m, len(pc.ta)))], axis=1)
-        tb = np.concatenate([np.full((m, 1), np.inf if static else tr.t_s[0]),
-                             np.broadcast_to(pc.tb, (m, len(pc.tb)))], axis=1)
-        pa = np.concatenate([np.broadcast_to(tr.xy[:1], (m, 1, 2)), np.broadcast_to(pc.pa, (m, *pc.pa.shape))], axis=1)
-        v = np.concatenate([np.zeros((m, 1, 2)), np.broadcast_to(pc.v, (m, *pc.v.shape))], axis=1)
-        valid = np.concatenate([np.isfinite(first), (pc.index[None, :] >= k0[:, None]) & pc.usable[None, :]], axis=1)
-        lo = np.maximum(ta, t0)
-        hi = np.minimum(tb, tr.limit_s)
-        valid &= (hi >= lo) & (tr.limit_s >= t0)
-        w = pa + v * (t0 - ta)[..., None] - b[:, None, :]                     # p(t) - b = w + v tau
-        lo, hi = lo - t0, hi - t0
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            tau = _first_roots(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] - s * s,
-                               2.0 * (w[..., 0] * v[..., 0] + w[..., 1] * v[..., 1]),
-                               w[..., 0] * w[..., 0] + w[..., 1] * w[..., 1], lo, hi, w, v, s)
-        hit = valid & np.isfinite(tau)
-        col = np.argmax(hit, axis=1)
-        rows = np.arange(m)
-        return np.where(hit.any(axis=1), t0[:, 0] + tau[rows, col], np.nan)
+            # a departure before the prediction starts first waits at its first point (a static
+            # target: there for ever)
+            wait = left if static else np.flatnonzero(t0[:, 0] < tr.t_s[0])
+            if len(wait):
+                tau, hit = _piece_roots(t0[wait], np.inf if static else tr.t_s[0], tr.xy[:1], _STILL, _STILL_VV,
+                                        True, t0[wait], b[wait], s[wait], tr.limit_s)
+                met = wait[hit[:, 0]]
+                out[met] = t0[met, 0] + tau[hit[:, 0], 0]
+                left = np.setdiff1d(left, met)
+            pc = self._pieces(tr)
+            if len(pc.ta) and len(left):
+                k0 = np.maximum(0, np.searchsorted(pc.t_knots, t0[left, 0], side="right") - 1)
+                pc = pc.since(int(k0.min()))            # pieces that end before every departure: none of them
+                tau, hit = _piece_roots(pc.ta, pc.tb, pc.pa, pc.v, pc.vv, (pc.index[None, :] >= k0[:, None]) & pc.usable,
+                                        t0[left], b[left], s[left], tr.limit_s)
+                col = np.argmax(hit, axis=1)
+                rows = np.arange(len(left))
+                got = hit[rows, col]
+                out[left[got]] = t0[left[got], 0] + tau[rows[got], col[got]]
+        return out
 
     def _pieces(self, tr: _Track) -> _Pieces:
         pc = self._piece_tables.get(id(tr))
         if pc is None:
             n = len(tr.t_s)
             if n == 1:              # a static target: only its first piece (earliest_intercepts)
-                pc = _Pieces(tr.t_s, np.zeros(0), np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, dtype=int),
-                             np.zeros(0, dtype=bool))
+                pc = _Pieces(tr.t_s, np.zeros(0), np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0),
+                             np.zeros(0, dtype=int), np.zeros(0, dtype=bool))
             else:
                 vel = np.diff(tr.xy, axis=0) / np.diff(tr.t_s)[:, None]
+                v = np.vstack([vel, vel[-1:]])
                 pc = _Pieces(tr.t_s, np.r_[tr.t_s[:-1], tr.t_s[-1]], np.r_[tr.t_s[1:], tr.limit_s],
-                             np.vstack([tr.xy[:-1], tr.xy[-1:]]), np.vstack([vel, vel[-1:]]), np.arange(n),
-                             np.r_[np.ones(n - 1, dtype=bool), tr.limit_s > tr.t_s[-1]])
+                             np.vstack([tr.xy[:-1], tr.xy[-1:]]), v, v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1],
+                             np.arange(n), np.r_[np.ones(n - 1, dtype=bool), tr.limit_s > tr.t_s[-1]])
             self._piece_tables[id(tr)] = pc
         return pc
 
@@ -128,12 +129,32 @@ class _Pieces:
     tb: np.ndarray            # (P,) piece end [s]
     pa: np.ndarray            # (P, 2) position at the start [m]
     v: np.ndarray             # (P, 2) velocity [m/s]
+    vv: np.ndarray            # (P,) its square |v|^2 [m^2/s^2]
     index: np.ndarray         # (P,) piece number (k of query._segments)
     usable: np.ndarray        # (P,) the piece exists (the one beyond the horizon only up to a later limit)
 
     def since(self, k: int) -> "_Pieces":
         """The pieces from number k on (the knots stay)."""
-        return _Pieces(self.t_knots, self.ta[k:], self.tb[k:], self.pa[k:], self.v[k:], self.index[k:], self.usable[k:])
+        return _Pieces(self.t_knots, self.ta[k:], self.tb[k:], self.pa[k:], self.v[k:], self.vv[k:], self.index[k:],
+                       self.usable[k:])
+
+
+_STILL = np.zeros((1, 2))            # the wait at the first point: one piece without velocity
+_STILL_VV = np.zeros(1)
+
+
+def _piece_roots(ta, tb, pa, v, vv, valid, t0, b, s, limit_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(M, P) first roots tau (from t0) of departures (t0 (M, 1), b (M, 2), s (M, 1)) on pieces
+    (start ta, end tb, start point pa (P, 2), velocity v (P, 2), vv = |v|^2 (P,); valid (M, P)
+    or a bool), and (M, P) where one counts (within the piece and the limit)."""
+    lo = np.maximum(ta, t0)
+    hi = np.minimum(tb, limit_s)
+    valid = valid & (hi >= lo) & (limit_s >= t0)
+    w = pa + v * (t0 - ta)[..., None] - b[:, None, :]                      # p(t) - b = w + v tau
+    lo, hi = lo - t0, hi - t0
+    tau = _first_roots(vv - s * s, 2.0 * (w[..., 0] * v[..., 0] + w[..., 1] * v[..., 1]),
+                       w[..., 0] * w[..., 0] + w[..., 1] * w[..., 1], lo, hi, w, v, s)
+    return tau, valid & np.isfinite(tau)
 
 
 def _first_roots(a, b, c, lo, hi, w, v, s):

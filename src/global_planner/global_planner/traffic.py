@@ -183,14 +183,14 @@ class Traffic:
         meeting place that is not taken then)."""
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         t = np.asarray(t_s, dtype=float).reshape(-1)
-        ok = np.ones(len(t), dtype=bool)
         if not self.tracks or not self.settings.enabled or not len(t):
-            return ok
+            return np.ones(len(t), dtype=bool)
         w = self.settings.meeting_s
         n = max(1, int(math.ceil(2.0 * w / self.settings.step_s))) + 1 if w > 0.0 else 1
-        for dt in np.linspace(-w, w, n):
-            ok &= ~self._gaps(t + dt, xy, hull_radius_m).any(axis=1)
-        return ok
+        # every offset in one _gaps call (the same element-wise arithmetic as one call per offset)
+        ts = (t[None, :] + np.linspace(-w, w, n)[:, None]).reshape(-1)              # (n * N,)
+        hit = self._gaps(ts, np.tile(xy, (n, 1)), hull_radius_m).any(axis=1)
+        return ~hit.reshape(n, len(t)).any(axis=0)
 
     def first_conflict(self, path, t_depart_s: float, speed_mps: float, hull_radius_m: float) -> Conflict | None:
         """The first time the boat, timed along path at speed_mps from t_depart_s, meets an obstacle

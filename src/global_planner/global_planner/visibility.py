@@ -80,6 +80,7 @@ class VisibilityGraph:
         self._ew = np.linalg.norm(self.vertices[self._ei] - self.vertices[self._ej], axis=1)
         self._table: tuple[np.ndarray, np.ndarray] | None = None
         self._sight_cache: dict[tuple[float, float], np.ndarray] = {}
+        self._via_cache: dict[tuple[float, float], np.ndarray] = {}
 
     @property
     def edge_count(self) -> int:
@@ -88,6 +89,7 @@ class VisibilityGraph:
     def forget_points(self) -> None:
         """Drop what the queried points see (it is computed again when asked)."""
         self._sight_cache.clear()
+        self._via_cache.clear()
 
     # ------------------------------------------------------------------ caches
     def _vertex_table(self) -> tuple[np.ndarray, np.ndarray]:
@@ -109,18 +111,22 @@ class VisibilityGraph:
             free = self.world.segments_free(np.broadcast_to(p, v.shape), v) if len(v) else np.zeros(0, dtype=bool)
             hit = np.where(free, np.hypot(v[:, 0] - p[0], v[:, 1] - p[1]), np.inf)
             if len(self._sight_cache) >= self.sight_cache_size:
-                self._sight_cache.clear()
+                self.forget_points()
             self._sight_cache[key] = hit
         return hit
 
     def _via_vertices(self, a: np.ndarray) -> np.ndarray:
-        """(n,) shortest distance from a to each vertex through the graph."""
-        d, _ = self._vertex_table()
-        la = self._sight(a)
-        seen = np.flatnonzero(np.isfinite(la))
-        if len(seen) == 0:
-            return np.full(len(self.vertices), np.inf)
-        return (la[seen, None] + d[seen]).min(axis=0)
+        """(n,) shortest distance from a to each vertex through the graph; kept per point with
+        what it sees (it follows from that and the vertex table)."""
+        key = (float(a[0]), float(a[1]))
+        hit = self._via_cache.get(key)
+        if hit is None:
+            d, _ = self._vertex_table()
+            la = self._sight(a)
+            seen = np.flatnonzero(np.isfinite(la))
+            hit = np.full(len(self.vertices), np.inf) if len(seen) == 0 else (la[seen, None] + d[seen]).min(axis=0)
+            self._via_cache[key] = hit
+        return hit
 
     # ------------------------------------------------------------------ queries
     def distances(self, points) -> np.ndarray:
@@ -146,6 +152,21 @@ class VisibilityGraph:
         d[:, ~ok] = np.inf
         np.fill_diagonal(d, np.where(ok, 0.0, np.inf))
         return d
+
+    def distance(self, a, b) -> float:
+        """distances([a, b])[0, 1] for one pair of points, without the rest of the matrix: the
+        same candidates (through the vertices either way round, the straight segment), and a
+        minimum does not depend on the order it is taken in [m]."""
+        pts = np.asarray([a, b], dtype=float).reshape(2, 2)
+        if not self.world.points_free(pts).all():
+            return math.inf
+        best = math.inf
+        if len(self.vertices):
+            best = min(float((self._via_vertices(pts[0]) + self._sight(pts[1])).min()),
+                       float((self._via_vertices(pts[1]) + self._sight(pts[0])).min()))
+        if self.world.segments_free(pts[:1], pts[1:])[0]:
+            best = min(best, float(np.hypot(*(pts[:1] - pts[1:]).T)[0]))
+        return best
 
     def shortest_path(self, a, b) -> ShortestPath:
         """The shortest collision-free polyline a ... b."""
