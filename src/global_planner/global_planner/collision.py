@@ -26,6 +26,7 @@ true distances to the raw reefs.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Iterable, Sequence
@@ -133,6 +134,15 @@ class ClearanceGrid:
 _GRID_SLACK_M = 1e-9
 _SNAP_ANGLES = np.linspace(0.0, 2.0 * math.pi, 64, endpoint=False)
 _SNAP_RING = np.column_stack([np.cos(_SNAP_ANGLES), np.sin(_SNAP_ANGLES)])      # snap_to_free's candidates
+
+
+@functools.lru_cache(maxsize=16)
+def _snap_rings(max_distance_m: float) -> np.ndarray:
+    """(8, 64, 2) snap_to_free's candidate offsets, nearest ring first (the same few distances
+    are asked for again and again: made once each, read-only)."""
+    rings = np.linspace(max_distance_m / 8.0, max_distance_m, 8)[:, None, None] * _SNAP_RING
+    rings.setflags(write=False)
+    return rings
 
 
 class CollisionWorld:
@@ -338,10 +348,10 @@ class CollisionWorld:
             # 1 % + 1 mm added), so a point outside the larger one has no free candidate
             outer = self._usable_region(1.01 * max_distance_m + 1e-3)
             ask = ask[shapely.contains_xy(outer, pts[ask, 0], pts[ask, 1])]
-        for radius in np.linspace(max_distance_m / 8.0, max_distance_m, 8):    # snap_to_free's rings, nearest first
+        for offsets in _snap_rings(float(max_distance_m)):                    # snap_to_free's rings, nearest first
             if not len(ask):
                 break
-            ring = (pts[ask, None, :] + radius * _SNAP_RING[None]).reshape(-1, 2)  # (A * 64, 2)
+            ring = (pts[ask, None, :] + offsets[None]).reshape(-1, 2)           # (A * 64, 2)
             hit = self.points_free(ring).reshape(len(ask), -1).any(axis=1)
             ok[ask[hit]] = True
             ask = ask[~hit]                                   # only the points no ring has freed yet
@@ -350,8 +360,7 @@ class CollisionWorld:
     @staticmethod
     def _snap_candidates(pts: np.ndarray, max_distance_m: float) -> np.ndarray:
         """(N, 8 * 64, 2): the rings snap_to_free tries round each point, nearest ring first."""
-        rings = np.linspace(max_distance_m / 8.0, max_distance_m, 8)[:, None, None] * _SNAP_RING    # (8, 64, 2)
-        return pts[:, None, :] + rings.reshape(1, -1, 2)
+        return pts[:, None, :] + _snap_rings(float(max_distance_m)).reshape(1, -1, 2)
 
     # ---------------------------------------------------------------- exact final check
     def path_is_free(self, path) -> PathCheck:

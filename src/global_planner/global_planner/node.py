@@ -66,6 +66,16 @@ def _time_msg(t: float):
     return from_sec(max(0.0, t)) if math.isfinite(t) else from_sec(0.0)
 
 
+def _non_finite_point(msg: DriftPredictionArray) -> str | None:
+    """Why the predictions are refused when a point's position or covariance is not finite (the
+    first such track), else None."""
+    for p in msg.predictions:
+        for q in p.points:
+            if not finite(q.position.x, q.position.y, *q.covariance):
+                return f"track {p.track_id}: non-finite point"
+    return None
+
+
 class GlobalPlannerNode(LockstepNode):
     def __init__(self) -> None:
         super().__init__("global_planner")
@@ -140,15 +150,14 @@ class GlobalPlannerNode(LockstepNode):
         if reason:
             self._rejects.reject("/predictor/predictions", reason)
             return
-        for p in msg.predictions:
-            for q in p.points:
-                if not (finite(q.position.x, q.position.y, *q.covariance)):
-                    self._rejects.reject("/predictor/predictions", f"track {p.track_id}: non-finite point")
-                    return
         try:
-            self._query = predictions_from_msg(msg)
+            query = predictions_from_msg(msg)
         except ValueError as exc:
-            self._rejects.reject("/predictor/predictions", str(exc))
+            # the conversion refuses a non-finite position or covariance (query.TrackPrediction), so
+            # only a refused message is searched point by point for one: the same reason as before
+            self._rejects.reject("/predictor/predictions", _non_finite_point(msg) or str(exc))
+            return
+        self._query = query
 
     def _on_tracks(self, msg: FloaterTrackArray) -> None:
         reason = check_header(msg.header, now_sec(self), max_age_s=30.0)

@@ -53,13 +53,12 @@ class TrackTable:
             return out
         before = t <= tr.t_s[0]
         within = ~before & (t <= tr.t_s[-1])
+        if within.all():                             # the common case: every time inside the prediction
+            return _interpolated(tr, t)
         after = ~before & ~within
         out[before] = tr.xy[0]
         if within.any():
-            tw = t[within]
-            k = np.minimum(np.searchsorted(tr.t_s, tw, side="right") - 1, n - 2)
-            f = ((tw - tr.t_s[k]) / (tr.t_s[k + 1] - tr.t_s[k]))[:, None]
-            out[within] = (1 - f) * tr.xy[k] + f * tr.xy[k + 1]
+            out[within] = _interpolated(tr, t[within])
         if after.any():
             dt = np.minimum(t[after], tr.limit_s) - tr.t_s[-1]
             out[after] = tr.xy[-1] + tr.v_end * dt[:, None]
@@ -119,6 +118,13 @@ class TrackTable:
                              np.arange(n), np.r_[np.ones(n - 1, dtype=bool), tr.limit_s > tr.t_s[-1]])
             self._piece_tables[id(tr)] = pc
         return pc
+
+
+def _interpolated(tr: _Track, t: np.ndarray) -> np.ndarray:
+    """(K, 2) the prediction's piecewise-linear positions at times t (K,) within its span."""
+    k = np.minimum(np.searchsorted(tr.t_s, t, side="right") - 1, len(tr.t_s) - 2)
+    f = ((t - tr.t_s[k]) / (tr.t_s[k + 1] - tr.t_s[k]))[:, None]
+    return (1 - f) * tr.xy[k] + f * tr.xy[k + 1]
 
 
 @dataclass(frozen=True, eq=False)

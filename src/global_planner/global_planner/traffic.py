@@ -152,6 +152,9 @@ class Traffic:
         self._v = np.array([t.velocity_mps for t in self.tracks], dtype=float).reshape(-1, 2)
         self._r = np.array([t.radius_m for t in self.tracks], dtype=float)
         self._seen = np.array([t.stamp_s for t in self.tracks], dtype=float)
+        w = settings.meeting_s
+        n = max(1, int(math.ceil(2.0 * w / settings.step_s))) + 1 if w > 0.0 else 1
+        self._meeting_offsets = np.linspace(-w, w, n)        # clear_at's times round a meeting [s]
 
     def __len__(self) -> int:
         return len(self.tracks)
@@ -169,12 +172,15 @@ class Traffic:
         ahead = max(conflict.t_s - self.now_s, 0.0)
         return conflict.radius_m + hull_radius_m + self.settings.margin_m + self.settings.growth_mps * ahead
 
-    def _gaps(self, t: np.ndarray, boat: np.ndarray, hull_radius_m: float) -> np.ndarray:
-        """(K, M) bool: the boat at boat[k] (K, 2) at t[k] within the reach of obstacle m (known then)."""
-        obs, known = self.positions(t)
-        gap = np.hypot(*(boat[:, None, :] - obs).transpose(2, 0, 1))
-        ahead = np.maximum(t - self.now_s, 0.0)[:, None]
-        reach = self._r[None, :] + hull_radius_m + self.settings.margin_m + self.settings.growth_mps * ahead
+    def _gaps(self, t: np.ndarray, bx: np.ndarray, by: np.ndarray, hull_radius_m: float) -> np.ndarray:
+        """(..., M) bool: the boat at (bx, by) at times t (arrays of one shape, or broadcasting to
+        it) within the reach of obstacle m (known then); positions' arithmetic, per coordinate."""
+        dt = t[..., None] - self._seen
+        known = (dt >= -1e-9) & (dt <= self.settings.horizon_s)
+        gap = np.hypot(bx[..., None] - (self._xy[:, 0] + dt * self._v[:, 0]),
+                       by[..., None] - (self._xy[:, 1] + dt * self._v[:, 1]))
+        ahead = np.maximum(t - self.now_s, 0.0)[..., None]
+        reach = self._r + hull_radius_m + self.settings.margin_m + self.settings.growth_mps * ahead
         return known & (gap < reach)
 
     def clear_at(self, xy, t_s, hull_radius_m: float) -> np.ndarray:
@@ -185,12 +191,9 @@ class Traffic:
         t = np.asarray(t_s, dtype=float).reshape(-1)
         if not self.tracks or not self.settings.enabled or not len(t):
             return np.ones(len(t), dtype=bool)
-        w = self.settings.meeting_s
-        n = max(1, int(math.ceil(2.0 * w / self.settings.step_s))) + 1 if w > 0.0 else 1
-        # every offset in one _gaps call (the same element-wise arithmetic as one call per offset)
-        ts = (t[None, :] + np.linspace(-w, w, n)[:, None]).reshape(-1)              # (n * N,)
-        hit = self._gaps(ts, np.tile(xy, (n, 1)), hull_radius_m).any(axis=1)
-        return ~hit.reshape(n, len(t)).any(axis=0)
+        # every offset at once: (offsets, N, M)
+        hit = self._gaps(t[None, :] + self._meeting_offsets[:, None], xy[:, 0], xy[:, 1], hull_radius_m)
+        return ~hit.any(axis=(0, 2))
 
     def first_conflict(self, path, t_depart_s: float, speed_mps: float, hull_radius_m: float) -> Conflict | None:
         """The first time the boat, timed along path at speed_mps from t_depart_s, meets an obstacle
@@ -198,7 +201,7 @@ class Traffic:
         if not self.tracks or not self.settings.enabled or len(np.asarray(path).reshape(-1, 2)) == 0:
             return None
         t, boat = timed_points(path, t_depart_s, speed_mps, self.settings.step_s)
-        hit = self._gaps(t, boat, hull_radius_m)
+        hit = self._gaps(t, boat[:, 0], boat[:, 1], hull_radius_m)
         if not hit.any():
             return None
         k, m = np.argwhere(hit)[0]

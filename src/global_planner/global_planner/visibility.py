@@ -79,6 +79,7 @@ class VisibilityGraph:
         self._ei, self._ej = ii[keep], jj[keep]
         self._ew = np.linalg.norm(self.vertices[self._ei] - self.vertices[self._ej], axis=1)
         self._table: tuple[np.ndarray, np.ndarray] | None = None
+        self._clear: np.ndarray | None = None
         self._sight_cache: dict[tuple[float, float], np.ndarray] = {}
         self._via_cache: dict[tuple[float, float], np.ndarray] = {}
 
@@ -101,6 +102,12 @@ class VisibilityGraph:
             self._table = dijkstra(g, directed=False, return_predecessors=True)
         return self._table
 
+    def _vertex_clear(self) -> np.ndarray:
+        """(n,) the clearance grid's lower bounds at the vertices (computed once)."""
+        if self._clear is None:
+            self._clear = self.world.clearance_grid.lower_bound(self.vertices)
+        return self._clear
+
     def _sight(self, p: np.ndarray) -> np.ndarray:
         """(n,) distance from p to each vertex it sees (a free segment), inf to the others; kept
         per point (the planner asks about the same points again and again)."""
@@ -108,7 +115,12 @@ class VisibilityGraph:
         hit = self._sight_cache.get(key)
         if hit is None:
             v = self.vertices
-            free = self.world.segments_free(np.broadcast_to(p, v.shape), v) if len(v) else np.zeros(0, dtype=bool)
+            free = np.zeros(0, dtype=bool)
+            if len(v):
+                # the clearance grid's bounds at the ends: p's once, the vertices' kept
+                clear_p = self.world.clearance_grid.lower_bound(np.reshape(p, (1, 2)))
+                free = self.world.segments_free(np.broadcast_to(p, v.shape), v, np.broadcast_to(clear_p, len(v)),
+                                                self._vertex_clear())
             hit = np.where(free, np.hypot(v[:, 0] - p[0], v[:, 1] - p[1]), np.inf)
             if len(self._sight_cache) >= self.sight_cache_size:
                 self.forget_points()
