@@ -29,11 +29,19 @@ def _edges(msgs) -> set[tuple[str, str]]:
 @pytest.mark.integration
 def test_broadcaster_sends_pose_transforms_and_latched_static(ros):
     rejects = RejectCounter(ros.node.get_logger(), "test")
-    bc = TfBroadcaster(ros.node, rejects, tf.STATIC_TRANSFORMS)
+    sent: list[TFMessage] = []                 # everything the broadcaster hands to a publisher
+
+    def publish(publisher, msg):
+        sent.append(msg)
+        publisher.publish(msg)
+
+    bc = TfBroadcaster(ros.node, rejects, tf.STATIC_TRANSFORMS, publish=publish)
+    assert len(sent) == 1                      # the static transforms, at once
     assert not bc.listened()
     assert not bc.send_pose("odom", tf.boat_transforms, 11.0, _pose(math.inf, 0.0, 0.0))
     assert rejects.total == 1                  # checked without a reader too
-    assert bc.send_pose("odom", tf.boat_transforms, 11.5, _pose(1.0, 1.0, 0.0))    # no reader: not sent
+    assert bc.send_pose("odom", tf.boat_transforms, 11.5, _pose(1.0, 1.0, 0.0))
+    assert len(sent) == 1                      # no reader of /tf: nothing built or sent
     got: list[TFMessage] = []
     static: list[TFMessage] = []
     ros.node.create_subscription(TFMessage, "/tf", got.append, qos.TF)
@@ -42,6 +50,7 @@ def test_broadcaster_sends_pose_transforms_and_latched_static(ros):
     assert _edges(static) == {("uav_base_link", "uav_camera")}
 
     assert bc.send_pose("odom", tf.boat_transforms, 12.25, _pose(3.0, -1.5, 0.7))
+    assert len(sent) == 2                      # a reader now: sent
     ros.wait_for(lambda: bool(got), 20.0, "/tf")
     assert _edges(got) == {("map", "odom"), ("odom", "base_link")}
     boat = next(t for t in got[0].transforms if t.child_frame_id == "base_link")
