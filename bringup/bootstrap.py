@@ -6,7 +6,10 @@ Started with the machine's ``python3``, an entry script calls :func:`enter`, whi
 2. repairs the include paths that the ROS wheels' exported CMake files carry from the machine
    that built them (see ``../shared/ros-on-pip.md``),
 3. builds the interface packages (``tf2_msgs``, ``asv_uav_msgs``) into ``install/`` with CMake,
-4. re-executes the script with the venv's interpreter and the ROS environment
+4. compiles the project's own Python packages to bytecode where the source changed (as pip
+   does for what it installs), so that no node compiles them again at every start, also where
+   ``PYTHONDONTWRITEBYTECODE`` keeps the interpreter from caching what it compiles,
+5. re-executes the script with the venv's interpreter and the ROS environment
    (``AMENT_PREFIX_PATH``, ``LD_LIBRARY_PATH``, ``PYTHONPATH``, loopback-only discovery).
 
 Each step is skipped when a stamp (hash of its inputs) says nothing changed, so a second start
@@ -198,6 +201,20 @@ def ensure() -> None:
         if not _stamp_ok(msgs_stamp, mvalue):
             _build_msgs()
             msgs_stamp.write_text(mvalue)
+        _compile_sources()
+
+
+def _compile_sources() -> None:
+    """Bytecode for every module of the project's packages whose source is newer than its cache
+    (compileall checks each one's stamp; a few ms when nothing changed). The venv's interpreter
+    is this one's version (its stamp says so), so the caches are the ones it reads. Without them a
+    run of the eight processes spends about 1 CPU-s compiling the same sources (measured with
+    PYTHONDONTWRITEBYTECODE=1, which this environment and many CI images set)."""
+    import compileall
+    dirs = [REPO / "src" / p / p for p in PY_PACKAGES] + [REPO / "bringup" / "asv_bringup"]
+    for d in dirs:
+        if d.is_dir() and not compileall.compile_dir(str(d), quiet=1):
+            _log(f"a module under {d.relative_to(REPO)} does not compile (above); it will fail where it is imported")
 
 
 def in_env() -> bool:

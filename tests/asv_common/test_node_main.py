@@ -99,3 +99,63 @@ def test_a_lockstep_node_spins_in_the_events_executor_and_idles_without_cpu(mode
     name, cpu = proc.stdout.split()[-2:]
     assert name == executor
     assert float(cpu) < 0.5, f"{name} took {cpu} s of CPU in 2 s idle"
+
+
+EXIT_SCRIPT = r"""
+import atexit, sys
+import rclpy
+from rclpy.node import Node
+from asv_common.node_main import run_node
+
+atexit.register(lambda: print("ATEXIT", flush=True))
+
+
+class Done(Node):
+    def __init__(self):
+        super().__init__("done")
+        self.create_timer(0.05, self.finish)
+
+    def finish(self):
+        print("LAST LINE")            # stdout is a pipe: block-buffered, flushed only at the exit
+        self.get_logger().info("LAST LOG")   # rcutils, into a buffered C stream (the test's env)
+        rclpy.shutdown()              # an external shutdown: the node ends cleanly
+
+
+run_node(Done, exit_when_done=sys.argv[1] == "fast")
+print("AFTER RUN_NODE")
+"""
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("mode", ["fast", "normal"])
+def test_exit_when_done_ends_the_process_at_once_with_its_output_flushed(mode, domain_id):
+    env = dict(node_env(domain_id), RCUTILS_LOGGING_USE_STDOUT="1", RCUTILS_LOGGING_BUFFERED_STREAM="1")
+    proc = subprocess.run([sys.executable, "-c", EXIT_SCRIPT, mode], env=env,
+                          capture_output=True, text=True, timeout=90)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "LAST LINE" in proc.stdout and "LAST LOG" in proc.stdout and "Traceback" not in proc.stderr
+    fast = mode == "fast"
+    assert ("ATEXIT" in proc.stdout) is not fast             # no interpreter teardown after a fast exit
+    assert ("AFTER RUN_NODE" in proc.stdout) is not fast
+
+
+FAIL_SCRIPT = r"""
+from rclpy.node import Node
+from asv_common.node_main import run_node
+
+
+class Broken(Node):
+    def __init__(self):
+        super().__init__("broken")
+        raise ValueError("bad parameter x")
+
+
+run_node(Broken, exit_when_done=True)
+"""
+
+
+@pytest.mark.timeout(120)
+def test_exit_when_done_still_fails_a_node_that_fails(domain_id):
+    proc = subprocess.run([sys.executable, "-c", FAIL_SCRIPT], env=node_env(domain_id),
+                          capture_output=True, text=True, timeout=90)
+    assert proc.returncode != 0 and "bad parameter x" in proc.stderr

@@ -1,9 +1,12 @@
 """The Jazzy main() shape, shared by every node module."""
 from __future__ import annotations
 
+import logging
+import os
 import signal
+import sys
 import threading
-from typing import Callable
+from typing import Callable, NoReturn
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -62,13 +65,36 @@ def spin(executor, stop: Callable[[], bool] = lambda: not rclpy.ok()) -> None:
         executor.spin_once(timeout_sec=EVENTS_SPIN_S)
 
 
+def exit_now(code: int = 0) -> NoReturn:
+    """End the process with ``code`` without the interpreter's finalization.
+
+    Python's teardown of a process with numpy, scipy and shapely loaded (every module's objects
+    collected, the libraries' finalizers) costs 0.2-0.3 CPU-s, about a quarter of a node's start-up;
+    a mission bench pays it eight times per run. Only for a process that has nothing left to
+    write: logging handlers and stdio are flushed here, atexit handlers do not run, open files are
+    closed by the kernel without a flush (rclpy's shutdown has flushed and closed its own logging,
+    also a buffered RCUTILS_LOGGING_BUFFERED_STREAM)."""
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
+
+
 def run_node(factory: Callable[[], "rclpy.node.Node"], args=None, *,
-             executor_factory: Callable[[], "rclpy.executors.Executor"] | None = None) -> None:
+             executor_factory: Callable[[], "rclpy.executors.Executor"] | None = None,
+             exit_when_done: bool = False) -> None:
     """rclpy.init, build the node, spin; Ctrl-C and external shutdown end quietly; always clean up.
 
     ``executor_factory`` (e.g. ``lambda: MultiThreadedExecutor(num_threads=4)``) spins the node in
     that executor instead of the default one: rclpy's single-threaded executor, or for a node in
-    lockstep time (its ``lockstep`` attribute true) :func:`lockstep_executor`."""
+    lockstep time (its ``lockstep`` attribute true) :func:`lockstep_executor`.
+
+    ``exit_when_done``: after a clean end (the node destroyed, rclpy shut down) the process exits
+    with 0 at once (:func:`exit_now`), for nodes whose destroy_node leaves nothing to write (not the
+    recorder's bag, not the rerun viewer's stream). A failure still raises as before."""
     if threading.current_thread() is threading.main_thread():
         _note_sigint()
     rclpy.init(args=args)
@@ -103,3 +129,5 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], args=None, *,
                 # the same race in the teardown after Ctrl-C's context shutdown (the recorder's bag
                 # is closed before its entities go): nothing is left to clean up
         rclpy.try_shutdown()
+    if exit_when_done:
+        exit_now(0)

@@ -725,7 +725,7 @@ def _make_node() -> MavlinkBridgeNode:
 
 def main(args=None) -> None:
     try:
-        run_node(_make_node, args)
+        run_node(_make_node, args, exit_when_done=True)
     except _StartupError as exc:
         rclpy.logging.get_logger(NODE_NAME).fatal(f"cannot start: {exc}")
         sys.exit(EXIT_BAD_CONFIG)

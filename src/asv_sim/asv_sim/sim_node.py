@@ -583,7 +583,7 @@ def _make_node() -> SimNode:
 
 def main(args=None) -> None:
     try:
-        run_node(_make_node, args)
+        run_node(_make_node, args, exit_when_done=True)
     except _StartupError as exc:
         rclpy.logging.get_logger("sim_node").fatal(f"cannot start: {exc}")
         sys.exit(EXIT_BAD_CONFIG)

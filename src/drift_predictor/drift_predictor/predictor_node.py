@@ -280,7 +280,7 @@ class DriftPredictorNode(LockstepNode):
 
 
 def main(args=None) -> None:
-    run_node(DriftPredictorNode, args)
+    run_node(DriftPredictorNode, args, exit_when_done=True)
 
 
 if __name__ == "__main__":

@@ -211,7 +211,7 @@ class FloaterTrackerNode(LockstepNode):
 
 
 def main(args=None) -> None:
-    run_node(lambda: FloaterTrackerNode(), args)
+    run_node(lambda: FloaterTrackerNode(), args, exit_when_done=True)
 
 
 if __name__ == "__main__":

@@ -400,7 +400,7 @@ class DwaControllerNode(LockstepNode):
 
 
 def main(args=None) -> None:
-    run_node(lambda: DwaControllerNode(), args)
+    run_node(lambda: DwaControllerNode(), args, exit_when_done=True)
 
 
 if __name__ == "__main__":

@@ -414,7 +414,7 @@ class GlobalPlannerNode(LockstepNode):
 
 
 def main(args=None) -> None:
-    run_node(lambda: GlobalPlannerNode(), args)
+    run_node(lambda: GlobalPlannerNode(), args, exit_when_done=True)
 
 
 if __name__ == "__main__":

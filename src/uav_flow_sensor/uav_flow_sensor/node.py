@@ -350,7 +350,7 @@ class UavFlowSensorNode(LockstepNode):
 
 
 def main(args=None) -> None:
-    run_node(lambda: UavFlowSensorNode(), args)
+    run_node(lambda: UavFlowSensorNode(), args, exit_when_done=True)
 
 
 if __name__ == "__main__":
