@@ -316,15 +316,18 @@ while True:
 
 def test_stop_children_escalates_and_leaves_no_orphans(tmp_path):
     """A child that ignores SIGINT gets SIGTERM; a grandchild that left the group is swept."""
-    polite = orch.Child(orch.NodeSpec("polite", "x"), [sys.executable, "-c", "import time; time.sleep(300)"],
+    # polite says when it is up: a SIGINT during the interpreter's start-up ends it with 1, not -SIGINT
+    polite = orch.Child(orch.NodeSpec("polite", "x"),
+                        [sys.executable, "-c", "import time; print('up', flush=True); time.sleep(300)"],
                         dict(os.environ), tmp_path / "polite.log")
     stubborn = orch.Child(orch.NodeSpec("stubborn", "x"), [sys.executable, "-c", _STUBBORN],
                           dict(os.environ), tmp_path / "stubborn.log")
     kids = [polite, stubborn]
     for c in kids:
         c.start()
-    deadline = time.monotonic() + 10
-    while not re.search(r"^\d+$", stubborn.log_path.read_text(), re.M) and time.monotonic() < deadline:
+    deadline = time.monotonic() + 30
+    while not (re.search(r"^\d+$", stubborn.log_path.read_text(), re.M)
+               and re.search(r"^up$", polite.log_path.read_text(), re.M)) and time.monotonic() < deadline:
         time.sleep(0.05)
     escapee = int(re.findall(r"^(\d+)$", stubborn.log_path.read_text(), re.M)[0])
     said = []
