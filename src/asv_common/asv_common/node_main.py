@@ -1,15 +1,14 @@
 """The Jazzy main() shape, shared by every node module."""
 from __future__ import annotations
 
-import logging
-import os
 import signal
-import sys
 import threading
-from typing import Callable, NoReturn
+from typing import Callable
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
+
+from .process import exit_now
 
 _STOPPING = threading.Event()
 """Set by the first SIGINT (Ctrl-C, or ``ros2 launch`` stopping the node)."""
@@ -63,24 +62,6 @@ def spin(executor, stop: Callable[[], bool] = lambda: not rclpy.ok()) -> None:
         return
     while not stop():
         executor.spin_once(timeout_sec=EVENTS_SPIN_S)
-
-
-def exit_now(code: int = 0) -> NoReturn:
-    """End the process with ``code`` without the interpreter's finalization.
-
-    Python's teardown of a process with numpy, scipy and shapely loaded (every module's objects
-    collected, the libraries' finalizers) costs 0.2-0.3 CPU-s, about a quarter of a node's start-up;
-    a mission bench pays it eight times per run. Only for a process that has nothing left to
-    write: logging handlers and stdio are flushed here, atexit handlers do not run, open files are
-    closed by the kernel without a flush (rclpy's shutdown has flushed and closed its own logging,
-    also a buffered RCUTILS_LOGGING_BUFFERED_STREAM)."""
-    logging.shutdown()
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (OSError, ValueError):
-            pass
-    os._exit(code)
 
 
 def run_node(factory: Callable[[], "rclpy.node.Node"], args=None, *,
